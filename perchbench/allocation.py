@@ -1,0 +1,84 @@
+"""Inverse control allocation with saturation: body torques and collective thrust -> motor thrusts.
+
+The allocation matrix ``A`` of :class:`perchbench.vehicle.Vehicle` maps motor thrusts to the wrench,
+``[tau_x, tau_y, tau_z, T] = A [T1..T4]``. Without limits the inverse is ``u = A^-1 [tau; T]``. With
+per-motor limits ``[T_min, T_max]`` the wrench is not always reachable, and :func:`motor_thrusts`
+gives up the less important parts first, in the order
+
+1. collective thrust (it keeps the vehicle in the air and on the path),
+2. roll/pitch torque (it points the thrust),
+3. yaw torque (the weakest axis, and the least important for a perch).
+
+Write the inverse as the sum of its parts, with ``a_k`` the k-th column of ``A^-1``::
+
+    u = a_4 T + (a_1 tau_x + a_2 tau_y) + a_3 tau_z = u_T + r + y.
+
+Because ``A``'s last row is ``[1 1 1 1]``, ``[1 1 1 1] A^-1 = e_4^T``: ``u_T = T/4 (1, 1, 1, 1)`` and the
+torque parts ``r`` and ``y`` sum to zero over the motors, so scaling them never changes the collective
+thrust. The saturation is then
+
+* ``T' = clip(T, 4 T_min, 4 T_max)``, so that ``u_T = T'/4`` is inside the limits;
+* ``s_rp = max { s in [0, 1] : T_min <= T'/4 + s r_i <= T_max  for all i }``
+  ``= min(1, min_{r_i > 0} (T_max - T'/4) / r_i, min_{r_i < 0} (T_min - T'/4) / r_i)``;
+* with ``u' = T'/4 + s_rp r``:
+  ``s_y = max { s in [0, 1] : T_min <= u'_i + s y_i <= T_max  for all i }`` (same formula, per motor
+  headroom ``T_max - u'_i`` or ``T_min - u'_i``);
+* ``u = u' + s_y y``.
+
+Both factors lie in ``[0, 1]`` and are well defined because each stage starts inside the limits. The
+result is exact (``u = A^-1 [tau; T]``) whenever that is inside the limits, keeps the collective thrust
+``T'`` exactly, and shrinks each torque group along its own direction (the roll/pitch torque keeps its
+direction, so the thrust axis still turns the right way).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from perchbench.vehicle import Vehicle
+
+__all__ = ["motor_thrusts", "largest_scale"]
+
+
+def largest_scale(base: np.ndarray, delta: np.ndarray, lower: float, upper: float) -> np.ndarray:
+    """Largest ``s`` in [0, 1] with ``lower <= base + s delta <= upper`` for every motor.
+
+    Args:
+        base: (N, 4) motor thrusts inside ``[lower, upper]``.
+        delta: (N, 4) increment.
+    Returns:
+        (N,) scale factors.
+    """
+    with np.errstate(divide="ignore", invalid="ignore"):
+        up = np.where(delta > 0, (upper - base) / delta, np.inf)
+        down = np.where(delta < 0, (lower - base) / delta, np.inf)
+    s = np.minimum(np.min(up, axis=-1), np.min(down, axis=-1))
+    return np.clip(s, 0.0, 1.0)
+
+
+def motor_thrusts(vehicle: Vehicle, torque_nm: np.ndarray, thrust_n: np.ndarray) -> np.ndarray:
+    """Motor thrusts [T1..T4] (N, 4) in N for desired body torques and collective thrusts.
+
+    See the module docstring for the saturation order (collective thrust, then roll/pitch, then yaw).
+
+    Args:
+        vehicle: supplies the allocation matrix and the motor limits ``thrust_min_n``, ``thrust_max_n``.
+        torque_nm: (N, 3) desired body torques (N m).
+        thrust_n: (N,) desired collective thrust (N).
+    Returns:
+        (N, 4) motor thrusts within the limits; equal to ``A^-1 [tau; T]`` whenever that is feasible.
+    """
+    torque = np.atleast_2d(np.asarray(torque_nm, dtype=float))
+    thrust = np.atleast_1d(np.asarray(thrust_n, dtype=float))
+    lo, hi = vehicle.thrust_min_n, vehicle.thrust_max_n
+    a_inv = vehicle.inverse_allocation_matrix  # (4, 4): columns tau_x, tau_y, tau_z, T
+    collective = np.clip(thrust, 4 * lo, 4 * hi)
+    base = np.repeat((collective / 4.0)[:, None], 4, axis=1)
+    roll_pitch = torque[:, :2] @ a_inv[:, :2].T
+    yaw = torque[:, 2:3] @ a_inv[:, 2:3].T
+    s_rp = largest_scale(base, roll_pitch, lo, hi)
+    u = base + s_rp[:, None] * roll_pitch
+    s_y = largest_scale(u, yaw, lo, hi)
+    u = u + s_y[:, None] * yaw
+    # guard against round-off at the limits
+    return np.clip(u, lo, hi)

@@ -1,0 +1,157 @@
+"""The ``perchbench`` command line: ``run``, ``compare``, ``report``, ``list``.
+
+Bad input (unknown names, bad numbers, malformed or missing files, an existing output folder without
+``--force``) prints one line ``perchbench: error: ...`` naming the problem and what is allowed, and
+exits with status 2, without a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from perchbench.config import parse_assignment
+from perchbench.errors import UserInputError
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str):  # one line, exit 2
+        sys.stderr.write(f"perchbench: error: {message}\n")
+        sys.exit(2)
+
+
+def _csv_list(text: str) -> list[str]:
+    items = [t.strip() for t in text.split(",") if t.strip()]
+    if not items:
+        raise argparse.ArgumentTypeError("expected a comma-separated list of names")
+    return items
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number, got '{text}'") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be >= 1, got {value}")
+    return value
+
+
+def _seed(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a non-negative whole number, got '{text}'") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be >= 0, got {value}")
+    return value
+
+
+def _common(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--n", type=_positive_int, default=50, help="number of launches (default 50)")
+    p.add_argument("--seed", type=_seed, default=0, help="seed of the launch set (default 0)")
+    p.add_argument("--launches", default="paper", metavar="FILE",
+                   help="launch set: 'paper' or a TOML file (default paper)")
+    p.add_argument("--vehicle", default="default", metavar="PRESET|FILE",
+                   help="vehicle preset (default, crazyflie) or a TOML file (default: default)")
+    p.add_argument("--out", type=Path, default=None, metavar="DIR",
+                   help="results folder (default runs/<UTC time>-<planner>)")
+    p.add_argument("--save-flights", action="store_true", help="write flights/<...>.csv for every launch")
+    p.add_argument("--force", action="store_true", help="overwrite an existing results folder")
+    p.add_argument("--set", action="append", default=[], metavar="SCOPE.KEY=VALUE", dest="assignments",
+                   help="override a parameter: a planner or tracker name, 'criteria' or 'simulation' as SCOPE "
+                        "(e.g. --set pd-geometric.epsilon_m=0.05); repeatable")
+    p.add_argument("--quiet", action="store_true", help="no progress bars")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="perchbench", description="Benchmark perching planners and trackers.")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    run = sub.add_parser("run", help="fly one planner over a seeded launch set")
+    run.add_argument("--planner", required=True, help="planner name (see `perchbench list`)")
+    run.add_argument("--tracker", default="pd-geometric", help="tracker name (default pd-geometric)")
+    run.add_argument("--scenario", default="nominal", help="scenario: nominal, mismatch or a TOML file")
+    _common(run)
+
+    cmp_ = sub.add_parser("compare", help="every planner x tracker x scenario on the same launches")
+    cmp_.add_argument("--planners", type=_csv_list, default=None, help="comma-separated (default: all)")
+    cmp_.add_argument("--trackers", type=_csv_list, default=None,
+                      help="comma-separated (default: every tracker that needs no specific planner)")
+    cmp_.add_argument("--scenarios", type=_csv_list, default=["nominal"], help="comma-separated (default nominal)")
+    _common(cmp_)
+
+    rep = sub.add_parser("report", help="rebuild summary.md and the figures of a results folder")
+    rep.add_argument("dir", type=Path)
+
+    sub.add_parser("list", help="registered planners and trackers, presets")
+    return parser
+
+
+def _overrides(assignments: list[str]) -> dict[str, dict]:
+    out: dict[str, dict] = {}
+    for text in assignments:
+        scope, key, value = parse_assignment(text)
+        out.setdefault(scope, {})[key] = value
+    return out
+
+
+def _run(args, planners, trackers, scenarios) -> int:
+    from perchbench.harness import Harness, RunSpec
+    from reports.markdown import build_report
+    from reports.tables import format_text_table, summarize, summary_table
+    from perchbench.results import read_results
+
+    spec = RunSpec(planners=planners, trackers=trackers, scenarios=scenarios, n=args.n, seed=args.seed,
+                   launches=args.launches, vehicle=args.vehicle, out=args.out, save_flights=args.save_flights,
+                   force=args.force, overrides=_overrides(args.assignments), progress=not args.quiet,
+                   command=" ".join(["perchbench"] + sys.argv[1:]),
+                   skip_incompatible=args.command == "compare")
+    harness = Harness(spec)
+    out = harness.run()
+    build_report(out)
+    rows = read_results(out / "results.csv")
+    print(format_text_table(summary_table(summarize(rows))))
+    print(f"\nresults: {out}")
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        if args.command == "list":
+            from perchbench.launches import launch_set_presets
+            from perchbench.registry import planner_names, tracker_names
+            from perchbench.scenario import scenario_presets
+            from perchbench.vehicle import vehicle_presets
+            print("planners:   " + ", ".join(planner_names()))
+            print("trackers:   " + ", ".join(tracker_names()))
+            print("scenarios:  " + ", ".join(scenario_presets()))
+            print("vehicles:   " + ", ".join(vehicle_presets()))
+            print("launch sets: " + ", ".join(launch_set_presets()))
+            return 0
+        if args.command == "report":
+            from reports.markdown import build_report
+            if not args.dir.is_dir():
+                raise UserInputError(f"results folder not found: {args.dir}")
+            print(build_report(args.dir))
+            return 0
+        if args.command == "run":
+            return _run(args, [args.planner], [args.tracker], [args.scenario])
+        from perchbench.registry import planner_names, tracker_class, tracker_names
+        planners = args.planners or planner_names()
+        trackers = args.trackers or [t for t in tracker_names()
+                                     if getattr(tracker_class(t), "requires_planner", None) is None]
+        return _run(args, planners, trackers, args.scenarios)
+    except UserInputError as err:
+        sys.stderr.write(f"perchbench: error: {err}\n")
+        return 2
+    except KeyboardInterrupt:
+        sys.stderr.write("perchbench: interrupted; rows written so far are in results.csv\n")
+        return 130
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,158 @@
+"""Launch sets: seeded, reproducible initial states in front of the wall, and the perch target.
+
+The ``paper`` set (Section V of the paper): positions uniform in the 1 m cube x in [-1.5, -0.5],
+y, z in [-0.5, 0.5] m relative to the perch point, velocities uniform in [-0.5, 0.5] m/s per axis,
+level attitude tilted by up to 5 deg about a random horizontal axis, zero body rates.
+
+A TOML file defines another set::
+
+    [launches]
+    position_min = [-1.5, -0.5, -0.5]   # m, relative to the perch point
+    position_max = [-0.5, 0.5, 0.5]
+    velocity_min = [-0.5, -0.5, -0.5]   # m/s
+    velocity_max = [0.5, 0.5, 0.5]
+    tilt_max_deg = 5.0
+
+    [target]
+    point = [0.0, 0.0, 0.0]             # on the wall x = 0
+    floor_z = -1.5                      # default: 1.5 m below the perch point
+
+Draws use ``numpy.random.Generator(PCG64(seed))`` in a fixed order (positions, velocities, tilt angle,
+tilt axis azimuth), so the same seed gives the same launches on any machine.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from perchbench.errors import UserInputError
+from perchbench.rotations import axis_angle
+from perchbench.tomlio import get_float, get_vector, load_toml, reject_unknown
+
+PRESET_DIR = Path(__file__).parent / "presets" / "launches"
+FLOOR_BELOW_PERCH_M = 1.5
+
+
+@dataclass(frozen=True)
+class Target:
+    """The perch point on the wall x = 0 and the floor height (m, world frame)."""
+
+    point_m: np.ndarray
+    floor_z_m: float
+
+    @classmethod
+    def default(cls) -> "Target":
+        return cls(np.zeros(3), -FLOOR_BELOW_PERCH_M)
+
+    def to_dict(self) -> dict:
+        return {"point": self.point_m.tolist(), "floor_z": self.floor_z_m}
+
+
+@dataclass(frozen=True)
+class Launch:
+    """One initial state. ``index`` is the launch number inside its set (0-based).
+
+    Attributes:
+        position_m: (3,) world position; velocity_mps: (3,); rotation: (3, 3) body -> world;
+        body_rate_radps: (3,).
+    """
+
+    index: int
+    position_m: np.ndarray
+    velocity_mps: np.ndarray
+    rotation: np.ndarray
+    body_rate_radps: np.ndarray
+
+
+@dataclass(frozen=True)
+class LaunchSet:
+    """A distribution of launches relative to ``target.point_m`` (m, m/s, deg)."""
+
+    name: str
+    position_min_m: np.ndarray
+    position_max_m: np.ndarray
+    velocity_min_mps: np.ndarray
+    velocity_max_mps: np.ndarray
+    tilt_max_deg: float
+    target: Target
+
+    def __post_init__(self) -> None:
+        where = f"launch set '{self.name}'"
+        for lo, hi, what in ((self.position_min_m, self.position_max_m, "position"),
+                             (self.velocity_min_mps, self.velocity_max_mps, "velocity")):
+            if np.any(np.asarray(lo) > np.asarray(hi)):
+                raise UserInputError(f"{where}: {what}_min must not exceed {what}_max")
+        if self.target.point_m[0] != 0.0:
+            raise UserInputError(f"{where}: target point must lie on the wall (x = 0), got x = {self.target.point_m[0]}")
+        if self.position_max_m[0] + self.target.point_m[0] >= 0.0:
+            raise UserInputError(
+                f"{where}: launches must start in front of the wall (x < 0); position_max x = {self.position_max_m[0]}"
+            )
+        if not 0.0 <= self.tilt_max_deg < 90.0:
+            raise UserInputError(f"{where}: tilt_max_deg must be in [0, 90), got {self.tilt_max_deg}")
+        if self.position_min_m[2] + self.target.point_m[2] <= self.target.floor_z_m:
+            raise UserInputError(f"{where}: launches must start above the floor z = {self.target.floor_z_m}")
+
+    def generate(self, n: int, seed: int) -> list[Launch]:
+        """``n`` launches drawn with ``seed`` (see the module docstring for the draw order)."""
+        if n < 1:
+            raise UserInputError(f"number of launches must be >= 1, got {n}")
+        rng = np.random.Generator(np.random.PCG64(seed))
+        pos = rng.uniform(self.position_min_m, self.position_max_m, size=(n, 3)) + self.target.point_m
+        vel = rng.uniform(self.velocity_min_mps, self.velocity_max_mps, size=(n, 3))
+        tilt = np.radians(rng.uniform(0.0, self.tilt_max_deg, size=n))
+        azimuth = rng.uniform(0.0, 2 * np.pi, size=n)
+        axis = np.stack([np.cos(azimuth), np.sin(azimuth), np.zeros(n)], axis=-1)
+        rot = axis_angle(axis, tilt)
+        return [Launch(i, pos[i], vel[i], rot[i], np.zeros(3)) for i in range(n)]
+
+    def to_dict(self) -> dict:
+        return {
+            "name": self.name,
+            "position_min": self.position_min_m.tolist(),
+            "position_max": self.position_max_m.tolist(),
+            "velocity_min": self.velocity_min_mps.tolist(),
+            "velocity_max": self.velocity_max_mps.tolist(),
+            "tilt_max_deg": self.tilt_max_deg,
+            "target": self.target.to_dict(),
+        }
+
+
+def launch_set_presets() -> list[str]:
+    return sorted(p.stem for p in PRESET_DIR.glob("*.toml"))
+
+
+def load_launch_set(name_or_path: str = "paper") -> LaunchSet:
+    """A preset (``paper``) or a TOML file (see the module docstring)."""
+    path = Path(name_or_path)
+    if name_or_path in launch_set_presets():
+        path = PRESET_DIR / f"{name_or_path}.toml"
+    elif not (path.suffix == ".toml" or path.exists()):
+        raise UserInputError(
+            f"unknown launch set '{name_or_path}'; allowed: {', '.join(launch_set_presets())} or a .toml file"
+        )
+    data = load_toml(path)
+    where = f"launch file {path}"
+    reject_unknown(data, {"launches", "target", "name"}, where)
+    if "launches" not in data:
+        raise UserInputError(f"{where}: missing table [launches]")
+    lt = data["launches"]
+    reject_unknown(lt, {"position_min", "position_max", "velocity_min", "velocity_max", "tilt_max_deg"},
+                   f"{where} [launches]")
+    tt = data.get("target", {})
+    reject_unknown(tt, {"point", "floor_z"}, f"{where} [target]")
+    point = np.array(get_vector(tt, "point", f"{where} [target]", default=[0.0, 0.0, 0.0]))
+    floor = get_float(tt, "floor_z", f"{where} [target]", default=point[2] - FLOOR_BELOW_PERCH_M)
+    w = f"{where} [launches]"
+    return LaunchSet(
+        name=str(data.get("name", path.stem)),
+        position_min_m=np.array(get_vector(lt, "position_min", w)),
+        position_max_m=np.array(get_vector(lt, "position_max", w)),
+        velocity_min_mps=np.array(get_vector(lt, "velocity_min", w, default=[0, 0, 0])),
+        velocity_max_mps=np.array(get_vector(lt, "velocity_max", w, default=[0, 0, 0])),
+        tilt_max_deg=get_float(lt, "tilt_max_deg", w, default=0.0, minimum=0.0),
+        target=Target(point, floor),
+    )

@@ -1,0 +1,79 @@
+"""From a flight's end to a result row: contact error, pitch at contact, speeds, and the reason.
+
+``reason`` is one of ``perched, missed, bad_attitude, too_fast, floor, timeout, diverged, plan_failed``.
+A contact is ``perched`` when all three success criteria hold; otherwise the first failed one in the
+order contact error (``missed``), attitude (``bad_attitude``), normal speed (``too_fast``).
+Defaults (``SuccessCriteria``): contact error <= 5 cm, |pitch - 90| <= 10 deg, normal speed <= 2 m/s;
+override with ``--set criteria.KEY=VALUE``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from perchbench.config import merge_config
+from perchbench.launches import Target
+from perchbench.rotations import attitude_error_deg, pitch_deg
+from perchbench.simulation import FlightResult
+
+REASONS = ("perched", "missed", "bad_attitude", "too_fast", "floor", "timeout", "diverged", "plan_failed")
+
+
+@dataclass(frozen=True)
+class SuccessCriteria:
+    """Thresholds a contact must meet to count as perched."""
+
+    contact_error_max_cm: float = 5.0
+    pitch_error_max_deg: float = 10.0
+    normal_speed_max_mps: float = 2.0
+
+    @classmethod
+    def from_overrides(cls, overrides: dict | None) -> "SuccessCriteria":
+        merged = merge_config(asdict(cls()), overrides, "criteria")
+        return cls(**merged)
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+CONTACT_COLUMNS = ("time_to_contact_s", "contact_y_cm", "contact_z_cm", "contact_error_cm", "pitch_deg",
+                   "attitude_error_deg", "normal_speed_mps", "tangential_speed_mps", "body_rate_radps")
+
+
+def flight_metrics(result: FlightResult, target: Target, criteria: SuccessCriteria) -> dict:
+    """Columns ``success, reason`` and the contact columns (None where there was no contact), plus
+    ``tracking_rms_cm``."""
+    row = {c: None for c in CONTACT_COLUMNS}
+    row["tracking_rms_cm"] = 100.0 * result.tracking_rms_m
+    if result.outcome != "contact":
+        row.update(success=False, reason=result.outcome)
+        return row
+    dy, dz = (result.position_m[1:] - target.point_m[1:])
+    error_cm = 100.0 * float(np.hypot(dy, dz))
+    pitch = float(pitch_deg(result.rotation))
+    normal = float(result.velocity_mps[0])
+    row.update(
+        time_to_contact_s=result.time_s,
+        contact_y_cm=100.0 * float(dy),
+        contact_z_cm=100.0 * float(dz),
+        contact_error_cm=error_cm,
+        pitch_deg=pitch,
+        attitude_error_deg=float(attitude_error_deg(result.rotation)),
+        normal_speed_mps=normal,
+        tangential_speed_mps=float(np.hypot(result.velocity_mps[1], result.velocity_mps[2])),
+        body_rate_radps=float(np.linalg.norm(result.body_rate_radps)),
+    )
+    if error_cm > criteria.contact_error_max_cm:
+        reason = "missed"
+    elif abs(pitch - 90.0) > criteria.pitch_error_max_deg:
+        reason = "bad_attitude"
+    elif normal > criteria.normal_speed_max_mps:
+        reason = "too_fast"
+    else:
+        reason = "perched"
+    row.update(success=reason == "perched", reason=reason)
+    return row
+
+

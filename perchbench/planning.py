@@ -1,0 +1,51 @@
+"""The planner interface. A planner turns one launch state into a :class:`~perchbench.trajectory.Trajectory`
+that ends at the perch point with the thrust axis horizontal.
+
+To add a planner: subclass :class:`Planner`, put a TOML file of its parameters beside the module
+(``config_file``), and register it in your package's ``pyproject.toml``::
+
+    [project.entry-points."perchbench.planners"]
+    myplanner = "mypkg.myplanner:MyPlanner"
+
+``planners/template.py`` is a complete, working example.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from pathlib import Path
+from typing import Any, ClassVar
+
+from perchbench.config import load_defaults, merge_config
+from perchbench.errors import PlanFailed  # noqa: F401  (re-exported for planner authors)
+from perchbench.launches import Launch, Target
+from perchbench.trajectory import Trajectory
+from perchbench.vehicle import Vehicle
+
+
+class Planner(ABC):
+    """Base class of planners.
+
+    Class attributes:
+        name: the registry name (``--planner NAME``).
+        config_file: TOML of parameters and defaults (None: no parameters).
+
+    The harness calls ``setup()`` once (timed as the build time), then ``plan(launch)`` per launch (timed
+    as the planning time). ``plan`` returns a Trajectory or raises :class:`PlanFailed` with a detail.
+    """
+
+    name: ClassVar[str] = ""
+    config_file: ClassVar[Path | None] = None
+
+    def __init__(self, vehicle: Vehicle, target: Target, config: dict[str, Any] | None = None):
+        self.vehicle = vehicle
+        self.target = target
+        defaults = load_defaults(self.config_file) if self.config_file else {}
+        self.config = merge_config(defaults, config, f"planner '{self.name}'")
+
+    def setup(self) -> None:
+        """One-off work (building a solver); measured apart from the planning time."""
+
+    @abstractmethod
+    def plan(self, launch: Launch) -> Trajectory:
+        """A trajectory from ``launch`` to the perch; raise :class:`PlanFailed` when there is none."""

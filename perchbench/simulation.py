@@ -1,0 +1,194 @@
+"""Flying a batch of planned trajectories: tracker -> actuation delay -> plant (RK4) -> contact.
+
+One call of :func:`fly` flies N launches at once with one tracker on one scenario's plant. Every plant
+step (default 1 ms) integrates :mod:`perchbench.dynamics` with the commands the tracker issued at its
+own rate (default 500 Hz), delayed by the scenario's actuation delay and clipped to the motor limits.
+Each flight ends at the first of:
+
+* ``contact``: the centre of mass crosses the wall ``x = x*``; time and state are interpolated between
+  the two plant steps around the crossing (``perchbench.contact``);
+* ``floor``: ``z <= floor_z``;
+* ``diverged``: a non-finite state, the vehicle farther than ``diverge_distance_m`` from the perch
+  point, or a body rate above ``diverge_body_rate_radps``;
+* ``timeout``: ``timeout_after_plan_s`` past the plan's duration (or ``max_time_s``) with no contact.
+
+A finished flight is frozen while the rest of the batch flies on.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from perchbench.contact import interpolate_crossing
+from perchbench.dynamics import State, step
+from perchbench.launches import Launch, Target
+from perchbench.scenario import Scenario
+from perchbench.tracking import Tracker
+from perchbench.trajectory import Trajectory
+from perchbench.vehicle import Vehicle
+
+
+@dataclass(frozen=True)
+class SimulationConfig:
+    """Plant and termination settings (SI)."""
+
+    plant_dt_s: float = 0.001
+    integrator: str = "rk4"
+    timeout_after_plan_s: float = 1.0
+    max_time_s: float = 10.0
+    diverge_distance_m: float = 10.0
+    diverge_body_rate_radps: float = 100.0
+
+
+@dataclass
+class FlightLog:
+    """Plant trace of one flight at every plant step (K steps).
+
+    Attributes:
+        t_s: (K,); state: (K, 22) in the layout of ``perchbench.dynamics.STATE_LAYOUT``;
+        thrust_n: (K, 4) thrusts applied over the step that starts at t_s; ref_position_m: (K, 3);
+        stage: (K,) tracker stage (2 path following, 3 perch attitude; 0 when the tracker has none).
+    """
+
+    t_s: np.ndarray
+    state: np.ndarray
+    thrust_n: np.ndarray
+    ref_position_m: np.ndarray
+    stage: np.ndarray
+
+
+@dataclass
+class FlightResult:
+    """How one flight ended, and the state there (contact state interpolated at the wall).
+
+    Attributes:
+        outcome: ``contact``, ``floor``, ``diverged`` or ``timeout``.
+        time_s: time of the event.
+        position_m, velocity_mps, body_rate_radps: (3,); rotation: (3, 3) at that time.
+        tracking_rms_m: RMS position error against the plan over the control ticks flown.
+        log: the plant trace when recorded, else None.
+    """
+
+    outcome: str
+    time_s: float
+    position_m: np.ndarray
+    velocity_mps: np.ndarray
+    rotation: np.ndarray
+    body_rate_radps: np.ndarray
+    tracking_rms_m: float
+    log: FlightLog | None = field(default=None, repr=False)
+
+
+def initial_state(vehicle: Vehicle, launches: list[Launch]) -> State:
+    """Plant state at launch: the launch kinematics, motors at hover thrust."""
+    n = len(launches)
+    return State.make(
+        np.stack([la.position_m for la in launches]),
+        np.stack([la.velocity_mps for la in launches]),
+        np.stack([la.rotation for la in launches]),
+        np.stack([la.body_rate_radps for la in launches]),
+        np.full((n, 4), vehicle.hover_thrust_n / 4),
+    )
+
+
+def fly(tracker: Tracker, plant_vehicle: Vehicle, scenario: Scenario, target: Target,
+        trajectories: list[Trajectory], launches: list[Launch],
+        config: SimulationConfig = SimulationConfig(), record=()) -> list[FlightResult]:
+    """Fly ``launches[i]`` along ``trajectories[i]`` for all i at once; see the module docstring.
+
+    Args:
+        tracker: constructed with the nominal vehicle; ``reset`` is called here.
+        plant_vehicle: the vehicle the plant integrates (``scenario.plant_vehicle(nominal)``).
+        scenario: supplies the actuation delay.
+        record: indices of flights whose full plant trace is kept (``FlightResult.log``).
+    """
+    n = len(launches)
+    dt = config.plant_dt_s
+    durations = np.array([tr.duration for tr in trajectories])
+    end_time = np.minimum(durations + config.timeout_after_plan_s, config.max_time_s)
+    horizon = float(end_time.max())
+    tracker.reset(trajectories, launches, horizon)
+    ratio = max(1, int(round(1.0 / (tracker.rate_hz * dt))))
+    n_steps = int(np.ceil(horizon / dt))
+    delay_steps = int(round(scenario.actuation_delay_s / dt))
+
+    state = initial_state(plant_vehicle, launches)
+    hover = np.full((n, 4), plant_vehicle.hover_thrust_n / 4)
+    pipeline = deque([hover.copy() for _ in range(delay_steps)])
+    lo, hi = plant_vehicle.thrust_min_n, plant_vehicle.thrust_max_n
+
+    ticks = np.arange(0, n_steps + 1, ratio) * dt
+    ref_tick = np.stack([tr.sample(ticks).position_m for tr in trajectories])  # (N, ticks, 3)
+    sq_err = np.zeros(n)
+    n_err = np.zeros(n)
+
+    record = sorted(set(int(i) for i in record))
+    logs = {i: {"t": [], "x": [], "u": [], "stage": []} for i in record}
+    ref_log = {i: trajectories[i].sample(np.arange(n_steps + 1) * dt).position_m for i in record}
+
+    active = np.ones(n, dtype=bool)
+    results: list[FlightResult | None] = [None] * n
+    command = hover.copy()
+    wall_x = target.point_m[0]
+    for k in range(n_steps):
+        t = k * dt
+        if k % ratio == 0:
+            command = np.clip(tracker.command(t, state), lo, hi)
+            tick = k // ratio
+            err = np.linalg.norm(state.position_m - ref_tick[:, tick], axis=-1)
+            sq_err[active] += err[active] ** 2
+            n_err[active] += 1
+        if delay_steps:
+            pipeline.append(command)
+            applied = pipeline.popleft()
+        else:
+            applied = command
+        stage = tracker.stage()
+        for i in record:
+            if active[i]:
+                logs[i]["t"].append(t)
+                logs[i]["x"].append(state.array[i].copy())
+                logs[i]["u"].append(applied[i].copy())
+                logs[i]["stage"].append(stage[i] if stage.size else 0)
+        new = step(plant_vehicle, state, applied, dt, config.integrator)
+        x_old, x_new = state.array, new.array
+        finite = np.all(np.isfinite(x_new), axis=1)
+        crossed = active & finite & (x_old[:, 0] < wall_x) & (x_new[:, 0] >= wall_x)
+        floor = active & finite & ~crossed & (x_new[:, 2] <= target.floor_z_m)
+        far = np.linalg.norm(x_new[:, 0:3] - target.point_m, axis=1) > config.diverge_distance_m
+        spin = np.linalg.norm(x_new[:, 15:18], axis=1) > config.diverge_body_rate_radps
+        diverged = active & ~crossed & ~floor & (~finite | far | spin)
+        timeout = active & ~crossed & ~floor & ~diverged & (t + dt >= end_time - 1e-12)
+        rms = np.sqrt(sq_err / np.maximum(n_err, 1))
+        for i in np.flatnonzero(crossed):
+            c = interpolate_crossing(x_old[i], x_new[i], t, dt, wall_x)
+            results[i] = FlightResult("contact", c.time_s, c.position_m, c.velocity_mps, c.rotation,
+                                      c.body_rate_radps, float(rms[i]))
+        for outcome, mask in (("floor", floor), ("diverged", diverged), ("timeout", timeout)):
+            for i in np.flatnonzero(mask):
+                xs = x_new[i] if np.all(np.isfinite(x_new[i])) else x_old[i]
+                results[i] = FlightResult(outcome, t + dt, xs[0:3].copy(), xs[3:6].copy(),
+                                          xs[6:15].reshape(3, 3).copy(), xs[15:18].copy(), float(rms[i]))
+        ended = crossed | floor | diverged | timeout
+        if np.any(ended):
+            for i in np.flatnonzero(ended):
+                if i in logs:  # the final state, so the trace reaches the event
+                    logs[i]["t"].append(t + dt)
+                    logs[i]["x"].append(x_new[i].copy() if finite[i] else x_old[i].copy())
+                    logs[i]["u"].append(applied[i].copy())
+                    logs[i]["stage"].append(stage[i] if stage.size else 0)
+            active &= ~ended
+        if not np.any(active):
+            break
+        x_new[~active] = x_old[~active]  # freeze finished flights
+        state = new
+
+    for i in record:
+        lg = logs[i]
+        k_len = len(lg["t"])
+        results[i].log = FlightLog(np.array(lg["t"]), np.array(lg["x"]), np.array(lg["u"]),
+                                   ref_log[i][:k_len], np.array(lg["stage"]))
+    return results  # type: ignore[return-value]

@@ -1,0 +1,1 @@
+"""perchbench planners (plug-ins registered through entry points)."""

@@ -1,0 +1,70 @@
+"""``summary.md``: the paper's Table I per planner x tracker x scenario, success counts, planning
+times, and the figures, rebuilt from a results folder alone (``results.csv``, ``config.json``,
+``flights/``)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from perchbench.errors import UserInputError
+from perchbench.results import read_results
+from reports.figures import make_figures
+from reports.tables import format_markdown_table, summarize, summary_table
+
+PAPER_TABLE = (
+    "| | mean | SD |\n|---|---|---|\n| y | -0.47 cm | 0.2 cm |\n| z | -1.74 cm | 0.21 cm |\n"
+    "| pitch | 88.83° | 0.62° |"
+)
+
+
+def build_report(out_dir: str | Path) -> Path:
+    """Write ``summary.md`` and the figures into ``out_dir``; returns the summary path."""
+    out_dir = Path(out_dir)
+    results = out_dir / "results.csv"
+    if not results.is_file():
+        raise UserInputError(f"not a results folder (no results.csv): {out_dir}")
+    rows = read_results(results)
+    config_path = out_dir / "config.json"
+    config = json.loads(config_path.read_text()) if config_path.is_file() else {}
+    point = np.array(config.get("launch_set", {}).get("target", {}).get("point", [0.0, 0.0, 0.0]))
+    summaries = summarize(rows)
+    figures = make_figures(out_dir, rows, point)
+
+    lines = ["# perchbench summary", ""]
+    if config:
+        ls = config.get("launch_set", {})
+        lines += [
+            f"- command: `{config.get('command', '')}`",
+            f"- launch set `{ls.get('name', '?')}`, n = {config.get('n')}, seed = {config.get('seed')}; "
+            f"vehicle `{config.get('vehicle', {}).get('name', '?')}`",
+            f"- success: contact error ≤ {config['criteria']['contact_error_max_cm']} cm, "
+            f"|pitch − 90| ≤ {config['criteria']['pitch_error_max_deg']}°, normal speed ≤ "
+            f"{config['criteria']['normal_speed_max_mps']} m/s" if "criteria" in config else "",
+        ]
+        builds = {k: v.get("build_time_ms") for k, v in config.get("planners", {}).items()}
+        if builds:
+            lines.append("- planner build (one-off set-up) time: " + ", ".join(
+                f"{k} {v:.1f} ms" if isinstance(v, (int, float)) else f"{k} -" for k, v in builds.items()))
+        lines.append("")
+    lines += ["## Results", "", format_markdown_table(summary_table(summaries)), "",
+              "Contact means and SDs are over the perched flights; planning times over every launch.", ""]
+    lines += ["## Table I per combination (the paper's format)", ""]
+    for s in summaries:
+        lines += [
+            f"### {s.label}", "",
+            f"{s.perched} of {s.n} perched.", "",
+            "| | mean | SD |", "|---|---|---|",
+            f"| y-axis | {s.contact_y_mean_cm:.2f} cm | {s.contact_y_sd_cm:.2f} cm |",
+            f"| z-axis | {s.contact_z_mean_cm:.2f} cm | {s.contact_z_sd_cm:.2f} cm |",
+            f"| pitch angle | {s.pitch_mean_deg:.2f}° | {s.pitch_sd_deg:.2f}° |", "",
+        ]
+    lines += ["The paper (RL planner + PD/geometric tracker, 50 launches, all perched):", "", PAPER_TABLE, ""]
+    lines += ["## Figures", ""]
+    for f in figures:
+        lines += [f"![{f.stem}]({f.name})", ""]
+    path = out_dir / "summary.md"
+    path.write_text("\n".join(line for line in lines if line is not None) + "\n", encoding="utf-8")
+    return path

@@ -1,0 +1,205 @@
+"""The two trackers (pd-geometric, se3) in closed loop with the nominal plant (1 ms RK4).
+
+Each tracker flies one batch of four flights, shared by the tests below:
+
+0. a horizontal circle, radius 0.5 m, 3 rad/s (1.5 m/s, 4.5 m/s^2 centripetal), 2.5 s, yaw 0, centred
+   at x = -3 m (it never reaches the wall), launched on the trajectory's initial state;
+1. a septic polynomial between two hovers-in-motion, launched on its initial state;
+2. the circle again, launched 20 cm off the reference;
+3. a perch: a septic polynomial from hover 1 m in front of the wall to the perch point with end velocity
+   (1, 0, 0) m/s and end acceleration (-g, 0, -g) (thrust horizontal, away from the wall).
+
+Launches on a trajectory use its flatness attitude and body rates.
+"""
+
+import math
+
+import numpy as np
+import pytest
+
+from perchbench.dynamics import State
+from perchbench.flatness import flat_state
+from perchbench.launches import Launch, Target
+from perchbench.rotations import pitch_deg
+from perchbench.scenario import Scenario
+from perchbench.simulation import SimulationConfig, fly
+from perchbench.trajectory import PiecewisePolynomialTrajectory, SampledTrajectory
+from perchbench.vehicle import load_vehicle
+from trackers.pd_geometric import PDGeometricTracker
+from trackers.se3 import SE3Tracker
+
+VEHICLE = load_vehicle("default")
+TARGET = Target.default()
+SCENARIO = Scenario("nominal")
+G = VEHICLE.gravity_mps2
+SIM = SimulationConfig(timeout_after_plan_s=0.05)
+TRACKERS = {"pd-geometric": PDGeometricTracker, "se3": SE3Tracker}
+
+# error bounds (m) stated by the tests
+ON_TRAJECTORY_MAX_ERROR_M = 0.001   # launched on the reference: whole flight (measured < 0.05 mm)
+OFFSET_ERROR_AFTER_0_5_S_M = 0.02   # launched 20 cm off: after 0.5 s (measured ~1.1 cm)
+OFFSET_ERROR_AFTER_1_0_S_M = 0.002  # ... and after 1 s (measured < 0.4 mm)
+CONTACT_ERROR_M = 0.01
+PITCH_TOLERANCE_DEG = 2.0
+
+
+def septic(start, end, duration):
+    """Degree-7 polynomial per axis meeting (p, v, a, j) = ``start`` at 0 and ``end`` at ``duration``."""
+    rows = []
+    for t in (0.0, duration):
+        for order in range(4):
+            rows.append([math.perm(k, order) * t ** (k - order) if k >= order else 0.0 for k in range(8)])
+    coeffs = np.linalg.solve(np.array(rows), np.concatenate([start, end]))  # (8, 3)
+    return PiecewisePolynomialTrajectory(np.array([0.0, duration]), coeffs.T[None])
+
+
+def circle(radius=0.5, omega=3.0, duration=2.5, center=(-3.0, 0.0, 0.0), knot_dt=0.02):
+    """Horizontal circle as a sampled trajectory with exact p, v, a, j at the knots."""
+    t = np.arange(0.0, duration + 1e-9, knot_dt)
+    phase = omega * t
+
+    def d(k):  # k-th derivative of the circle
+        return radius * omega ** k * np.stack(
+            [np.cos(phase + k * np.pi / 2), np.sin(phase + k * np.pi / 2), np.zeros_like(t)], axis=-1)
+
+    return SampledTrajectory(t, np.asarray(center) + d(0), d(1), d(2), d(3))
+
+
+def polynomial():
+    z = np.zeros(3)
+    start = np.stack([[-3.0, -0.5, 0.5], z, z, z])
+    end = np.stack([[-2.0, 0.5, -0.3], [0.3, 0.2, 0.0], z, z])
+    return septic(start, end, 3.0)
+
+
+def perch(duration=1.4):
+    z = np.zeros(3)
+    start = np.stack([[-1.0, 0.0, 0.0], z, z, z])
+    end = np.stack([TARGET.point_m, [1.0, 0.0, 0.0], [-G, 0.0, -G], z])
+    return septic(start, end, duration)
+
+
+def launch_on(traj, index, offset=(0.0, 0.0, 0.0)):
+    s = traj.sample(np.array([0.0]))
+    fs = flat_state(VEHICLE, s)
+    return Launch(index, s.position_m[0] + np.asarray(offset), s.velocity_mps[0], fs.attitude[0],
+                  fs.body_rate_radps[0])
+
+
+def flights():
+    c = circle()
+    trajs = [c, polynomial(), c, perch()]
+    launches = [launch_on(trajs[0], 0), launch_on(trajs[1], 1), launch_on(trajs[2], 2, (0.2, 0.0, 0.0)),
+                launch_on(trajs[3], 3)]
+    return trajs, launches
+
+
+@pytest.fixture(scope="module", params=sorted(TRACKERS))
+def batch(request):
+    cls = TRACKERS[request.param]
+    trajs, launches = flights()
+    tracker = cls(VEHICLE, TARGET)
+    results = fly(tracker, VEHICLE, SCENARIO, TARGET, trajs, launches, SIM, record=range(len(launches)))
+    return {"cls": cls, "tracker": tracker, "trajs": trajs, "launches": launches, "results": results}
+
+
+def position_error(result, duration):
+    log = result.log
+    inside = log.t_s <= duration
+    err = np.linalg.norm(log.state[:, 0:3] - log.ref_position_m, axis=1)
+    return log.t_s[inside], err[inside]
+
+
+def test_follows_a_circle(batch):
+    res, traj = batch["results"][0], batch["trajs"][0]
+    assert res.outcome == "timeout"  # flew the whole circle
+    _, err = position_error(res, traj.duration)
+    assert err.max() < ON_TRAJECTORY_MAX_ERROR_M
+
+
+def test_follows_a_polynomial(batch):
+    res, traj = batch["results"][1], batch["trajs"][1]
+    _, err = position_error(res, traj.duration)
+    assert err.max() < ON_TRAJECTORY_MAX_ERROR_M
+
+
+def test_converges_from_20_cm_off(batch):
+    res, traj = batch["results"][2], batch["trajs"][2]
+    t, err = position_error(res, traj.duration)
+    assert err[0] == pytest.approx(0.2)
+    assert err[t >= 0.5].max() < OFFSET_ERROR_AFTER_0_5_S_M
+    assert err[t >= 1.0].max() < OFFSET_ERROR_AFTER_1_0_S_M
+
+
+def test_perches_at_the_target_in_the_perched_attitude(batch):
+    res = batch["results"][3]
+    assert res.outcome == "contact"
+    assert np.hypot(*(res.position_m[1:] - TARGET.point_m[1:])) < CONTACT_ERROR_M
+    assert abs(pitch_deg(res.rotation) - 90.0) < PITCH_TOLERANCE_DEG
+    assert res.velocity_mps[0] == pytest.approx(1.0, abs=0.05)
+
+
+def test_stage_switch_happens_at_epsilon(batch):
+    res, tracker = batch["results"][3], batch["tracker"]
+    log = res.log
+    eps = tracker.epsilon_m
+    stage = log.stage
+    assert set(np.unique(stage)) == {2, 3}
+    first3 = int(np.argmax(stage == 3))
+    assert np.all(stage[:first3] == 2) and np.all(stage[first3:] == 3)  # once in stage III, stays
+    d_x = TARGET.point_m[0] - log.state[:, 0]
+    first_close = int(np.argmax(d_x < eps))
+    assert first3 >= first_close  # never before d_x < epsilon
+    assert d_x[first3] < eps
+    assert log.t_s[first3] - log.t_s[first_close] <= 1.0 / tracker.rate_hz + 1e-9  # within one tick
+    # flights that never come near the wall stay in stage II
+    for i in (0, 1, 2):
+        assert np.all(batch["results"][i].log.stage == 2)
+
+
+def test_batch_equals_one_at_a_time(batch):
+    trajs, launches = batch["trajs"], batch["launches"]
+    for i in (1, 3):
+        single = fly(batch["cls"](VEHICLE, TARGET), VEHICLE, SCENARIO, TARGET, [trajs[i]], [launches[i]], SIM)[0]
+        together = batch["results"][i]
+        assert single.outcome == together.outcome
+        assert single.time_s == pytest.approx(together.time_s, abs=1e-12)
+        np.testing.assert_allclose(single.position_m, together.position_m, atol=1e-10)
+        np.testing.assert_allclose(single.velocity_mps, together.velocity_mps, atol=1e-10)
+        np.testing.assert_allclose(single.rotation, together.rotation, atol=1e-10)
+
+
+@pytest.mark.parametrize("name", sorted(TRACKERS))
+def test_hover_on_the_reference_commands_hover_thrust(name):
+    hover = PiecewisePolynomialTrajectory(np.array([0.0, 1.0]), np.array([[[-1.0, 0], [0.0, 0], [0.5, 0]]]))
+    tracker = TRACKERS[name](VEHICLE, TARGET)
+    tracker.reset([hover, hover], [launch_on(hover, 0), launch_on(hover, 1)], 1.0)
+    state = State.hover(VEHICLE, np.array([[-1.0, 0.0, 0.5], [-1.0, 0.0, 0.5]]))
+    u = tracker.command(0.0, state)
+    np.testing.assert_allclose(u, VEHICLE.hover_thrust_n / 4, atol=1e-12)
+    np.testing.assert_array_equal(tracker.stage(), [2, 2])
+
+
+@pytest.mark.parametrize("name", sorted(TRACKERS))
+def test_stage_three_is_sticky_and_per_flight(name):
+    hover = PiecewisePolynomialTrajectory(np.array([0.0, 1.0]), np.array([[[-1.0, 0], [0.0, 0], [0.0, 0]]]))
+    tracker = TRACKERS[name](VEHICLE, TARGET)
+    eps = tracker.epsilon_m
+    tracker.reset([hover, hover], [launch_on(hover, 0), launch_on(hover, 1)], 1.0)
+    near = State.hover(VEHICLE, np.array([[-0.5 * eps, 0.0, 0.0], [-1.0, 0.0, 0.0]]))
+    tracker.command(0.0, near)
+    np.testing.assert_array_equal(tracker.stage(), [3, 2])
+    far = State.hover(VEHICLE, np.array([[-1.0, 0.0, 0.0], [-2.0 * eps, 0.0, 0.0]]))
+    tracker.command(0.002, far)
+    np.testing.assert_array_equal(tracker.stage(), [3, 2])
+
+
+@pytest.mark.parametrize("name", sorted(TRACKERS))
+def test_gains_come_from_the_config_file_and_can_be_overridden(name):
+    cls = TRACKERS[name]
+    default = cls(VEHICLE, TARGET)
+    assert default.rate_hz == 500.0
+    assert 0 < default.epsilon_m < 0.05
+    custom = cls(VEHICLE, TARGET, {"epsilon_m": 0.02, "k_x": [1.0, 2.0, 3.0]})
+    assert custom.epsilon_m == 0.02
+    np.testing.assert_array_equal(custom.k_x, [1.0, 2.0, 3.0])

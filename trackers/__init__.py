@@ -1,0 +1,1 @@
+"""perchbench trackers (plug-ins registered through entry points)."""

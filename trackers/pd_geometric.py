@@ -1,0 +1,230 @@
+"""``pd-geometric``: the paper's tracker (Section IV), batched over N flights.
+
+Every control tick (``rate_hz``, default 500 Hz) and for every flight, with the reference
+``x_ref, v_ref, a_ref, psi_ref, R_ref, Omega_ref`` of the tick taken from a
+:class:`perchbench.reference.ReferenceTable` built once in :meth:`PDGeometricTracker.reset`:
+
+**Trajectory tracking (position loop, PD with acceleration feed-forward)**::
+
+    a_c   = K_x (x_ref - x) + K_v (v_ref - v) + a_ref                    (m/s^2, world)
+    f     = m (a_c - g)                                                  thrust vector (N)
+    T_c   = m |a_c - g|                                                  collective thrust (N)
+    b_zc  = f / |f|,   (R_c)_Traj = rotation_from_thrust_axis(b_zc, psi_ref)
+
+The paper writes ``T_c = -m |a_c| b_z`` and ``b_zc = a_c / |a_c|``: it folds gravity into ``a_c`` (and
+counts thrust along body -z). Here ``a_c`` is the desired acceleration of the centre of mass and
+``g = (0, 0, -9.81)`` is subtracted explicitly, so ``f`` is the force the rotors must make.
+``rotation_from_thrust_axis`` is the paper's ``e_y = (-sin psi, cos psi, 0)``, ``b_xc = e_y x b_zc /|.|``,
+``b_yc = b_zc x b_xc``.
+
+**Stage switch (eq. switching_condition)**: with ``d_x = x*_x - x_x`` the distance to the wall along
+x, a flight switches from stage II to stage III at the first tick with ``d_x < epsilon_m`` and stays in
+stage III. In stage III ``R_c = R_P = perch_attitude(psi_ref)`` and ``Omega_ref = 0``; the position
+loop still sets ``T_c``.
+
+**Attitude control, outer P loop**::
+
+    e_R     = -0.5 vee(R_c^T R - R^T R_c)
+    Omega_c = K_R e_R + Omega_ref
+
+**Inner PID loop on the body rates**::
+
+    e_Omega   = -Omega + R^T R_c Omega_c
+    dOmega_c  = K_p e_Omega + K_i int(e_Omega) dt + K_d d(e_Omega)/dt
+    tau       = J dOmega_c + Omega x J Omega           (eq. rotor_dynamic solved for tau)
+    [T1..T4]  = perchbench.allocation.motor_thrusts(vehicle, tau, T_c)
+
+discretised at the control period ``h``: the integral is a forward sum ``I += h e_Omega`` clamped to
+``+-integrator_limit_rad`` per axis; the derivative is the backward difference of ``e_Omega`` passed
+through a first-order low-pass with cut-off ``derivative_filter_hz`` (the first tick uses 0).
+
+**Frame of Omega_ref.** The flatness body rates of the reference (``ReferenceTable.body_rate_radps``,
+from the trajectory's jerk) are the rates of ``R_ref`` expressed in the ``R_ref`` frame. The paper's
+inner loop maps ``Omega_c`` with ``R^T R_c``, i.e. it treats ``Omega_c`` as a vector in the ``R_c``
+frame. ``K_R e_R`` is one: ``e_R`` is the axis of ``R_c^T R``, which has the same coordinates in the
+body and the ``R_c`` frame. ``Omega_ref`` is one only when ``R_c = R_ref``; in stage II ``R_c`` differs
+from ``R_ref`` by the feedback part of ``a_c``. With ``reexpress_reference_rate = true`` (the default)
+the reference rate is first re-expressed in the ``R_c`` frame, ``Omega_ref <- R_c^T R_ref Omega_ref``,
+so that ``R^T R_c Omega_ref`` is exactly the reference's world angular velocity in the current body
+frame, ``R^T R_ref Omega_ref``. The paper's equations are then used unchanged. (The angular velocity
+of ``R_c`` itself would also contain the rate of the feedback correction, which needs the derivative
+of ``a_c``; like the paper, this is left to the feedback loops.) With ``false`` the raw ``Omega_ref``
+is used, which differs by ``(I - R_c^T R_ref) Omega_ref``, second order in the tracking error.
+
+Parameters live in ``pd_geometric.toml`` beside this module; the tuning is explained in
+``docs/trackers.md``.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any, ClassVar
+
+import numpy as np
+
+from perchbench.allocation import motor_thrusts
+from perchbench.dynamics import State
+from perchbench.launches import Launch, Target
+from perchbench.reference import ReferenceTable
+from perchbench.rotations import rotation_from_thrust_axis, vee
+from perchbench.tracking import Tracker
+from perchbench.trajectory import Trajectory
+from perchbench.vehicle import Vehicle
+
+_MIN_THRUST_DIRECTION_MPS2 = 1e-6
+"""Below this |a_c - g| the thrust direction is undefined; the reference's own b_z is used instead."""
+
+STAGE_PATH = 2
+STAGE_PERCH = 3
+
+
+def gain_vector(config: dict[str, Any], key: str) -> np.ndarray:
+    """A per-axis gain (3,) from a config entry that is a number or a list of three numbers."""
+    value = np.asarray(config[key], dtype=float)
+    return np.broadcast_to(value, (3,)).copy()
+
+
+def transpose(r: np.ndarray) -> np.ndarray:
+    """Batched matrix transpose of (..., 3, 3)."""
+    return np.swapaxes(r, -1, -2)
+
+
+def matvec(m: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Batched ``m @ v`` for (N, 3, 3) x (N, 3) -> (N, 3)."""
+    return np.einsum("nij,nj->ni", m, v)
+
+
+def thrust_attitude(vehicle: Vehicle, force_n: np.ndarray, yaw_rad: np.ndarray,
+                    fallback_rotation: np.ndarray) -> np.ndarray:
+    """Desired attitude (N, 3, 3) whose b_z is along ``force_n`` (N, 3), heading ``yaw_rad`` (N,).
+
+    Where the force vanishes (free fall commanded) ``fallback_rotation``'s thrust axis is used.
+    """
+    norm = np.linalg.norm(force_n, axis=-1, keepdims=True)
+    ok = norm > _MIN_THRUST_DIRECTION_MPS2 * vehicle.mass_kg
+    b_z = np.where(ok, force_n / np.where(ok, norm, 1.0), fallback_rotation[:, :, 2])
+    return rotation_from_thrust_axis(b_z, yaw_rad)
+
+
+def perch_attitudes(yaw_rad: np.ndarray) -> np.ndarray:
+    """R_P for each heading (N,) -> (N, 3, 3): b_z = -x (``perchbench.rotations.perch_attitude``)."""
+    yaw = np.asarray(yaw_rad, dtype=float)
+    b_z = np.broadcast_to(np.array([-1.0, 0.0, 0.0]), yaw.shape + (3,))
+    return rotation_from_thrust_axis(b_z, yaw)
+
+
+class StagedReferenceTracker(Tracker):
+    """Shared part of the two trackers: the reference table and the stage II -> III switch.
+
+    Subclasses implement :meth:`_control`. Config keys used here: ``rate_hz``, ``epsilon_m``.
+    """
+
+    def __init__(self, vehicle: Vehicle, target: Target, config: dict[str, Any] | None = None):
+        super().__init__(vehicle, target, config)
+        self.table: ReferenceTable | None = None
+        self._stage = np.full(0, STAGE_PATH)
+
+    @property
+    def epsilon_m(self) -> float:
+        """Switching distance to the wall (m), eq. switching_condition."""
+        return float(self.config["epsilon_m"])
+
+    def reset(self, trajectories: list[Trajectory], launches: list[Launch], horizon_s: float) -> None:
+        self.table = ReferenceTable.build(trajectories, self.vehicle, 1.0 / self.rate_hz, horizon_s)
+        self._stage = np.full(len(trajectories), STAGE_PATH)
+        self._reset_state(len(trajectories))
+
+    def _reset_state(self, n: int) -> None:
+        """Clear the controller's memory for ``n`` flights."""
+
+    def stage(self) -> np.ndarray:
+        """Stage per flight (N,): 2 = path following, 3 = perch attitude."""
+        return self._stage.copy()
+
+    def _update_stage(self, position_m: np.ndarray) -> np.ndarray:
+        """Apply eq. switching_condition; returns the (N,) mask of flights in stage III."""
+        d_x = self.target.point_m[0] - position_m[:, 0]
+        self._stage = np.where((self._stage == STAGE_PERCH) | (d_x < self.epsilon_m), STAGE_PERCH, STAGE_PATH)
+        return self._stage == STAGE_PERCH
+
+    def _reference(self, t_s: float):
+        """Reference tick index for time ``t_s``."""
+        if self.table is None:
+            raise RuntimeError(f"tracker '{self.name}': command() before reset()")
+        return self.table.index(t_s)
+
+
+class PDGeometricTracker(StagedReferenceTracker):
+    """The paper's cascaded tracker (Section IV); see the module docstring for the equations."""
+
+    name: ClassVar[str] = "pd-geometric"
+    config_file: ClassVar[Path | None] = Path(__file__).with_name("pd_geometric.toml")
+
+    def __init__(self, vehicle: Vehicle, target: Target, config: dict[str, Any] | None = None):
+        super().__init__(vehicle, target, config)
+        c = self.config
+        self.k_x = gain_vector(c, "k_x")
+        self.k_v = gain_vector(c, "k_v")
+        self.k_R = gain_vector(c, "k_R")
+        self.k_p = gain_vector(c, "k_p")
+        self.k_i = gain_vector(c, "k_i")
+        self.k_d = gain_vector(c, "k_d")
+        self.integrator_limit = gain_vector(c, "integrator_limit_rad")
+        self.reexpress = bool(c.get("reexpress_reference_rate", True))
+        self.use_rate_feedforward = bool(c.get("rate_feedforward", True))
+        h = 1.0 / self.rate_hz
+        fc = float(c["derivative_filter_hz"])
+        tau_f = 1.0 / (2 * np.pi * fc) if fc > 0 else 0.0
+        self._alpha = h / (tau_f + h)  # discrete first-order low-pass coefficient
+        self._reset_state(0)
+
+    def _reset_state(self, n: int) -> None:
+        self._integral = np.zeros((n, 3))
+        self._prev_error = np.zeros((n, 3))
+        self._derivative = np.zeros((n, 3))
+        self._first = True
+
+    def command(self, t_s: float, state: State) -> np.ndarray:
+        k = self._reference(t_s)
+        tab = self.table
+        veh = self.vehicle
+        h = 1.0 / self.rate_hz
+        x, v = state.position_m, state.velocity_mps
+        r, omega = state.rotation, state.body_rate_radps
+        x_ref, v_ref, a_ref = tab.position_m[:, k], tab.velocity_mps[:, k], tab.acceleration_mps2[:, k]
+        yaw_ref, r_ref = tab.yaw_rad[:, k], tab.attitude[:, k]
+        omega_ref = tab.body_rate_radps[:, k] if self.use_rate_feedforward else np.zeros_like(x)
+
+        # position loop
+        a_c = self.k_x * (x_ref - x) + self.k_v * (v_ref - v) + a_ref
+        f = veh.mass_kg * (a_c - veh.gravity_vector)
+        thrust = np.linalg.norm(f, axis=-1)
+        r_c = thrust_attitude(veh, f, yaw_ref, r_ref)
+        if self.reexpress:
+            omega_ref = matvec(transpose(r_c) @ r_ref, omega_ref)
+
+        # stage II -> III
+        perch = self._update_stage(x)
+        if np.any(perch):
+            r_c = np.where(perch[:, None, None], perch_attitudes(yaw_ref), r_c)
+            omega_ref = np.where(perch[:, None], 0.0, omega_ref)
+
+        # outer loop
+        r_t = transpose(r)
+        e_r = -0.5 * vee(transpose(r_c) @ r - r_t @ r_c)  # = -theta for R = R_c exp(hat(theta))
+        omega_c = self.k_R * e_r + omega_ref
+
+        # inner loop
+        e_w = -omega + matvec(r_t @ r_c, omega_c)
+        self._integral = np.clip(self._integral + h * e_w, -self.integrator_limit, self.integrator_limit)
+        if self._first:
+            self._prev_error = e_w.copy()
+            self._first = False
+        raw = (e_w - self._prev_error) / h
+        self._derivative = self._derivative + self._alpha * (raw - self._derivative)
+        self._prev_error = e_w
+        domega_c = self.k_p * e_w + self.k_i * self._integral + self.k_d * self._derivative
+
+        j = veh.inertia_kgm2
+        torque = domega_c @ j.T + np.cross(omega, omega @ j.T)
+        return motor_thrusts(veh, torque, thrust)

@@ -1,0 +1,115 @@
+"""``se3``: the geometric tracking controller of Lee, Leok and McClamroch (2010), batched over N flights.
+
+Every control tick (``rate_hz``, default 500 Hz), with the reference ``x_d, v_d, a_d, psi_d`` of the
+tick and the flatness rates ``Omega_ref`` (from jerk) and ``dOmega_ref`` (from snap) of the
+:class:`perchbench.reference.ReferenceTable`::
+
+    e_x   = x - x_d,  e_v = v - v_d
+    F_des = -k_x e_x - k_v e_v + m (a_d - g)           (Lee's  -k_x e_x - k_v e_v - m g e3 + m a_d)
+    f     = F_des . R e3                                collective thrust (N)
+    b3d   = F_des / |F_des|,  R_d = rotation_from_thrust_axis(b3d, psi_d)
+    e_R   = 0.5 vee(R_d^T R - R^T R_d)
+    e_W   = Omega - R^T R_d Omega_d
+    M     = -k_R e_R - k_W e_W + Omega x J Omega - J (hat(Omega) R^T R_d Omega_d - R^T R_d dOmega_d)
+    [T1..T4] = perchbench.allocation.motor_thrusts(vehicle, M, f)
+
+(Lee's body z axis points down with ``f`` along ``-R e3``; here thrust is along body +z, so the signs
+of the thrust terms flip and the formulas above are the same controller in this convention.)
+
+**Deviation: the desired heading.** Lee et al. complete ``b3d`` to ``R_d`` with a desired direction
+``b1d``: ``b2d = b3d x b1d / |.|``, ``b1d' = b2d x b3d``. With ``b1d = (cos psi, sin psi, 0)`` that
+construction is singular when ``b3d`` is parallel to ``b1d``, which is exactly the perched attitude
+``b3d = -x`` at ``psi = 0`` (pitch 90 deg). Like the paper's tracker, this one uses
+``rotation_from_thrust_axis`` (``e_y = (-sin psi, cos psi, 0)``, ``b_x = e_y x b3d / |.|``), regular at
+the perch and singular only at 90 deg of roll.
+
+**Omega_d, dOmega_d.** Lee's ``Omega_d`` is the rate of ``R_d`` in the ``R_d`` frame, which needs the
+derivatives of ``F_des`` (so of the feedback). As is usual, the feed-forward uses the reference's
+flatness rates instead: the rates of ``R_ref`` in the ``R_ref`` frame. With
+``reexpress_reference_rate = true`` (default) they are re-expressed in the ``R_d`` frame,
+``Omega_d = R_d^T R_ref Omega_ref``, ``dOmega_d = R_d^T R_ref dOmega_ref``, so that ``R^T R_d Omega_d`` is
+the reference's world angular velocity in the current body frame (see ``trackers/pd_geometric.py``).
+
+**Stage III** (the paper's eq. switching_condition, shared with ``pd-geometric``): at the first tick
+where ``x*_x - x_x < epsilon_m`` a flight switches to ``R_d = R_P = perch_attitude(psi_d)``,
+``Omega_d = dOmega_d = 0`` and stays there; the position loop still sets ``f``.
+
+Parameters in ``se3.toml`` beside this module; tuning in ``docs/trackers.md``.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any, ClassVar
+
+import numpy as np
+
+from perchbench.allocation import motor_thrusts
+from perchbench.dynamics import State
+from perchbench.launches import Target
+from perchbench.rotations import vee
+from perchbench.vehicle import Vehicle
+from trackers.pd_geometric import (
+    StagedReferenceTracker,
+    gain_vector,
+    matvec,
+    perch_attitudes,
+    thrust_attitude,
+    transpose,
+)
+
+
+class SE3Tracker(StagedReferenceTracker):
+    """Lee-Leok-McClamroch geometric tracking on SE(3); see the module docstring for the equations."""
+
+    name: ClassVar[str] = "se3"
+    config_file: ClassVar[Path | None] = Path(__file__).with_name("se3.toml")
+
+    def __init__(self, vehicle: Vehicle, target: Target, config: dict[str, Any] | None = None):
+        super().__init__(vehicle, target, config)
+        c = self.config
+        self.k_x = gain_vector(c, "k_x")
+        self.k_v = gain_vector(c, "k_v")
+        self.k_R = gain_vector(c, "k_R")
+        self.k_W = gain_vector(c, "k_Omega")
+        self.reexpress = bool(c.get("reexpress_reference_rate", True))
+        self.use_rate_feedforward = bool(c.get("rate_feedforward", True))
+
+    def command(self, t_s: float, state: State) -> np.ndarray:
+        k = self._reference(t_s)
+        tab = self.table
+        veh = self.vehicle
+        x, v = state.position_m, state.velocity_mps
+        r, omega = state.rotation, state.body_rate_radps
+        x_d, v_d, a_d = tab.position_m[:, k], tab.velocity_mps[:, k], tab.acceleration_mps2[:, k]
+        yaw_d, r_ref = tab.yaw_rad[:, k], tab.attitude[:, k]
+        if self.use_rate_feedforward:
+            omega_d, domega_d = tab.body_rate_radps[:, k], tab.body_accel_radps2[:, k]
+        else:
+            omega_d, domega_d = np.zeros_like(x), np.zeros_like(x)
+
+        # translational part
+        f_des = -self.k_x * (x - x_d) - self.k_v * (v - v_d) + veh.mass_kg * (a_d - veh.gravity_vector)
+        thrust = np.sum(f_des * r[:, :, 2], axis=-1)
+        r_d = thrust_attitude(veh, f_des, yaw_d, r_ref)
+        if self.reexpress:
+            rel = transpose(r_d) @ r_ref
+            omega_d, domega_d = matvec(rel, omega_d), matvec(rel, domega_d)
+
+        # stage II -> III
+        perch = self._update_stage(x)
+        if np.any(perch):
+            r_d = np.where(perch[:, None, None], perch_attitudes(yaw_d), r_d)
+            omega_d = np.where(perch[:, None], 0.0, omega_d)
+            domega_d = np.where(perch[:, None], 0.0, domega_d)
+
+        # rotational part
+        r_t = transpose(r)
+        e_r = 0.5 * vee(transpose(r_d) @ r - r_t @ r_d)
+        rel = r_t @ r_d
+        w_d_body = matvec(rel, omega_d)
+        e_w = omega - w_d_body
+        j = veh.inertia_kgm2
+        torque = (-self.k_R * e_r - self.k_W * e_w + np.cross(omega, omega @ j.T)
+                  - (np.cross(omega, w_d_body) - matvec(rel, domega_d)) @ j.T)
+        return motor_thrusts(veh, torque, thrust)

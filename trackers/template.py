@@ -1,0 +1,48 @@
+"""Template tracker: copy this file to write your own (it is a complete, working tracker).
+
+``OpenLoopTracker`` applies the motor thrusts that differential flatness says the plan needs, with no
+feedback at all::
+
+    tau_ref = J dOmega_ref + Omega_ref x J Omega_ref,    [T1..T4] = A^-1 [tau_ref; T_ref]
+
+On the nominal plant, started on the plan, it follows the plan up to integration error; any model
+error or disturbance drifts it away. That makes it a useful yardstick for how much a feedback tracker
+is doing. It shows the three things a tracker implements: a ``config_file`` with ``rate_hz``,
+``reset`` (tabulate the references once with :class:`~perchbench.reference.ReferenceTable`) and
+``command`` (batched: N states in, (N, 4) thrusts out). Register a copy in your package with::
+
+    [project.entry-points."perchbench.trackers"]
+    open-loop = "mypkg.template:OpenLoopTracker"
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from perchbench.dynamics import State
+from perchbench.reference import ReferenceTable
+from perchbench.tracking import Tracker
+
+
+class OpenLoopTracker(Tracker):
+    """Flatness feed-forward motor thrusts, no feedback (parameters in ``template.toml``)."""
+
+    name = "open-loop"
+    config_file = Path(__file__).with_name("template.toml")
+
+    def reset(self, trajectories, launches, horizon_s: float) -> None:
+        # tabulated at half the command interval, so each hold interval can use its midpoint
+        ref = ReferenceTable.build(trajectories, self.vehicle, 0.5 / self.rate_hz, horizon_s + 1.0 / self.rate_hz)
+        j = self.vehicle.inertia_kgm2
+        w = ref.body_rate_radps
+        torque = ref.body_accel_radps2 @ j.T + np.cross(w, w @ j.T)
+        wrench = np.concatenate([torque, ref.thrust_n[..., None]], axis=-1)
+        self._motors = wrench @ self.vehicle.inverse_allocation_matrix.T  # (N, K, 4)
+        self._ref = ref
+
+    def command(self, t_s: float, state: State) -> np.ndarray:
+        # the plan's thrust at the middle of the hold interval (second-order accurate feed-forward)
+        k = min(self._ref.index(t_s) + 1, len(self._ref.t_s) - 1)
+        return np.clip(self._motors[:, k], self.vehicle.thrust_min_n, self.vehicle.thrust_max_n)
