@@ -1,5 +1,5 @@
 """Component configuration: each planner and tracker ships a TOML file beside its module with every
-parameter and its default; users override any of them (CLI ``--set planner.KEY=VALUE`` or a TOML file).
+parameter and its default; users override any of them with ``--set NAME.KEY=VALUE`` (NAME: the planner or tracker).
 Overrides are checked against the defaults: unknown keys and values of the wrong type are errors that
 name the key and list what is allowed.
 """
