@@ -229,7 +229,8 @@ class Harness:
                         record = [i for i, r in enumerate(batch)
                                   if spec.save_flights or r.launch.index < FIGURE_LAUNCHES]
                         results = fly(tracker, plant, scenario, self.target, [r.trajectory for r in batch],
-                                      [r.launch for r in batch], self.sim_config, record=record)
+                                      [r.launch for r in batch], self.sim_config, record=record,
+                                      seed=spec.seed)
                         rows = []
                         for rec, res in zip(batch, results):
                             rows.append({**self._row(p_name, t_name, scenario.name, rec),

@@ -1,5 +1,5 @@
 """Scenarios: how the plant differs from the model the planners and trackers use. A scenario is data:
-a TOML file in ``presets/scenarios/`` (or any path)::
+a TOML file in ``presets/scenarios/`` (or any path); every field is optional::
 
     [scenario]
     name = "mismatch"
@@ -7,26 +7,47 @@ a TOML file in ``presets/scenarios/`` (or any path)::
     inertia_scale = 1.20           # plant inertia = nominal x scale
     motor_time_constant_s = 0.03   # plant motor lag (omit: the vehicle's own)
     actuation_delay_s = 0.01       # commands reach the motors this much later
+    thrust_scale = 1.0             # thrust-coefficient error: each motor gives scale x its command
+    position_noise_m = 0.0         # white Gaussian noise (SD) on what the tracker measures, per tick
+    velocity_noise_mps = 0.0
+    attitude_noise_rad = 0.0       # rotation vector noise, body frame
+    body_rate_noise_radps = 0.0
+    wind_mps = [0.0, 0.0, 0.0]     # constant wind velocity (world)
+    gust_sd_mps = 0.0              # gusts: Ornstein-Uhlenbeck process per axis with this SD ...
+    gust_time_constant_s = 0.5     # ... and this correlation time
+    drag_coefficient_nspm = 0.0    # aerodynamic force c (wind + gust - v); 0 = no aerodynamics
 
-Planners and trackers always keep the nominal vehicle.
+Planners and trackers always keep the nominal vehicle. Noise and gusts are drawn per flight from a
+generator seeded by (run seed, launch index, scenario name), so a flight's disturbances do not depend
+on which other flights share its batch or worker.
 """
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+import zlib
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
+import numpy as np
+
 from perchbench.errors import UserInputError
-from perchbench.tomlio import get_float, load_toml, reject_unknown
+from perchbench.tomlio import get_float, get_vector, load_toml, reject_unknown
 from perchbench.vehicle import Vehicle
 
 PRESET_DIR = Path(__file__).parent / "presets" / "scenarios"
-_FIELDS = {"name", "description", "mass_scale", "inertia_scale", "motor_time_constant_s", "actuation_delay_s"}
+_NUMBER_FIELDS = {
+    "mass_scale": 1.0, "inertia_scale": 1.0, "actuation_delay_s": 0.0, "thrust_scale": 1.0,
+    "position_noise_m": 0.0, "velocity_noise_mps": 0.0, "attitude_noise_rad": 0.0,
+    "body_rate_noise_radps": 0.0, "gust_sd_mps": 0.0, "gust_time_constant_s": 0.5,
+    "drag_coefficient_nspm": 0.0,
+}
+_POSITIVE = {"mass_scale", "inertia_scale", "thrust_scale", "gust_time_constant_s"}
+_FIELDS = set(_NUMBER_FIELDS) | {"name", "description", "motor_time_constant_s", "wind_mps"}
 
 
 @dataclass(frozen=True)
 class Scenario:
-    """Plant deviations from the nominal vehicle (SI units)."""
+    """Plant deviations from the nominal vehicle (SI units); see the module docstring."""
 
     name: str
     description: str = ""
@@ -34,6 +55,15 @@ class Scenario:
     inertia_scale: float = 1.0
     motor_time_constant_s: float | None = None
     actuation_delay_s: float = 0.0
+    thrust_scale: float = 1.0
+    position_noise_m: float = 0.0
+    velocity_noise_mps: float = 0.0
+    attitude_noise_rad: float = 0.0
+    body_rate_noise_radps: float = 0.0
+    wind_mps: tuple[float, float, float] = field(default=(0.0, 0.0, 0.0))
+    gust_sd_mps: float = 0.0
+    gust_time_constant_s: float = 0.5
+    drag_coefficient_nspm: float = 0.0
 
     def plant_vehicle(self, nominal: Vehicle) -> Vehicle:
         """The vehicle the plant integrates under this scenario."""
@@ -41,8 +71,32 @@ class Scenario:
                               motor_time_constant_s=self.motor_time_constant_s,
                               name=f"{nominal.name}@{self.name}")
 
+    @property
+    def has_sensor_noise(self) -> bool:
+        return any(v > 0 for v in (self.position_noise_m, self.velocity_noise_mps, self.attitude_noise_rad,
+                                   self.body_rate_noise_radps))
+
+    @property
+    def has_aerodynamics(self) -> bool:
+        return self.drag_coefficient_nspm > 0
+
+    def flight_rng(self, seed: int, launch_index: int) -> np.random.Generator:
+        """The generator of one flight's noise and gusts (independent of batching)."""
+        return np.random.Generator(np.random.PCG64([seed, launch_index, zlib.crc32(self.name.encode())]))
+
+    def with_values(self, **values) -> "Scenario":
+        """A copy with some fields changed (used by sweeps); names are checked."""
+        unknown = set(values) - set(self.to_dict())
+        if unknown:
+            raise UserInputError(f"unknown scenario field(s) {', '.join(sorted(unknown))}")
+        data = {**self.to_dict(), **values}
+        data["wind_mps"] = tuple(data["wind_mps"])
+        return Scenario(**data)
+
     def to_dict(self) -> dict:
-        return asdict(self)
+        out = asdict(self)
+        out["wind_mps"] = list(self.wind_mps)
+        return out
 
 
 def scenario_presets() -> list[str]:
@@ -50,7 +104,7 @@ def scenario_presets() -> list[str]:
 
 
 def load_scenario(name_or_path: str = "nominal") -> Scenario:
-    """A preset by name (``nominal``, ``mismatch``) or a TOML file."""
+    """A preset by name (``nominal``, ``mismatch``, ...) or a TOML file."""
     path = Path(name_or_path)
     if name_or_path in scenario_presets():
         path = PRESET_DIR / f"{name_or_path}.toml"
@@ -62,12 +116,15 @@ def load_scenario(name_or_path: str = "nominal") -> Scenario:
     table = data.get("scenario", data)
     where = f"scenario file {path}"
     reject_unknown(table, _FIELDS, where)
+    values = {}
+    for key, default in _NUMBER_FIELDS.items():
+        values[key] = get_float(table, key, where, default=default,
+                                **({"exclusive_minimum": 0.0} if key in _POSITIVE else {"minimum": 0.0}))
     tau = table.get("motor_time_constant_s")
     return Scenario(
         name=str(table.get("name", path.stem)),
         description=str(table.get("description", "")),
-        mass_scale=get_float(table, "mass_scale", where, default=1.0, exclusive_minimum=0.0),
-        inertia_scale=get_float(table, "inertia_scale", where, default=1.0, exclusive_minimum=0.0),
         motor_time_constant_s=None if tau is None else get_float(table, "motor_time_constant_s", where, minimum=0.0),
-        actuation_delay_s=get_float(table, "actuation_delay_s", where, default=0.0, minimum=0.0),
+        wind_mps=tuple(get_vector(table, "wind_mps", where, default=[0.0, 0.0, 0.0])),
+        **values,
     )

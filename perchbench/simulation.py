@@ -2,7 +2,10 @@
 
 One call of :func:`fly` flies N launches at once with one tracker on one scenario's plant. Every plant
 step (default 1 ms) integrates :mod:`perchbench.dynamics` with the commands the tracker issued at its
-own rate (default 500 Hz), delayed by the scenario's actuation delay and clipped to the motor limits.
+own rate (default 500 Hz), delayed by the scenario's actuation delay, clipped to the motor limits and
+scaled by its thrust error. The tracker sees the plant state plus the scenario's sensor noise; wind
+and gusts act through a linear drag force ``c (w + gust - v)`` held over each step. Noise and gusts
+are drawn per flight (``Scenario.flight_rng``), so a flight does not depend on its batch.
 Each flight ends at the first of:
 
 * ``contact``: the centre of mass crosses the wall ``x = x*``; time and state are interpolated between
@@ -25,6 +28,7 @@ import numpy as np
 from perchbench.contact import interpolate_crossing
 from perchbench.dynamics import State, step
 from perchbench.launches import Launch, Target
+from perchbench.rotations import expm_so3
 from perchbench.scenario import Scenario
 from perchbench.tracking import Tracker
 from perchbench.trajectory import Trajectory
@@ -82,6 +86,59 @@ class FlightResult:
     log: FlightLog | None = field(default=None, repr=False)
 
 
+class _Disturbances:
+    """Per-flight sensor noise (at control ticks) and gusts (at plant steps), drawn up front."""
+
+    def __init__(self, scenario: Scenario, launches: list[Launch], seed: int, n_ticks: int, n_steps: int,
+                 dt: float):
+        self.scenario = scenario
+        n = len(launches)
+        self.noise = None
+        self.gust = None
+        if not (scenario.has_sensor_noise or (scenario.has_aerodynamics and scenario.gust_sd_mps > 0)):
+            return
+        sd = np.repeat([scenario.position_noise_m, scenario.velocity_noise_mps, scenario.attitude_noise_rad,
+                        scenario.body_rate_noise_radps], 3)
+        noise = np.zeros((n, n_ticks, 12))
+        gust = np.zeros((n, n_steps + 1, 3))
+        decay = np.exp(-dt / scenario.gust_time_constant_s)
+        for i, launch in enumerate(launches):
+            rng = scenario.flight_rng(seed, launch.index)
+            noise[i] = rng.standard_normal((n_ticks, 12)) * sd
+            xi = rng.standard_normal((n_steps + 1, 3)) * scenario.gust_sd_mps
+            g = gust[i]
+            g[0] = xi[0]
+            kick = np.sqrt(1.0 - decay ** 2)
+            for k in range(1, n_steps + 1):
+                g[k] = decay * g[k - 1] + kick * xi[k]
+        if scenario.has_sensor_noise:
+            self.noise = noise
+        if scenario.has_aerodynamics and scenario.gust_sd_mps > 0:
+            self.gust = gust
+
+    def measure(self, state: State, tick: int) -> State:
+        """What the tracker sees at control tick ``tick``."""
+        if self.noise is None:
+            return state
+        nz = self.noise[:, tick]
+        out = state.copy()
+        out.array[:, 0:3] += nz[:, 0:3]
+        out.array[:, 3:6] += nz[:, 3:6]
+        out.array[:, 6:15] = (state.rotation @ expm_so3(nz[:, 6:9])).reshape(-1, 9)
+        out.array[:, 15:18] += nz[:, 9:12]
+        return out
+
+    def force(self, state: State, k: int) -> np.ndarray | None:
+        """World force (N, 3) on the vehicles over plant step ``k`` (None: no aerodynamics)."""
+        sc = self.scenario
+        if not sc.has_aerodynamics:
+            return None
+        air = np.asarray(sc.wind_mps, dtype=float)
+        if self.gust is not None:
+            air = air + self.gust[:, k]
+        return sc.drag_coefficient_nspm * (air - state.velocity_mps)
+
+
 def initial_state(vehicle: Vehicle, launches: list[Launch]) -> State:
     """Plant state at launch: the launch kinematics, motors at hover thrust."""
     n = len(launches)
@@ -96,7 +153,7 @@ def initial_state(vehicle: Vehicle, launches: list[Launch]) -> State:
 
 def fly(tracker: Tracker, plant_vehicle: Vehicle, scenario: Scenario, target: Target,
         trajectories: list[Trajectory], launches: list[Launch],
-        config: SimulationConfig = SimulationConfig(), record=()) -> list[FlightResult]:
+        config: SimulationConfig = SimulationConfig(), record=(), seed: int = 0) -> list[FlightResult]:
     """Fly ``launches[i]`` along ``trajectories[i]`` for all i at once; see the module docstring.
 
     Args:
@@ -104,6 +161,7 @@ def fly(tracker: Tracker, plant_vehicle: Vehicle, scenario: Scenario, target: Ta
         plant_vehicle: the vehicle the plant integrates (``scenario.plant_vehicle(nominal)``).
         scenario: supplies the actuation delay.
         record: indices of flights whose full plant trace is kept (``FlightResult.log``).
+        seed: run seed; with the launch index it seeds each flight's noise and gusts.
     """
     n = len(launches)
     dt = config.plant_dt_s
@@ -121,6 +179,7 @@ def fly(tracker: Tracker, plant_vehicle: Vehicle, scenario: Scenario, target: Ta
     lo, hi = plant_vehicle.thrust_min_n, plant_vehicle.thrust_max_n
 
     ticks = np.arange(0, n_steps + 1, ratio) * dt
+    disturbance = _Disturbances(scenario, launches, seed, len(ticks), n_steps, dt)
     ref_tick = np.stack([tr.sample(ticks).position_m for tr in trajectories])  # (N, ticks, 3)
     sq_err = np.zeros(n)
     n_err = np.zeros(n)
@@ -136,8 +195,8 @@ def fly(tracker: Tracker, plant_vehicle: Vehicle, scenario: Scenario, target: Ta
     for k in range(n_steps):
         t = k * dt
         if k % ratio == 0:
-            command = np.clip(tracker.command(t, state), lo, hi)
             tick = k // ratio
+            command = np.clip(tracker.command(t, disturbance.measure(state, tick)), lo, hi)
             err = np.linalg.norm(state.position_m - ref_tick[:, tick], axis=-1)
             sq_err[active] += err[active] ** 2
             n_err[active] += 1
@@ -146,6 +205,8 @@ def fly(tracker: Tracker, plant_vehicle: Vehicle, scenario: Scenario, target: Ta
             applied = pipeline.popleft()
         else:
             applied = command
+        if scenario.thrust_scale != 1.0:
+            applied = applied * scenario.thrust_scale
         stage = tracker.stage()
         for i in record:
             if active[i]:
@@ -153,7 +214,7 @@ def fly(tracker: Tracker, plant_vehicle: Vehicle, scenario: Scenario, target: Ta
                 logs[i]["x"].append(state.array[i].copy())
                 logs[i]["u"].append(applied[i].copy())
                 logs[i]["stage"].append(stage[i] if stage.size else 0)
-        new = step(plant_vehicle, state, applied, dt, config.integrator)
+        new = step(plant_vehicle, state, applied, dt, config.integrator, disturbance.force(state, k))
         x_old, x_new = state.array, new.array
         finite = np.all(np.isfinite(x_new), axis=1)
         crossed = active & finite & (x_old[:, 0] < wall_x) & (x_new[:, 0] >= wall_x)

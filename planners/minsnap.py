@@ -24,6 +24,7 @@ it does not). The returned plan is always OSQP's solution at the chosen duration
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import logging
 import math
@@ -264,6 +265,12 @@ class MinSnapPlanner(Planner):
 
     def __init__(self, vehicle: Vehicle, target: Target, config: dict | None = None):
         super().__init__(vehicle, target, config)
+        cap = float(self.config["body_rate_max_radps"])
+        if cap <= 0:
+            raise UserInputError(f"planner 'minsnap': parameter 'body_rate_max_radps' must be > 0, got {cap:g}")
+        if cap < vehicle.body_rate_max_radps:
+            # plans are checked against the tighter of the vehicle's limit and this cap
+            self.vehicle = dataclasses.replace(vehicle, body_rate_max_radps=cap)
         self._read_config()
         self._ready = False
         self.last_info: PlanInfo | None = None

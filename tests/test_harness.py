@@ -38,14 +38,14 @@ class Crashes(QuinticPlanner):
 
 
 class Dives(QuinticPlanner):
-    """Plans a straight dive 3 m down: the flight must end on the floor."""
+    """Plans a straight 3 m descent in 2 s (below the floor): the flight must end on the floor."""
     def plan(self, launch):
         p0 = launch.position_m
         c = np.zeros((1, 3, 4))
         c[0, :, 0] = p0
-        c[0, 2, 2] = -9.0  # z(t) = z0 - 9 t^2 + 6 t^3: 3 m down in 1 s, at rest
-        c[0, 2, 3] = 6.0
-        return PiecewisePolynomialTrajectory(np.array([0.0, 1.0]), c)
+        c[0, 2, 2] = -2.25  # z(t) = z0 - 2.25 t^2 + 0.75 t^3: 3 m down in 2 s, at most 4.5 m/s^2
+        c[0, 2, 3] = 0.75
+        return PiecewisePolynomialTrajectory(np.array([0.0, 2.0]), c)
 '''
 
 

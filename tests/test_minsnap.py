@@ -217,8 +217,13 @@ def test_every_plan_is_feasible_and_perches(plans, vehicle, planner, launch_set)
     margin = planner.config["feasibility_margin"]
     floor = launch_set.target.floor_z_m + planner.config["floor_clearance_m"]
     for la, traj, info in plans:
-        rep = check_feasibility(traj, vehicle, margin)
+        rep = check_feasibility(traj, planner.vehicle, margin)
         assert rep.feasible, (la.index, rep.detail)
+        # the planner's body-rate cap is honoured (it is tighter than the vehicle's own limit)
+        cap = min(vehicle.body_rate_max_radps, planner.config["body_rate_max_radps"])
+        assert planner.vehicle.body_rate_max_radps == cap < vehicle.body_rate_max_radps
+        assert rep.max_body_rate_radps <= (1 - margin) * cap + 1e-9
+        assert check_feasibility(traj, vehicle, margin).feasible
         assert info.lower_bound_source == "toppra"
         end = traj.sample(traj.duration)
         np.testing.assert_allclose(end.position_m, launch_set.target.point_m, atol=1e-6)
@@ -238,11 +243,12 @@ def test_duration_is_the_shortest_feasible(plans, planner, vehicle):
         assert info.bracket_s is not None and info.bracket_s[1] == T
         assert info.bracket_s[1] / info.bracket_s[0] <= 1 + tol + 1e-12
         shorter = planner.solve_for_duration(la, T * (1 - tol))
-        assert not check_feasibility(shorter, vehicle, margin).feasible, la.index
+        assert not check_feasibility(shorter, planner.vehicle, margin).feasible, la.index
 
 
 def test_slack_agrees_with_check_feasibility(planner, launches, vehicle):
     """The vectorised feasibility of the search is check_feasibility's verdict, with its extremes."""
+    vehicle = planner.vehicle  # the planning vehicle (with the body-rate cap)
     margin = planner.config["feasibility_margin"]
     lo = vehicle.thrust_min_n + margin * (vehicle.thrust_max_n - vehicle.thrust_min_n)
     hi = vehicle.thrust_max_n - margin * (vehicle.thrust_max_n - vehicle.thrust_min_n)
