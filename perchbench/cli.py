@@ -1,4 +1,4 @@
-"""The ``perchbench`` command line: ``run``, ``compare``, ``report``, ``list``.
+"""The ``perchbench`` command line: ``run``, ``compare``, ``sweep``, ``report``, ``list``.
 
 Bad input (unknown names, bad numbers, malformed or missing files, an existing output folder without
 ``--force``) prints one line ``perchbench: error: ...`` naming the problem and what is allowed, and
@@ -8,6 +8,7 @@ exits with status 2, without a traceback.
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from pathlib import Path
 
@@ -48,12 +49,16 @@ def _seed(text: str) -> int:
     return value
 
 
+RUN_DEFAULTS = {"n": 50, "seed": 0, "launches": "paper", "vehicle": "default"}
+
+
 def _common(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--n", type=_positive_int, default=50, help="number of launches (default 50)")
-    p.add_argument("--seed", type=_seed, default=0, help="seed of the launch set (default 0)")
-    p.add_argument("--launches", default="paper", metavar="FILE",
+    # defaults are None here and filled in later, so that --resume can tell which flags were given
+    p.add_argument("--n", type=_positive_int, default=None, help="number of launches (default 50)")
+    p.add_argument("--seed", type=_seed, default=None, help="seed of the launch set (default 0)")
+    p.add_argument("--launches", default=None, metavar="FILE",
                    help="launch set: 'paper' or a TOML file (default paper)")
-    p.add_argument("--vehicle", default="default", metavar="PRESET|FILE",
+    p.add_argument("--vehicle", default=None, metavar="PRESET|FILE",
                    help="vehicle preset (default, crazyflie) or a TOML file (default: default)")
     p.add_argument("--out", type=Path, default=None, metavar="DIR",
                    help="results folder (default runs/<UTC time>-<planner>)")
@@ -62,6 +67,12 @@ def _common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--set", action="append", default=[], metavar="SCOPE.KEY=VALUE", dest="assignments",
                    help="override a parameter: a planner or tracker name, 'criteria' or 'simulation' as SCOPE "
                         "(e.g. --set pd-geometric.epsilon_m=0.05); repeatable")
+    p.add_argument("--workers", type=_positive_int, default=None,
+                   help=f"worker processes (default: the number of cores, {os.cpu_count()}); results do not depend on it")
+    p.add_argument("--batch-size", type=_positive_int, default=64, metavar="N",
+                   help="launches per task: planned together, flown as one batch (default 64)")
+    p.add_argument("--resume", type=Path, default=None, metavar="DIR",
+                   help="finish the run in DIR: its settings come from DIR/config.json, only missing rows are computed")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
 
 
@@ -70,22 +81,33 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
 
     run = sub.add_parser("run", help="fly one planner over a seeded launch set")
-    run.add_argument("--planner", required=True, help="planner name (see `perchbench list`)")
-    run.add_argument("--tracker", default="pd-geometric", help="tracker name (default pd-geometric)")
-    run.add_argument("--scenario", default="nominal", help="scenario: nominal, mismatch or a TOML file")
+    run.add_argument("--planner", default=None, help="planner name (see `perchbench list`); required")
+    run.add_argument("--tracker", default=None, help="tracker name (default pd-geometric)")
+    run.add_argument("--scenario", default=None, help="scenario: a preset (nominal, mismatch, ...) or a TOML file")
     _common(run)
 
     cmp_ = sub.add_parser("compare", help="every planner x tracker x scenario on the same launches")
     cmp_.add_argument("--planners", type=_csv_list, default=None, help="comma-separated (default: all)")
     cmp_.add_argument("--trackers", type=_csv_list, default=None,
                       help="comma-separated (default: every tracker that needs no specific planner)")
-    cmp_.add_argument("--scenarios", type=_csv_list, default=["nominal"], help="comma-separated (default nominal)")
+    cmp_.add_argument("--scenarios", type=_csv_list, default=None, help="comma-separated (default nominal)")
     _common(cmp_)
+
+    swp = sub.add_parser("sweep", help="robustness sweep over plant parameters the planners do not know")
+    swp.add_argument("--param", action="append", default=[], metavar="NAME=START:STOP:COUNT", dest="params",
+                     help="a plant parameter and its values (repeat for a grid); names: "
+                          "see `perchbench list`")
+    swp.add_argument("--planners", type=_csv_list, default=None, help="comma-separated (default: all)")
+    swp.add_argument("--trackers", type=_csv_list, default=None,
+                     help="comma-separated (default: every tracker that needs no specific planner)")
+    swp.add_argument("--scenario", default=None, help="the scenario the sweep varies (default nominal)")
+    _common(swp)
 
     rep = sub.add_parser("report", help="rebuild summary.md and the figures of a results folder")
     rep.add_argument("dir", type=Path)
 
     sub.add_parser("list", help="registered planners and trackers, presets")
+
     return parser
 
 
@@ -97,17 +119,40 @@ def _overrides(assignments: list[str]) -> dict[str, dict]:
     return out
 
 
-def _run(args, planners, trackers, scenarios) -> int:
-    from perchbench.harness import Harness, RunSpec
+def _given(args, planners, trackers, scenarios) -> dict:
+    """The run settings the user gave on the command line (None: not given)."""
+    return {"planners": planners, "trackers": trackers, "scenarios": scenarios, "n": args.n,
+            "seed": args.seed, "launches": args.launches, "vehicle": args.vehicle,
+            "save_flights": True if args.save_flights else None,
+            "overrides": _overrides(args.assignments) or None}
+
+
+def _run(args, planners, trackers, scenarios, extra_config=None) -> int:
+    from perchbench.harness import Harness, RunSpec, resume_spec
+    from perchbench.results import read_results
     from reports.markdown import build_report
     from reports.tables import format_text_table, summarize, summary_table
-    from perchbench.results import read_results
 
-    spec = RunSpec(planners=planners, trackers=trackers, scenarios=scenarios, n=args.n, seed=args.seed,
-                   launches=args.launches, vehicle=args.vehicle, out=args.out, save_flights=args.save_flights,
-                   force=args.force, overrides=_overrides(args.assignments), progress=not args.quiet,
-                   command=" ".join(["perchbench"] + sys.argv[1:]),
-                   skip_incompatible=args.command == "compare")
+    workers = args.workers or os.cpu_count() or 1
+    command = " ".join(["perchbench"] + sys.argv[1:])
+    if args.resume is not None:
+        if args.out is not None and args.out != args.resume:
+            raise UserInputError("--resume DIR writes into DIR; leave --out out")
+        stored = resume_spec(args.resume, _given(args, planners, trackers, scenarios))
+        spec = RunSpec(**stored, out=args.resume, resume=True, workers=workers, progress=not args.quiet,
+                       batch_size=args.batch_size,
+                       command=command, skip_incompatible=args.command != "run")
+    else:
+        if not planners:
+            raise UserInputError("the following argument is required: --planner")
+        spec = RunSpec(planners=planners, trackers=trackers or ["pd-geometric"],
+                       scenarios=scenarios or ["nominal"], n=args.n or RUN_DEFAULTS["n"],
+                       seed=RUN_DEFAULTS["seed"] if args.seed is None else args.seed,
+                       launches=args.launches or RUN_DEFAULTS["launches"],
+                       vehicle=args.vehicle or RUN_DEFAULTS["vehicle"], out=args.out,
+                       save_flights=args.save_flights, force=args.force, overrides=_overrides(args.assignments),
+                       progress=not args.quiet, command=command, skip_incompatible=args.command != "run",
+                       workers=workers, extra_config=extra_config or {}, batch_size=args.batch_size)
     harness = Harness(spec)
     out = harness.run()
     build_report(out)
@@ -115,6 +160,21 @@ def _run(args, planners, trackers, scenarios) -> int:
     print(format_text_table(summary_table(summarize(rows))))
     print(f"\nresults: {out}")
     return 0
+
+
+def _sweep(args, planners, trackers) -> int:
+    from perchbench.sweep import parse_param, sweep_scenarios
+
+    if args.resume is not None:
+        return _run(args, planners, trackers, None)
+    if not args.params:
+        raise UserInputError("sweep needs at least one --param NAME=START:STOP:COUNT")
+    from perchbench.scenario import load_scenario
+    params = [parse_param(text) for text in args.params]
+    base = load_scenario(args.scenario or "nominal")
+    scenarios, points = sweep_scenarios(base, params)
+    extra = {"sweep": {"base_scenario": base.name, "params": [p.to_dict() for p in params], "points": points}}
+    return _run(args, planners, trackers, scenarios, extra_config=extra)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -139,11 +199,15 @@ def main(argv: list[str] | None = None) -> int:
             print(build_report(args.dir))
             return 0
         if args.command == "run":
-            return _run(args, [args.planner], [args.tracker], [args.scenario])
+            return _run(args, [args.planner] if args.planner else None, [args.tracker] if args.tracker else None,
+                        [args.scenario] if args.scenario else None)
         from perchbench.registry import planner_names, tracker_class, tracker_names
-        planners = args.planners or planner_names()
-        trackers = args.trackers or [t for t in tracker_names()
-                                     if getattr(tracker_class(t), "requires_planner", None) is None]
+        resuming = args.resume is not None
+        planners = args.planners or (None if resuming else planner_names())
+        trackers = args.trackers or (None if resuming else [
+            t for t in tracker_names() if getattr(tracker_class(t), "requires_planner", None) is None])
+        if args.command == "sweep":
+            return _sweep(args, planners, trackers)
         return _run(args, planners, trackers, args.scenarios)
     except UserInputError as err:
         sys.stderr.write(f"perchbench: error: {err}\n")

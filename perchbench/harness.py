@@ -1,19 +1,29 @@
 """The benchmark harness: every planner x tracker x scenario on the same seeded launches.
 
     launches = launch_set.generate(n, seed)
-    for planner:   setup() once (build time), plan(launch) per launch (planning time), feasibility check
-    for tracker x scenario:   fly the plans in batches on the scenario's plant -> metrics -> rows
+    task = (planner, a chunk of launches):
+        planner.setup() once per process (build time), plan(launch) per launch (planning time),
+        feasibility check, then fly the chunk with every tracker x scenario -> metrics -> rows
 
 Everything the run needs is resolved and validated before anything is computed (a bad name or file
 fails at once). A planner that raises on a launch gives a ``plan_failed`` row with the reason in
-``detail``; rows are appended to ``results.csv`` as each batch finishes.
+``detail``. Tasks run in this process (``workers = 1``) or in worker processes; rows are appended to
+``results.csv`` as each task finishes, and at the end the file is rewritten in the canonical order
+(planner, tracker, scenario, launch), so any number of workers gives the same file. A flight does not
+depend on which other flights share its batch (noise and gusts are seeded per flight), so the results
+do not depend on the chunking either.
+
+Resuming (``resume=DIR``): the settings come from ``DIR/config.json``; rows already in
+``DIR/results.csv`` are kept (a torn last line from a killed run is dropped) and only the missing
+(planner, tracker, scenario, launch) rows are computed.
 """
 
 from __future__ import annotations
 
+import math
 import platform
-import sys
 import time
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import asdict, dataclass, field
 from datetime import datetime, timezone
 from importlib.metadata import PackageNotFoundError, version
@@ -25,26 +35,34 @@ from tqdm import tqdm
 from perchbench.config import merge_config
 from perchbench.errors import PlanFailed, UserInputError
 from perchbench.feasibility import check_feasibility
-from perchbench.launches import Launch, load_launch_set
+from perchbench.launches import Launch, Target, load_launch_set
 from perchbench.metrics import SuccessCriteria, flight_metrics
 from perchbench.registry import planner_class, tracker_class
-from perchbench.results import ResultsWriter, flight_filename, write_flight, write_json
-from perchbench.scenario import load_scenario
+from perchbench.results import (RESULT_COLUMNS, ResultsWriter, flight_filename, read_results, write_flight,
+                                write_json)
+from perchbench.scenario import Scenario, load_scenario
 from perchbench.simulation import SimulationConfig, fly
 from perchbench.trajectory import Trajectory
-from perchbench.vehicle import load_vehicle
+from perchbench.vehicle import Vehicle, load_vehicle
 
 FIGURE_LAUNCHES = 4
 """The first launches of every combination are always flown with a trace (for the report figures)."""
 
+SPEC_KEYS = ("planners", "trackers", "scenarios", "n", "seed", "launches", "vehicle", "save_flights",
+             "overrides", "feasibility_margin")
+"""The settings that define a run's results (stored in config.json, checked on resume)."""
+
 
 @dataclass
 class RunSpec:
-    """Everything that defines a run (the CLI builds one from its flags)."""
+    """Everything that defines a run (the CLI builds one from its flags).
+
+    ``scenarios`` holds preset names, TOML paths or :class:`Scenario` objects (sweeps build those).
+    """
 
     planners: list[str]
     trackers: list[str] = field(default_factory=lambda: ["pd-geometric"])
-    scenarios: list[str] = field(default_factory=lambda: ["nominal"])
+    scenarios: list = field(default_factory=lambda: ["nominal"])
     n: int = 50
     seed: int = 0
     launches: str = "paper"
@@ -58,6 +76,9 @@ class RunSpec:
     progress: bool = True
     command: str = ""
     skip_incompatible: bool = False
+    workers: int = 1
+    resume: bool = False
+    extra_config: dict = field(default_factory=dict)
 
 
 @dataclass
@@ -67,6 +88,31 @@ class PlanRecord:
     plan_time_ms: float
     detail: str
     feasible: bool | None
+
+
+@dataclass(frozen=True)
+class Task:
+    """One unit of work: plan ``launches`` with ``planner`` and fly them on every (tracker, scenario)."""
+
+    planner: str
+    launches: tuple[Launch, ...]
+    combos: tuple[tuple[str, int], ...]  # (tracker name, scenario index)
+    vehicle: Vehicle
+    target: Target
+    scenarios: tuple[Scenario, ...]
+    overrides: dict
+    sim_config: SimulationConfig
+    criteria: SuccessCriteria
+    seed: int
+    feasibility_margin: float
+    save_flights: bool
+    flights_dir: str
+
+
+@dataclass
+class TaskResult:
+    rows: list[dict]
+    build_time_ms: float | None
 
 
 def default_out_dir(spec: RunSpec) -> Path:
@@ -85,6 +131,100 @@ def _versions() -> dict:
     return out
 
 
+def _resolve_scenario(item) -> Scenario:
+    if isinstance(item, Scenario):
+        return item
+    if isinstance(item, dict):
+        data = dict(item)
+        data["wind_mps"] = tuple(data.get("wind_mps", (0.0, 0.0, 0.0)))
+        return Scenario(**data)
+    return load_scenario(item)
+
+
+# ----------------------------------------------------------------------------------- the work
+class _PlannerCache:
+    """Planners set up in this process, keyed by name and parameters (a worker builds each once)."""
+
+    def __init__(self):
+        self._planners: dict = {}
+
+    def get(self, task: Task):
+        key = (task.planner, repr(sorted(task.overrides.get(task.planner, {}).items())), task.vehicle)
+        if key not in self._planners:
+            planner = planner_class(task.planner)(task.vehicle, task.target, task.overrides.get(task.planner))
+            t0 = time.perf_counter()
+            planner.setup()
+            self._planners[key] = (planner, 1e3 * (time.perf_counter() - t0))
+            return self._planners[key][0], self._planners[key][1]
+        return self._planners[key][0], None
+
+
+_PROCESS_CACHE = _PlannerCache()  # one per process: what lets a worker set a planner up only once
+
+
+def plan_launches(planner, launches, vehicle: Vehicle, margin: float) -> list[PlanRecord]:
+    """Plan each launch, timing the planner call alone; failures become records without a plan."""
+    records = []
+    for launch in launches:
+        t0 = time.perf_counter()
+        try:
+            traj = planner.plan(launch)
+            elapsed = 1e3 * (time.perf_counter() - t0)
+            if not isinstance(traj, Trajectory):
+                raise PlanFailed(f"planner returned {type(traj).__name__}, not a Trajectory")
+            if not np.isfinite(traj.duration) or traj.duration <= 0:
+                raise PlanFailed(f"plan duration {traj.duration} s is not positive")
+        except PlanFailed as err:
+            records.append(PlanRecord(launch, None, 1e3 * (time.perf_counter() - t0), str(err), None))
+            continue
+        except Exception as err:  # a broken plug-in must not end the run
+            records.append(PlanRecord(launch, None, 1e3 * (time.perf_counter() - t0),
+                                      f"planner error: {type(err).__name__}: {err}", None))
+            continue
+        report = check_feasibility(traj, vehicle, margin)
+        records.append(PlanRecord(launch, traj, elapsed, "" if report.feasible else report.detail,
+                                  report.feasible))
+    return records
+
+
+def _base_row(task: Task, tracker: str, scenario: str, rec: PlanRecord) -> dict:
+    la = rec.launch
+    return {
+        "planner": task.planner, "tracker": tracker, "scenario": scenario, "seed": task.seed,
+        "launch": la.index, "detail": rec.detail, "plan_time_ms": rec.plan_time_ms, "feasible": rec.feasible,
+        "x0": la.position_m[0], "y0": la.position_m[1], "z0": la.position_m[2],
+        "vx0": la.velocity_mps[0], "vy0": la.velocity_mps[1], "vz0": la.velocity_mps[2],
+        "plan_duration_s": None if rec.trajectory is None else rec.trajectory.duration,
+    }
+
+
+def run_task(task: Task, cache: _PlannerCache | None = None) -> TaskResult:
+    """Plan and fly one task; returns its rows (in any order)."""
+    planner, build_ms = (cache or _PROCESS_CACHE).get(task)
+    plans = plan_launches(planner, task.launches, task.vehicle, task.feasibility_margin)
+    ok = [r for r in plans if r.trajectory is not None]
+    rows = []
+    for t_name, s_index in task.combos:
+        scenario = task.scenarios[s_index]
+        rows += [{**_base_row(task, t_name, scenario.name, r), "success": False, "reason": "plan_failed"}
+                 for r in plans if r.trajectory is None]
+        if not ok:
+            continue
+        tracker = tracker_class(t_name)(task.vehicle, task.target, task.overrides.get(t_name))
+        record = [i for i, r in enumerate(ok) if task.save_flights or r.launch.index < FIGURE_LAUNCHES]
+        results = fly(tracker, scenario.plant_vehicle(task.vehicle), scenario, task.target,
+                      [r.trajectory for r in ok], [r.launch for r in ok], task.sim_config, record=record,
+                      seed=task.seed)
+        for rec, res in zip(ok, results):
+            rows.append({**_base_row(task, t_name, scenario.name, rec),
+                         **flight_metrics(res, task.target, task.criteria)})
+            if res.log is not None:
+                write_flight(Path(task.flights_dir) / flight_filename(task.planner, t_name, scenario.name,
+                                                                      rec.launch.index), res.log)
+    return TaskResult(rows, build_ms)
+
+
+# ----------------------------------------------------------------------------------- the harness
 class Harness:
     """Resolves a :class:`RunSpec` (raising :class:`UserInputError` on bad input) and runs it."""
 
@@ -92,12 +232,17 @@ class Harness:
         self.spec = spec
         if spec.n < 1:
             raise UserInputError(f"--n must be >= 1, got {spec.n}")
+        if spec.workers < 1:
+            raise UserInputError(f"--workers must be >= 1, got {spec.workers}")
         if not spec.planners:
             raise UserInputError("no planner given")
         self.vehicle = load_vehicle(spec.vehicle)
         self.launch_set = load_launch_set(spec.launches)
         self.target = self.launch_set.target
-        self.scenarios = [load_scenario(s) for s in spec.scenarios]
+        self.scenarios = [_resolve_scenario(s) for s in spec.scenarios]
+        names = [s.name for s in self.scenarios]
+        if len(set(names)) != len(names):
+            raise UserInputError(f"scenario names must be distinct, got {', '.join(names)}")
         self.planner_classes = {p: planner_class(p) for p in spec.planners}
         self.tracker_classes = {t: tracker_class(t) for t in spec.trackers}
         known = set(spec.planners) | set(spec.trackers) | {"criteria", "simulation"}
@@ -111,22 +256,32 @@ class Harness:
         self.sim_config = SimulationConfig(**merge_config(sim_defaults, spec.overrides.get("simulation"),
                                                           "simulation"))
         # construct every component now so bad parameters fail before any work
-        self.planners = {name: cls(self.vehicle, self.target, spec.overrides.get(name))
-                         for name, cls in self.planner_classes.items()}
+        self.planner_configs = {name: cls(self.vehicle, self.target, spec.overrides.get(name)).config
+                                for name, cls in self.planner_classes.items()}
+        self.tracker_configs = {}
         for t_name, cls in self.tracker_classes.items():
-            cls(self.vehicle, self.target, spec.overrides.get(t_name))
+            self.tracker_configs[t_name] = cls(self.vehicle, self.target, spec.overrides.get(t_name)).config
             needed = getattr(cls, "requires_planner", None)
             if needed is not None and not spec.skip_incompatible:
                 bad = [p for p in spec.planners if p != needed]
                 if bad:
                     raise UserInputError(f"tracker '{t_name}' only works with --planner {needed}, not {', '.join(bad)}")
         self.out = Path(spec.out) if spec.out else default_out_dir(spec)
-        if self.out.exists() and any(self.out.iterdir()) and not spec.force:
+        if spec.resume:
+            if not (self.out / "results.csv").is_file():
+                raise UserInputError(f"nothing to resume in {self.out}: no results.csv")
+        elif self.out.exists() and any(self.out.iterdir()) and not spec.force:
             raise UserInputError(f"output folder {self.out} exists; pass --force to overwrite it or choose another --out")
         self.launches = self.launch_set.generate(spec.n, spec.seed)
         self.build_time_ms: dict[str, float] = {}
 
     # ------------------------------------------------------------------ config
+    def spec_dict(self) -> dict:
+        spec = self.spec
+        out = {k: getattr(spec, k) for k in SPEC_KEYS}
+        out["scenarios"] = [s.to_dict() if isinstance(s, Scenario) else s for s in spec.scenarios]
+        return out
+
     def config_dict(self) -> dict:
         spec = self.spec
         scenarios = {}
@@ -149,102 +304,143 @@ class Harness:
             "n": spec.n,
             "launch_set": self.launch_set.to_dict(),
             "vehicle": self.vehicle.to_dict(),
-            "planners": {name: {"config": p.config, "build_time_ms": self.build_time_ms.get(name)}
-                         for name, p in self.planners.items()},
-            "trackers": {name: {"config": cls(self.vehicle, self.target, spec.overrides.get(name)).config}
-                         for name, cls in self.tracker_classes.items()},
+            "planners": {name: {"config": cfg, "build_time_ms": self.build_time_ms.get(name)}
+                         for name, cfg in self.planner_configs.items()},
+            "trackers": {name: {"config": cfg} for name, cfg in self.tracker_configs.items()},
             "scenarios": scenarios,
             "simulation": asdict(self.sim_config),
             "criteria": self.criteria.to_dict(),
             "feasibility_margin": spec.feasibility_margin,
             "save_flights": spec.save_flights,
+            "workers": spec.workers,
+            "spec": self.spec_dict(),
+            **spec.extra_config,
         }
+
+    # ------------------------------------------------------------------ tasks
+    def combos(self, planner: str) -> list[tuple[str, int]]:
+        out = []
+        for t_name, cls in self.tracker_classes.items():
+            if getattr(cls, "requires_planner", None) not in (None, planner):
+                continue  # compare: a tracker tied to another planner (e.g. policy -> rl)
+            out += [(t_name, i) for i in range(len(self.scenarios))]
+        return out
+
+    def tasks(self, done: set[tuple]) -> list[Task]:
+        """Tasks for every (planner, tracker, scenario, launch) not in ``done``."""
+        spec = self.spec
+        # a flight batch costs about the same for 1 or 64 launches, so one chunk per worker at most
+        chunk = max(1, min(spec.batch_size, math.ceil(spec.n / spec.workers)))
+        names = [s.name for s in self.scenarios]
+        tasks = []
+        for p_name in spec.planners:
+            combos = self.combos(p_name)
+            missing = [la for la in self.launches
+                       if any((p_name, t, names[s], la.index) not in done for t, s in combos)]
+            for start in range(0, len(missing), chunk):
+                part = missing[start:start + chunk]
+                need = tuple(c for c in combos
+                             if any((p_name, c[0], names[c[1]], la.index) not in done for la in part))
+                tasks.append(Task(
+                    planner=p_name, launches=tuple(part), combos=need, vehicle=self.vehicle, target=self.target,
+                    scenarios=tuple(self.scenarios), overrides=spec.overrides,
+                    sim_config=self.sim_config, criteria=self.criteria, seed=spec.seed,
+                    feasibility_margin=spec.feasibility_margin, save_flights=spec.save_flights,
+                    flights_dir=str(self.out / "flights")))
+        return tasks
+
+    def expected_keys(self) -> list[tuple]:
+        names = [s.name for s in self.scenarios]
+        keys = []
+        for p in self.spec.planners:
+            for t, s in self.combos(p):
+                keys += [(p, t, names[s], la.index) for la in self.launches]
+        return keys
 
     # ------------------------------------------------------------------ run
-    def plan_all(self, name: str) -> list[PlanRecord]:
-        planner = self.planners[name]
-        t0 = time.perf_counter()
-        planner.setup()
-        self.build_time_ms[name] = 1e3 * (time.perf_counter() - t0)
-        records = []
-        for launch in tqdm(self.launches, desc=f"plan {name}", disable=not self.spec.progress, leave=False):
-            t0 = time.perf_counter()
-            try:
-                traj = planner.plan(launch)
-                elapsed = 1e3 * (time.perf_counter() - t0)
-                if not isinstance(traj, Trajectory):
-                    raise PlanFailed(f"planner returned {type(traj).__name__}, not a Trajectory")
-                if not np.isfinite(traj.duration) or traj.duration <= 0:
-                    raise PlanFailed(f"plan duration {traj.duration} s is not positive")
-            except PlanFailed as err:
-                records.append(PlanRecord(launch, None, 1e3 * (time.perf_counter() - t0), str(err), None))
-                continue
-            except Exception as err:  # a broken plug-in must not end the run
-                records.append(PlanRecord(launch, None, 1e3 * (time.perf_counter() - t0),
-                                          f"planner error: {type(err).__name__}: {err}", None))
-                continue
-            report = check_feasibility(traj, self.vehicle, self.spec.feasibility_margin)
-            detail = "" if report.feasible else report.detail
-            records.append(PlanRecord(launch, traj, elapsed, detail, report.feasible))
-        return records
-
-    def _row(self, planner: str, tracker: str, scenario: str, rec: PlanRecord) -> dict:
-        la = rec.launch
-        return {
-            "planner": planner, "tracker": tracker, "scenario": scenario, "seed": self.spec.seed,
-            "launch": la.index, "detail": rec.detail, "plan_time_ms": rec.plan_time_ms,
-            "feasible": rec.feasible,
-            "x0": la.position_m[0], "y0": la.position_m[1], "z0": la.position_m[2],
-            "vx0": la.velocity_mps[0], "vy0": la.velocity_mps[1], "vz0": la.velocity_mps[2],
-            "plan_duration_s": None if rec.trajectory is None else rec.trajectory.duration,
-        }
-
     def run(self) -> Path:
-        """Run everything; returns the results folder."""
+        """Run everything that is missing; returns the results folder."""
         spec = self.spec
         self.out.mkdir(parents=True, exist_ok=True)
         flights_dir = self.out / "flights"
         flights_dir.mkdir(exist_ok=True)
-        for old in flights_dir.glob("*.csv"):
-            old.unlink()
-        writer = ResultsWriter(self.out / "results.csv")
+        results_path = self.out / "results.csv"
+        if spec.resume:
+            existing = _read_complete_rows(results_path)
+            writer = ResultsWriter(results_path, rows=existing)
+            previous = _load_json(self.out / "config.json")
+            self.build_time_ms = {k: v.get("build_time_ms") for k, v in previous.get("planners", {}).items()
+                                  if v.get("build_time_ms") is not None}
+        else:
+            for old in flights_dir.glob("*.csv"):
+                old.unlink()
+            existing = []
+            writer = ResultsWriter(results_path)
+        done = {_key(r) for r in existing}
         write_json(self.out / "config.json", self.config_dict())
-        for p_name in spec.planners:
-            plans = self.plan_all(p_name)
-            write_json(self.out / "config.json", self.config_dict())  # now with build times
-            ok = [r for r in plans if r.trajectory is not None]
-            for t_name, t_cls in self.tracker_classes.items():
-                if getattr(t_cls, "requires_planner", None) not in (None, p_name):
-                    continue  # compare: a tracker tied to another planner (e.g. policy -> rl)
-                for scenario in self.scenarios:
-                    failed = [{**self._row(p_name, t_name, scenario.name, r), "success": False,
-                               "reason": "plan_failed"} for r in plans if r.trajectory is None]
-                    writer.append(failed)
-                    plant = scenario.plant_vehicle(self.vehicle)
-                    bar = tqdm(total=len(ok), desc=f"fly {p_name}/{t_name}/{scenario.name}",
-                               disable=not spec.progress, leave=False)
-                    for start in range(0, len(ok), spec.batch_size):
-                        batch = ok[start:start + spec.batch_size]
-                        tracker = t_cls(self.vehicle, self.target, spec.overrides.get(t_name))
-                        record = [i for i, r in enumerate(batch)
-                                  if spec.save_flights or r.launch.index < FIGURE_LAUNCHES]
-                        results = fly(tracker, plant, scenario, self.target, [r.trajectory for r in batch],
-                                      [r.launch for r in batch], self.sim_config, record=record,
-                                      seed=spec.seed)
-                        rows = []
-                        for rec, res in zip(batch, results):
-                            rows.append({**self._row(p_name, t_name, scenario.name, rec),
-                                         **flight_metrics(res, self.target, self.criteria)})
-                            if res.log is not None:
-                                write_flight(flights_dir / flight_filename(p_name, t_name, scenario.name,
-                                                                           rec.launch.index), res.log)
-                        writer.append(rows)
-                        bar.update(len(batch))
-                    bar.close()
+        tasks = self.tasks(done)
+        total = sum(len(t.launches) for t in tasks)
+        bar = tqdm(total=total, desc="launches", disable=not spec.progress, leave=False)
+        finished = 0
+
+        def collect(task: Task, result: TaskResult) -> None:
+            nonlocal finished
+            rows = [r for r in result.rows if _key(r) not in done]
+            done.update(_key(r) for r in rows)
+            writer.append(rows)
+            if result.build_time_ms is not None and task.planner not in self.build_time_ms:
+                self.build_time_ms[task.planner] = result.build_time_ms
+                write_json(self.out / "config.json", self.config_dict())
+            finished += 1
+            bar.update(len(task.launches))
+            bar.set_postfix_str(f"tasks {finished}/{len(tasks)}")
+
+        if spec.workers == 1 or len(tasks) <= 1:
+            cache = _PlannerCache()
+            for task in tasks:
+                collect(task, run_task(task, cache))
+        else:
+            with ProcessPoolExecutor(max_workers=spec.workers) as pool:
+                futures = {pool.submit(run_task, task): task for task in tasks}
+                for fut in as_completed(futures):
+                    collect(futures[fut], fut.result())
+        bar.close()
+        writer.rewrite_sorted(self.expected_keys())
+        write_json(self.out / "config.json", self.config_dict())
         return self.out
 
 
-def python_command() -> str:
-    return " ".join(["perchbench"] + sys.argv[1:])
+def _key(row: dict) -> tuple:
+    return (row["planner"], row["tracker"], row["scenario"], int(row["launch"]))
+
+
+def _load_json(path: Path) -> dict:
+    import json
+    try:
+        return json.loads(Path(path).read_text())
+    except (OSError, ValueError):
+        return {}
+
+
+def _read_complete_rows(path: Path) -> list[dict]:
+    """Rows of a results.csv, without a torn last line (a run killed mid-write)."""
+    rows = read_results(path)
+    return [r for r in rows if None not in r and all(r.get(c) is not None for c in RESULT_COLUMNS)
+            and r.get("reason")]
+
+
+def resume_spec(out: Path, given: dict) -> dict:
+    """The run settings stored in ``out/config.json``; ``given`` (flags the user set) must agree."""
+    config = _load_json(Path(out) / "config.json")
+    stored = config.get("spec")
+    if not stored:
+        raise UserInputError(f"cannot resume {out}: config.json has no run settings")
+    for key, value in given.items():
+        if value is None:
+            continue
+        if stored.get(key) != value:
+            raise UserInputError(f"--resume {out}: {key} is {stored.get(key)!r} in that run, not {value!r}; "
+                                 f"leave it out or give the same value")
+    return {**stored, "extra_config": {k: config[k] for k in ("sweep",) if k in config}}
 
 

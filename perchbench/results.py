@@ -8,6 +8,7 @@ from __future__ import annotations
 import csv
 import json
 import math
+import os
 from pathlib import Path
 
 import numpy as np
@@ -37,18 +38,47 @@ def _format(value) -> str:
 
 
 class ResultsWriter:
-    """Appends rows to ``results.csv`` (header written on creation), flushing after every batch."""
+    """Appends rows to ``results.csv`` as they come (the file is complete after every append), and
+    finally rewrites it in a canonical row order.
 
-    def __init__(self, path: Path):
+    Args:
+        path: the CSV; created with the header (and ``rows``, already-known rows, e.g. on resume).
+    """
+
+    def __init__(self, path: Path, rows: list[dict] | None = None):
         self.path = Path(path)
+        self._cells: dict[tuple, list[str]] = {}
         with self.path.open("w", newline="", encoding="utf-8") as fh:
             csv.writer(fh).writerow(RESULT_COLUMNS)
+        if rows:
+            self.append(rows)
+
+    @staticmethod
+    def key(row: dict) -> tuple:
+        return (str(row["planner"]), str(row["tracker"]), str(row["scenario"]), int(row["launch"]))
 
     def append(self, rows: list[dict]) -> None:
+        cells = [[_format(row.get(c)) for c in RESULT_COLUMNS] for row in rows]
         with self.path.open("a", newline="", encoding="utf-8") as fh:
             w = csv.writer(fh)
-            for row in rows:
-                w.writerow([_format(row.get(c)) for c in RESULT_COLUMNS])
+            for row, line in zip(rows, cells):
+                w.writerow(line)
+                self._cells[self.key(row)] = line
+            fh.flush()
+            os.fsync(fh.fileno())
+
+    def rewrite_sorted(self, order: list[tuple]) -> None:
+        """Rewrite the file with rows in ``order`` (keys (planner, tracker, scenario, launch)), then any
+        others; atomically (a temporary file renamed over the old one)."""
+        rank = {k: i for i, k in enumerate(order)}
+        keys = sorted(self._cells, key=lambda k: (rank.get(k, len(rank)), k))
+        tmp = self.path.with_suffix(".csv.tmp")
+        with tmp.open("w", newline="", encoding="utf-8") as fh:
+            w = csv.writer(fh)
+            w.writerow(RESULT_COLUMNS)
+            for k in keys:
+                w.writerow(self._cells[k])
+        os.replace(tmp, self.path)
 
 
 def read_results(path: Path) -> list[dict]:

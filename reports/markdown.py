@@ -65,6 +65,11 @@ def build_report(out_dir: str | Path) -> Path:
     lines += ["## Figures", ""]
     for f in figures:
         lines += [f"![{f.stem}]({f.name})", ""]
+    if "sweep" in config:
+        from reports.sweep import build_sweep_report
+        sweep_md = build_sweep_report(out_dir, rows, config["sweep"])
+        lines[2:2] = [f"- robustness sweep: [{sweep_md.name}]({sweep_md.name}) (success and contact error "
+                      f"against the swept parameters, first)"]
     path = out_dir / "summary.md"
     path.write_text("\n".join(line for line in lines if line is not None) + "\n", encoding="utf-8")
     return path

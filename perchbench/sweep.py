@@ -1,0 +1,106 @@
+"""Robustness sweeps: a grid of plant parameters the planners and trackers do not know.
+
+``--param NAME=START:STOP:COUNT`` gives COUNT evenly spaced values from START to STOP (COUNT = 1:
+START alone); several ``--param`` make a grid. Every grid point is a scenario (the base scenario with
+those fields changed) named ``NAME=VALUE[;NAME=VALUE]``, and the harness flies the same seeded
+launches for every planner x tracker at every point.
+
+Parameter names are the scalar fields of :class:`perchbench.scenario.Scenario` (``SWEEP_PARAMS``),
+plus ``wind_x_mps``, ``wind_y_mps``, ``wind_z_mps`` for the components of the constant wind. Wind and
+gusts act through the drag coefficient: sweep them on a base scenario that has one (``--scenario
+wind``), or sweep ``drag_coefficient_nspm`` too.
+"""
+
+from __future__ import annotations
+
+import itertools
+from dataclasses import dataclass
+
+import numpy as np
+
+from perchbench.errors import UserInputError
+from perchbench.scenario import Scenario
+
+SWEEP_PARAMS = {
+    "mass_scale": "plant mass / model mass",
+    "inertia_scale": "plant inertia / model inertia",
+    "motor_time_constant_s": "plant motor lag (s)",
+    "actuation_delay_s": "actuation delay (s)",
+    "thrust_scale": "plant thrust per command (thrust-coefficient error)",
+    "position_noise_m": "position noise SD (m)",
+    "velocity_noise_mps": "velocity noise SD (m/s)",
+    "attitude_noise_rad": "attitude noise SD (rad)",
+    "body_rate_noise_radps": "body-rate noise SD (rad/s)",
+    "gust_sd_mps": "gust SD (m/s)",
+    "gust_time_constant_s": "gust correlation time (s)",
+    "drag_coefficient_nspm": "linear drag coefficient (N s/m)",
+    "wind_x_mps": "constant wind along x (m/s)",
+    "wind_y_mps": "constant wind along y (m/s)",
+    "wind_z_mps": "constant wind along z (m/s)",
+}
+_WIND_AXIS = {"wind_x_mps": 0, "wind_y_mps": 1, "wind_z_mps": 2}
+
+
+@dataclass(frozen=True)
+class SweepParam:
+    name: str
+    values: tuple[float, ...]
+
+    def to_dict(self) -> dict:
+        return {"name": self.name, "values": list(self.values), "label": SWEEP_PARAMS[self.name]}
+
+
+def parse_param(text: str) -> SweepParam:
+    """``NAME=START:STOP:COUNT`` -> :class:`SweepParam`; errors name what is wrong and what is allowed."""
+    if "=" not in text:
+        raise UserInputError(f"--param expects NAME=START:STOP:COUNT, got '{text}'")
+    name, spec = (part.strip() for part in text.split("=", 1))
+    if name not in SWEEP_PARAMS:
+        raise UserInputError(f"--param: unknown parameter '{name}'; allowed: {', '.join(SWEEP_PARAMS)}")
+    parts = spec.split(":")
+    if len(parts) != 3:
+        raise UserInputError(f"--param {name}: expected START:STOP:COUNT, got '{spec}'")
+    try:
+        start, stop = float(parts[0]), float(parts[1])
+        count = int(parts[2])
+    except ValueError:
+        raise UserInputError(f"--param {name}: START and STOP must be numbers and COUNT a whole number, got '{spec}'") from None
+    if count < 1 or not np.isfinite(start) or not np.isfinite(stop):
+        raise UserInputError(f"--param {name}: COUNT must be >= 1 and START, STOP finite, got '{spec}'")
+    values = tuple(float(v) for v in np.linspace(start, stop, count)) if count > 1 else (start,)
+    for v in values:
+        _check_value(name, v)
+    return SweepParam(name, tuple(round(v, 12) for v in values))
+
+
+def _check_value(name: str, value: float) -> None:
+    positive = {"mass_scale", "inertia_scale", "thrust_scale", "gust_time_constant_s"}
+    if name in positive and value <= 0:
+        raise UserInputError(f"--param {name}: values must be > 0, got {value:g}")
+    if name not in positive and name not in _WIND_AXIS and value < 0:
+        raise UserInputError(f"--param {name}: values must be >= 0, got {value:g}")
+
+
+def apply_point(base: Scenario, point: dict[str, float]) -> Scenario:
+    """``base`` with the swept fields set, named after the point."""
+    values = {k: v for k, v in point.items() if k not in _WIND_AXIS}
+    wind = list(base.wind_mps)
+    for k, axis in _WIND_AXIS.items():
+        if k in point:
+            wind[axis] = point[k]
+    name = ";".join(f"{k}={v:g}" for k, v in point.items())
+    return base.with_values(name=name, wind_mps=tuple(wind), **values)
+
+
+def sweep_scenarios(base: Scenario, params: list[SweepParam]) -> tuple[list[Scenario], list[dict]]:
+    """One scenario per grid point, and the points ({"scenario": name, "values": {...}})."""
+    names = [p.name for p in params]
+    if len(set(names)) != len(names):
+        raise UserInputError(f"--param: each parameter once, got {', '.join(names)}")
+    scenarios, points = [], []
+    for combo in itertools.product(*(p.values for p in params)):
+        point = dict(zip(names, combo))
+        sc = apply_point(base, point)
+        scenarios.append(sc)
+        points.append({"scenario": sc.name, "values": point})
+    return scenarios, points

@@ -1,0 +1,110 @@
+"""Sweep report: success rate and contact error against each swept parameter, one curve per
+planner x tracker (PNG), and the table behind them (``sweep.csv``, ``sweep.md``).
+
+With several parameters (a grid), each figure shows one parameter on the x axis with the others at
+the first value of their range. Curves of the hybrid (a planner + a feedback tracker) and of the
+direct policy (``policy`` tracker) are drawn first, so the first figure is the comparison the paper
+argues from when both are in the run.
+"""
+
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+
+from reports.tables import format_markdown_table, summarize  # noqa: E402
+
+SWEEP_COLUMNS = ("planner", "tracker", "point", "n", "perched", "success_rate", "contact_error_mean_cm",
+                 "contact_z_mean_cm", "pitch_mean_deg", "pitch_sd_deg")
+
+
+def sweep_table(rows: list[dict], sweep: dict) -> list[dict]:
+    """One row per (planner, tracker, grid point) with the swept values as extra columns."""
+    by_scenario = {p["scenario"]: p["values"] for p in sweep["points"]}
+    out = []
+    for s in summarize(rows):
+        if s.scenario not in by_scenario:
+            continue
+        out.append({
+            "planner": s.planner, "tracker": s.tracker, "point": s.scenario, **by_scenario[s.scenario],
+            "n": s.n, "perched": s.perched, "success_rate": s.perched / s.n,
+            "contact_error_mean_cm": s.contact_error_mean_cm, "contact_z_mean_cm": s.contact_z_mean_cm,
+            "pitch_mean_deg": s.pitch_mean_deg, "pitch_sd_deg": s.pitch_sd_deg,
+        })
+    return out
+
+
+def _pair_order(pairs: list[tuple[str, str]]) -> list[tuple[str, str]]:
+    def rank(pair):
+        planner, tracker = pair
+        return (0 if tracker == "policy" or planner == "rl" else 1, pair)
+    return sorted(pairs, key=rank)
+
+
+def sweep_figures(out_dir: Path, table: list[dict], sweep: dict) -> list[Path]:
+    params = sweep["params"]
+    firsts = {p["name"]: p["values"][0] for p in params}
+    pairs = _pair_order(sorted({(r["planner"], r["tracker"]) for r in table}))
+    paths = []
+    for p in params:
+        name = p["name"]
+        fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(10, 4))
+        for planner, tracker in pairs:
+            sel = [r for r in table if r["planner"] == planner and r["tracker"] == tracker
+                   and all(abs(r[k] - v) < 1e-12 for k, v in firsts.items() if k != name)]
+            sel.sort(key=lambda r: r[name])
+            x = [r[name] for r in sel]
+            label = f"{planner} + {tracker}"
+            ax1.plot(x, [100 * r["success_rate"] for r in sel], "o-", label=label)
+            ax2.plot(x, [r["contact_error_mean_cm"] for r in sel], "o-", label=label)
+        ax1.set_ylabel("perched (%)")
+        ax1.set_ylim(-5, 105)
+        ax2.set_ylabel("mean contact error of perched flights (cm)")
+        for ax in (ax1, ax2):
+            ax.set_xlabel(p.get("label", name))
+            ax.grid(alpha=0.3)
+        ax1.legend(fontsize=8)
+        fig.suptitle(f"sweep of {name} (base scenario {sweep.get('base_scenario', '?')})", fontsize=10)
+        fig.tight_layout()
+        path = out_dir / f"sweep-{name}.png"
+        fig.savefig(path, dpi=110)
+        plt.close(fig)
+        paths.append(path)
+    return paths
+
+
+def build_sweep_report(out_dir: Path, rows: list[dict], sweep: dict) -> Path:
+    """Write ``sweep.csv``, ``sweep.md`` and the figures; returns the Markdown path."""
+    out_dir = Path(out_dir)
+    table = sweep_table(rows, sweep)
+    names = [p["name"] for p in sweep["params"]]
+    columns = ["planner", "tracker", *names, *SWEEP_COLUMNS[3:]]
+    with (out_dir / "sweep.csv").open("w", newline="", encoding="utf-8") as fh:
+        w = csv.DictWriter(fh, fieldnames=columns, extrasaction="ignore")
+        w.writeheader()
+        w.writerows(table)
+    figures = sweep_figures(out_dir, table, sweep)
+    md_rows = [["planner", "tracker", *names, "perched", "mean contact error (cm)", "mean z (cm)", "pitch (deg)"]]
+    for r in table:
+        md_rows.append([r["planner"], r["tracker"], *(f"{r[k]:g}" for k in names), f"{r['perched']}/{r['n']}",
+                        _f(r["contact_error_mean_cm"]), _f(r["contact_z_mean_cm"]),
+                        f"{_f(r['pitch_mean_deg'])} ± {_f(r['pitch_sd_deg'])}"])
+    lines = ["# perchbench sweep", "", f"Base scenario `{sweep.get('base_scenario', '?')}`; swept: "
+             + ", ".join(f"`{p['name']}` ({p.get('label', '')}) = {', '.join(f'{v:g}' for v in p['values'])}"
+                         for p in sweep["params"]), ""]
+    lines += [f"![{f.stem}]({f.name})" for f in figures] + [""]
+    lines += [format_markdown_table(md_rows), "", "Contact statistics are over the perched flights.", ""]
+    path = out_dir / "sweep.md"
+    path.write_text("\n".join(lines), encoding="utf-8")
+    return path
+
+
+def _f(x: float) -> str:
+    return "-" if x != x else f"{x:.2f}"
+
+

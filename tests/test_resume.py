@@ -1,0 +1,74 @@
+"""Execution: worker processes give the same results as a serial run, and a run killed with SIGKILL
+and resumed ends with the same results.csv (timing columns aside): no row lost, none twice."""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from perchbench.cli import main
+from perchbench.results import TIMING_COLUMNS
+
+ARGS = ["compare", "--planners", "minsnap", "--trackers", "pd-geometric", "--scenarios", "nominal,noise",
+        "--n", "6", "--seed", "3", "--quiet"]
+
+
+def _rows(path: Path) -> list[dict]:
+    with path.open(newline="") as fh:
+        return [{k: v for k, v in r.items() if k not in TIMING_COLUMNS} for r in csv.DictReader(fh)]
+
+
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("ref") / "run"
+    assert main(ARGS + ["--out", str(out), "--workers", "1"]) == 0
+    return out
+
+
+def test_workers_give_the_serial_results(reference, tmp_path):
+    out = tmp_path / "w2"
+    assert main(ARGS + ["--out", str(out), "--workers", "2", "--batch-size", "2"]) == 0
+    assert _rows(out / "results.csv") == _rows(reference / "results.csv")
+    assert json.loads((out / "config.json").read_text())["workers"] == 2
+
+
+def test_sigkill_then_resume_gives_the_same_file(reference, tmp_path):
+    out = tmp_path / "killed"
+    cmd = [sys.executable, "-m", "perchbench.cli", *ARGS, "--out", str(out), "--workers", "1", "--batch-size", "2"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    results = out / "results.csv"
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline:
+        if results.is_file() and len(results.read_text().splitlines()) >= 2:  # header + a task's rows
+            break
+        if proc.poll() is not None:
+            break
+        time.sleep(0.05)
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    partial = _rows(results)
+    assert 0 < len(partial) < 12, "the run must have been killed half way"
+    # a torn line, as a kill during a write would leave
+    with results.open("a") as fh:
+        fh.write("minsnap,pd-geometric,noise,3,5,Tru")
+    assert main(["compare", "--resume", str(out), "--quiet", "--workers", "1", "--batch-size", "2"]) == 0
+    assert _rows(results) == _rows(reference / "results.csv")
+
+
+def test_resume_flags_must_agree(reference, tmp_path, capsys):
+    assert main(["compare", "--resume", str(reference), "--n", "7", "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert "n is 6 in that run, not 7" in err and err.count("\n") == 1
+    # agreeing flags are fine, and a complete run has nothing left to do
+    before = _rows(reference / "results.csv")
+    assert main(["compare", "--resume", str(reference), "--n", "6", "--seed", "3", "--quiet"]) == 0
+    assert _rows(reference / "results.csv") == before
+    assert main(["run", "--resume", str(tmp_path / "nothing"), "--quiet"]) == 2
