@@ -1,4 +1,4 @@
-"""The ``perchbench`` command line: ``run``, ``compare``, ``sweep``, ``report``, ``list``.
+"""The ``perchbench`` command line: ``run``, ``compare``, ``sweep``, ``report``, ``list``, ``train``.
 
 Bad input (unknown names, bad numbers, malformed or missing files, an existing output folder without
 ``--force``) prints one line ``perchbench: error: ...`` naming the problem and what is allowed, and
@@ -69,6 +69,11 @@ def _common(p: argparse.ArgumentParser) -> None:
                         "(e.g. --set pd-geometric.epsilon_m=0.05); repeatable")
     p.add_argument("--workers", type=_positive_int, default=None,
                    help=f"worker processes (default: the number of cores, {os.cpu_count()}); results do not depend on it")
+    p.add_argument("--executor", choices=("local", "ray"), default="local",
+                   help="where tasks run: local worker processes (default) or a Ray cluster")
+    p.add_argument("--ray-address", default=None, metavar="ADDR",
+                   help="with --executor ray: an existing cluster (e.g. ray://head:10001 or auto); "
+                        "default a local Ray instance with --workers CPUs")
     p.add_argument("--batch-size", type=_positive_int, default=64, metavar="N",
                    help="launches per task: planned together, flown as one batch (default 64)")
     p.add_argument("--resume", type=Path, default=None, metavar="DIR",
@@ -108,7 +113,43 @@ def build_parser() -> argparse.ArgumentParser:
 
     sub.add_parser("list", help="registered planners and trackers, presets")
 
+    ana = sub.add_parser("analyze", help="margins and Bode plots of a tracker's linearised loops (python-control)")
+    ana.add_argument("--tracker", required=True, help="tracker name (pd-geometric, se3)")
+    ana.add_argument("--vehicle", default="default", metavar="PRESET|FILE",
+                     help="vehicle preset (default, crazyflie) or a TOML file (default: default)")
+    ana.add_argument("--scenario", default=None, metavar="NAME|FILE",
+                     help="plant scenario: lag, delay, mass/inertia error (default nominal; mismatch with --design)")
+    ana.add_argument("--out", type=Path, default=None, metavar="DIR",
+                     help="output folder (default runs/<UTC time>-analyze-<tracker>)")
+    ana.add_argument("--force", action="store_true", help="overwrite an existing output folder")
+    ana.add_argument("--design", action="store_true",
+                     help="derive pd-geometric gains from the design targets and print them as TOML")
+    ana.add_argument("--set", action="append", default=[], metavar="NAME.KEY=VALUE", dest="assignments",
+                     help="override a tracker parameter, or 'analysis.KEY' (pade_order, zoh) / 'design.KEY' "
+                          "(design targets); repeatable")
+
+    tr = sub.add_parser("train", help="train the RL perching policy (needs the 'train' extra: torch)")
+    tr.add_argument("--config", default=None, metavar="FILE",
+                    help="training config TOML with [env] and [train] tables (default: the committed one)")
+    tr.add_argument("--seed", type=_seed, default=0, help="training seed (default 0)")
+    tr.add_argument("--steps", type=_positive_int, default=None, metavar="N",
+                    help="total vehicle-steps to train for (default: the config's total_steps)")
+    tr.add_argument("--out", type=Path, default=None, metavar="DIR",
+                    help="output folder (default runs/<UTC time>-train)")
+    tr.add_argument("--resume", type=Path, default=None, metavar="DIR",
+                    help="continue the run in DIR exactly where it stopped")
+    tr.add_argument("--quiet", action="store_true", help="no progress bar")
     return parser
+
+
+def _train(args) -> int:
+    try:
+        import torch  # noqa: F401
+    except ImportError:
+        raise UserInputError("perchbench train needs torch; install the extra: pip install 'perchbench[train]'") from None
+    from perchbench.learning.train import main as train_main
+    return train_main(args.config, args.seed, args.steps, args.out, args.resume,
+                      command=" ".join(["perchbench"] + sys.argv[1:]), progress=not args.quiet)
 
 
 def _overrides(assignments: list[str]) -> dict[str, dict]:
@@ -140,7 +181,7 @@ def _run(args, planners, trackers, scenarios, extra_config=None) -> int:
             raise UserInputError("--resume DIR writes into DIR; leave --out out")
         stored = resume_spec(args.resume, _given(args, planners, trackers, scenarios))
         spec = RunSpec(**stored, out=args.resume, resume=True, workers=workers, progress=not args.quiet,
-                       batch_size=args.batch_size,
+                       batch_size=args.batch_size, executor=args.executor, ray_address=args.ray_address,
                        command=command, skip_incompatible=args.command != "run")
     else:
         if not planners:
@@ -152,7 +193,8 @@ def _run(args, planners, trackers, scenarios, extra_config=None) -> int:
                        vehicle=args.vehicle or RUN_DEFAULTS["vehicle"], out=args.out,
                        save_flights=args.save_flights, force=args.force, overrides=_overrides(args.assignments),
                        progress=not args.quiet, command=command, skip_incompatible=args.command != "run",
-                       workers=workers, extra_config=extra_config or {}, batch_size=args.batch_size)
+                       workers=workers, extra_config=extra_config or {}, batch_size=args.batch_size,
+                       executor=args.executor, ray_address=args.ray_address)
     harness = Harness(spec)
     out = harness.run()
     build_report(out)
@@ -177,6 +219,20 @@ def _sweep(args, planners, trackers) -> int:
     return _run(args, planners, trackers, scenarios, extra_config=extra)
 
 
+def _analyze(args) -> int:
+    command = " ".join(["perchbench"] + sys.argv[1:])
+    if args.design:
+        if args.tracker != "pd-geometric":
+            raise UserInputError(f"--design derives pd-geometric gains only, not '{args.tracker}'")
+        from perchbench.analysis.report import print_design
+        print_design(args.vehicle, args.scenario, _overrides(args.assignments), command)
+        return 0
+    from perchbench.analysis.report import analyze
+    out = analyze(args.tracker, args.vehicle, args.scenario or "nominal", args.out, args.force,
+                  _overrides(args.assignments), command)
+    print(f"analysis: {out / 'analysis.md'}")
+    return 0
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
@@ -198,6 +254,10 @@ def main(argv: list[str] | None = None) -> int:
                 raise UserInputError(f"results folder not found: {args.dir}")
             print(build_report(args.dir))
             return 0
+        if args.command == "analyze":
+            return _analyze(args)
+        if args.command == "train":
+            return _train(args)
         if args.command == "run":
             return _run(args, [args.planner] if args.planner else None, [args.tracker] if args.tracker else None,
                         [args.scenario] if args.scenario else None)

@@ -77,6 +77,8 @@ class RunSpec:
     command: str = ""
     skip_incompatible: bool = False
     workers: int = 1
+    executor: str = "local"
+    ray_address: str | None = None
     resume: bool = False
     extra_config: dict = field(default_factory=dict)
 
@@ -234,6 +236,13 @@ class Harness:
             raise UserInputError(f"--n must be >= 1, got {spec.n}")
         if spec.workers < 1:
             raise UserInputError(f"--workers must be >= 1, got {spec.workers}")
+        if spec.executor not in EXECUTORS:
+            raise UserInputError(f"unknown executor '{spec.executor}'; allowed: {', '.join(EXECUTORS)}")
+        if spec.executor == "ray":
+            try:
+                import ray  # noqa: F401
+            except ImportError:
+                raise UserInputError("--executor ray needs Ray: pip install 'perchbench[ray]'") from None
         if not spec.planners:
             raise UserInputError("no planner given")
         self.vehicle = load_vehicle(spec.vehicle)
@@ -313,6 +322,7 @@ class Harness:
             "feasibility_margin": spec.feasibility_margin,
             "save_flights": spec.save_flights,
             "workers": spec.workers,
+            "executor": spec.executor,
             "spec": self.spec_dict(),
             **spec.extra_config,
         }
@@ -395,7 +405,10 @@ class Harness:
             bar.update(len(task.launches))
             bar.set_postfix_str(f"tasks {finished}/{len(tasks)}")
 
-        if spec.workers == 1 or len(tasks) <= 1:
+        if spec.executor == "ray":
+            for task, result in _run_on_ray(tasks, spec):
+                collect(task, result)
+        elif spec.workers == 1 or len(tasks) <= 1:
             cache = _PlannerCache()
             for task in tasks:
                 collect(task, run_task(task, cache))
@@ -408,6 +421,32 @@ class Harness:
         writer.rewrite_sorted(self.expected_keys())
         write_json(self.out / "config.json", self.config_dict())
         return self.out
+
+
+EXECUTORS = ("local", "ray")
+
+
+def _run_on_ray(tasks: list[Task], spec: RunSpec):
+    """Run ``tasks`` on a Ray cluster (``spec.ray_address``; None: a local instance with
+    ``spec.workers`` CPUs), yielding (task, result) as they complete."""
+    import ray
+
+    started_here = not ray.is_initialized()
+    if started_here:
+        if spec.ray_address:
+            ray.init(address=spec.ray_address, log_to_driver=False)
+        else:
+            ray.init(num_cpus=spec.workers, include_dashboard=False, log_to_driver=False)
+    try:
+        remote = ray.remote(num_cpus=1)(run_task)
+        pending = {remote.remote(task): task for task in tasks}
+        while pending:
+            ready, _ = ray.wait(list(pending), num_returns=1)
+            for ref in ready:
+                yield pending.pop(ref), ray.get(ref)
+    finally:
+        if started_here:
+            ray.shutdown()
 
 
 def _key(row: dict) -> tuple:

@@ -197,7 +197,35 @@ def hermite_matrix(n_derivatives: int) -> np.ndarray:
     return np.linalg.inv(np.array(rows, dtype=float))
 
 
-class SampledTrajectory(PiecewisePolynomialTrajectory):
+class KnotReferences:
+    """Mix-in for a piecewise polynomial whose breaks are knots carrying the attitude, body rates and
+    thrust the plan assumes (``knot_attitude`` (K, 3, 3), ``knot_body_rate`` (K, 3), ``knot_thrust``
+    (K,), each optional): sampled by linear interpolation between knots, the attitude re-projected
+    onto SO(3)."""
+
+    knot_attitude: np.ndarray | None = None
+    knot_body_rate: np.ndarray | None = None
+    knot_thrust: np.ndarray | None = None
+
+    def _lerp(self, values: np.ndarray, t: np.ndarray) -> np.ndarray:
+        seg = self.segment_index(t)
+        w = (t - self.breaks_s[seg]) / np.diff(self.breaks_s)[seg]
+        w = w.reshape((-1,) + (1,) * (values.ndim - 1))
+        return (1 - w) * values[seg] + w * values[seg + 1]
+
+    def _sample_inside(self, t: np.ndarray) -> FlatOutput:
+        out = super()._sample_inside(t)
+        extra = {}
+        if self.knot_attitude is not None:
+            extra["attitude"] = project_to_so3(self._lerp(self.knot_attitude, t))
+        if self.knot_body_rate is not None:
+            extra["body_rate_radps"] = self._lerp(self.knot_body_rate, t)
+        if self.knot_thrust is not None:
+            extra["thrust_n"] = self._lerp(self.knot_thrust, t)
+        return replace(out, **extra)
+
+
+class SampledTrajectory(KnotReferences, PiecewisePolynomialTrajectory):
     """A trajectory from samples (rollouts, collocation), interpolated by Hermite polynomials.
 
     Args:
@@ -241,22 +269,6 @@ class SampledTrajectory(PiecewisePolynomialTrajectory):
         self.knot_thrust = None if thrust_n is None else np.asarray(thrust_n, float)
         self.knot_values = derivs
 
-    def _lerp(self, values: np.ndarray, t: np.ndarray) -> np.ndarray:
-        seg = self.segment_index(t)
-        w = (t - self.breaks_s[seg]) / np.diff(self.breaks_s)[seg]
-        w = w.reshape((-1,) + (1,) * (values.ndim - 1))
-        return (1 - w) * values[seg] + w * values[seg + 1]
-
-    def _sample_inside(self, t: np.ndarray) -> FlatOutput:
-        out = super()._sample_inside(t)
-        extra = {}
-        if self.knot_attitude is not None:
-            extra["attitude"] = project_to_so3(self._lerp(self.knot_attitude, t))
-        if self.knot_body_rate is not None:
-            extra["body_rate_radps"] = self._lerp(self.knot_body_rate, t)
-        if self.knot_thrust is not None:
-            extra["thrust_n"] = self._lerp(self.knot_thrust, t)
-        return replace(out, **extra)
 
 
 # --------------------------------------------------------------------------------------------- CSV

@@ -1,0 +1,53 @@
+"""The actor's deterministic forward pass in numpy (no torch import), for planning and the policy tracker.
+
+It mirrors :mod:`perchbench.learning.env` (observation scaling, tanh-squashed action mapped into the
+motor limits) and :mod:`perchbench.learning.networks` (three linear layers with ReLU between them);
+``tests/test_learning_env.py`` checks numpy against torch to 1e-6.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+# the same constants as perchbench.learning.env (which needs torch); a test checks they agree
+OBS_SIZE = 18
+POS_SCALE_M = 1.0
+VEL_SCALE_MPS = 2.0
+RATE_SCALE_RADPS = 10.0
+
+
+def observation_np(state: np.ndarray, perch_point: np.ndarray) -> np.ndarray:
+    """Scaled observation (N, 18) of flat states (N, 22)."""
+    return np.concatenate([(state[:, 0:3] - perch_point) / POS_SCALE_M, state[:, 3:6] / VEL_SCALE_MPS,
+                           state[:, 6:15], state[:, 15:18] / RATE_SCALE_RADPS], axis=1)
+
+
+def thrust_from_action_np(z: np.ndarray, thrust_min: float, thrust_max: float) -> np.ndarray:
+    """``T_min + (tanh z + 1) / 2 (T_max - T_min)``."""
+    return thrust_min + 0.5 * (np.tanh(z) + 1.0) * (thrust_max - thrust_min)
+
+
+class NumpyPolicy:
+    """Deterministic actor: ``mean z = W3 relu(W2 relu(W1 obs + b1) + b2) + b3``.
+
+    Args:
+        weights: list of (W, b) with W of shape (out, in), as ``torch.nn.Linear`` stores them.
+    """
+
+    def __init__(self, weights: list[tuple[np.ndarray, np.ndarray]]):
+        self.weights = [(np.ascontiguousarray(w, dtype=float).T.copy(), np.asarray(b, dtype=float))
+                        for w, b in weights]
+
+    def mean_action(self, obs: np.ndarray) -> np.ndarray:
+        """Pre-squash action z (N, 4) for observations (N, 18)."""
+        h = np.asarray(obs, dtype=float)
+        last = len(self.weights) - 1
+        for i, (wt, b) in enumerate(self.weights):
+            h = h @ wt + b
+            if i < last:
+                h = np.maximum(h, 0.0)
+        return h
+
+    def thrust(self, state: np.ndarray, perch_point: np.ndarray, thrust_min: float, thrust_max: float) -> np.ndarray:
+        """Motor thrusts (N, 4) the policy commands in the flat states (N, 22)."""
+        return thrust_from_action_np(self.mean_action(observation_np(state, perch_point)), thrust_min, thrust_max)

@@ -1,0 +1,127 @@
+"""The shipped policy file: an ``.npz`` with the actor's weights and a JSON metadata string (no torch).
+
+Arrays: ``W0, b0, W1, b1, W2, b2`` (``torch.nn.Linear`` layout, W of shape (out, in)), ``log_std`` (4,)
+and ``metadata`` (a 0-d string array holding JSON) with at least::
+
+    format: "perchbench-policy"      version: 1
+    obs_size: 18   act_size: 4       env: the EnvConfig it was trained in (dt_s, integrator, ...)
+    vehicle: Vehicle.to_dict() of the vehicle it was trained for
+    train_config, command, seed, log_summary
+
+A missing, corrupt or mismatched file raises :class:`~perchbench.errors.UserInputError` naming the file
+and the problem; :func:`check_vehicle` warns when the policy is used on another vehicle.
+"""
+
+from __future__ import annotations
+
+import json
+import warnings
+import zipfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from perchbench.errors import UserInputError
+from perchbench.learning.numpy_policy import OBS_SIZE, NumpyPolicy
+from perchbench.vehicle import Vehicle
+
+FORMAT = "perchbench-policy"
+VERSION = 1
+ACT_SIZE = 4
+
+
+@dataclass
+class PolicyFile:
+    """A loaded policy: ``weights`` [(W, b)], ``log_std`` (4,), ``metadata`` (dict)."""
+
+    weights: list[tuple[np.ndarray, np.ndarray]]
+    log_std: np.ndarray
+    metadata: dict
+
+    def numpy_policy(self) -> NumpyPolicy:
+        return NumpyPolicy(self.weights)
+
+    @property
+    def env(self) -> dict:
+        return self.metadata["env"]
+
+
+def save_policy(path: str | Path, weights, log_std, metadata: dict) -> Path:
+    """Write ``path`` (.npz); ``metadata`` gets ``format``, ``version``, sizes added."""
+    path = Path(path)
+    meta = {"format": FORMAT, "version": VERSION, "obs_size": OBS_SIZE, "act_size": ACT_SIZE, **metadata}
+    arrays = {}
+    for i, (w, b) in enumerate(weights):
+        arrays[f"W{i}"] = np.asarray(w, dtype=np.float64)
+        arrays[f"b{i}"] = np.asarray(b, dtype=np.float64)
+    arrays["log_std"] = np.asarray(log_std, dtype=np.float64)
+    arrays["metadata"] = np.array(json.dumps(meta))
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with open(path, "wb") as fh:
+        np.savez(fh, **arrays)
+    return path
+
+
+def load_policy(path: str | Path) -> PolicyFile:
+    """Read and validate a policy file; raises :class:`UserInputError` on any problem."""
+    path = Path(path)
+    where = f"policy file {path}"
+    if not path.is_file():
+        raise UserInputError(f"{where} not found")
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            arrays = {k: data[k] for k in data.files}
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as err:
+        raise UserInputError(f"{where} is not a readable .npz policy ({type(err).__name__}: {err})") from None
+    if "metadata" not in arrays:
+        raise UserInputError(f"{where}: no 'metadata' entry; not a perchbench policy")
+    try:
+        meta = json.loads(str(arrays["metadata"]))
+    except (json.JSONDecodeError, TypeError) as err:
+        raise UserInputError(f"{where}: metadata is not valid JSON ({err})") from None
+    if not isinstance(meta, dict) or meta.get("format") != FORMAT:
+        raise UserInputError(f"{where}: metadata format is {meta.get('format') if isinstance(meta, dict) else meta!r}, "
+                             f"expected '{FORMAT}'")
+    if meta.get("version") != VERSION:
+        raise UserInputError(f"{where}: policy format version {meta.get('version')} is not supported (expected {VERSION})")
+    for key in ("env", "vehicle"):
+        if not isinstance(meta.get(key), dict):
+            raise UserInputError(f"{where}: metadata lacks the '{key}' table")
+    if meta.get("obs_size") != OBS_SIZE or meta.get("act_size") != ACT_SIZE:
+        raise UserInputError(f"{where}: observation/action sizes {meta.get('obs_size')}/{meta.get('act_size')} "
+                             f"do not match this perchbench ({OBS_SIZE}/{ACT_SIZE})")
+    weights = []
+    i = 0
+    while f"W{i}" in arrays:
+        if f"b{i}" not in arrays:
+            raise UserInputError(f"{where}: layer {i} has weights W{i} but no bias b{i}")
+        weights.append((arrays[f"W{i}"], arrays[f"b{i}"]))
+        i += 1
+    if len(weights) < 1:
+        raise UserInputError(f"{where}: no layers (W0, b0, ...) in the file")
+    size = OBS_SIZE
+    for k, (w, b) in enumerate(weights):
+        if w.ndim != 2 or w.shape[1] != size or b.shape != (w.shape[0],):
+            raise UserInputError(f"{where}: layer {k} has shapes W {w.shape}, b {b.shape}; expected W (out, {size}), b (out,)")
+        if not (np.all(np.isfinite(w)) and np.all(np.isfinite(b))):
+            raise UserInputError(f"{where}: layer {k} has non-finite weights")
+        size = w.shape[0]
+    if size != ACT_SIZE:
+        raise UserInputError(f"{where}: the last layer has {size} outputs, expected {ACT_SIZE} motor actions")
+    log_std = arrays.get("log_std", np.zeros(ACT_SIZE))
+    return PolicyFile(weights, np.asarray(log_std, dtype=float), meta)
+
+
+def check_vehicle(policy: PolicyFile, vehicle: Vehicle, path: str | Path = "") -> bool:
+    """Warn (``UserWarning``) when ``vehicle`` differs from the one the policy was trained for."""
+    trained = policy.metadata.get("vehicle", {})
+    if trained == json.loads(json.dumps(vehicle.to_dict())):
+        return True
+    diff = sorted(k for k in set(trained) | set(vehicle.to_dict())
+                  if k != "name" and trained.get(k) != json.loads(json.dumps(vehicle.to_dict())).get(k))
+    if not diff:
+        return True
+    warnings.warn(f"policy {path} was trained for vehicle '{trained.get('name')}' and is used on "
+                  f"'{vehicle.name}' (differs in {', '.join(diff)}); expect it to fly worse", UserWarning, stacklevel=2)
+    return False

@@ -1,0 +1,718 @@
+"""Direct-collocation perching planner (``collocation``): full rigid-body optimal control to the perch.
+
+The optimal control problem (the paper's eq. constrained_optimization) over the rigid-body model of
+:mod:`perchbench.dynamics` (written in CasADi in :mod:`planners.casadi_model`), the four motor thrusts as
+controls, free final time T::
+
+    min  int_0^T [w_u sum_i ((T_i - T_h/4)/span)^2 + w_w |Omega|^2/Omega_max^2] dt + w_T T
+    s.t. dx/dt = f(x, u),  x(0) = launch state,  b_x . e_y(psi0) = 0  (heading of the launch kept)
+         p(T) = perch point,  b_z(T) = -x  (b_x(T) = +z with terminal_yaw = "fixed")
+         v_x(T) in [v_min, v_max],  |(v_y, v_z)(T)| <= v_t,  |Omega(T)| <= Omega_T,  T_coll(T) >= T_c
+         x(t) <= x_wall (before the end),  z(t) >= floor_z + clearance,  |Omega(t)| <= (1 - m_w) Omega_max
+         T_i(t) in [T_min + m span, T_max - m span],  T in [T_lo, T_hi]
+
+transcribed by Hermite-Simpson collocation (default; separated form, states and controls at knots and
+midpoints, controls quadratic on each interval) or Legendre collocation (casadi collocation points,
+controls constant on each interval) on N intervals of length T/N. The NLP is built once in
+:meth:`CollocationPlanner.setup` with the launch state and the target as NLP parameters; ``plan`` only
+calls IPOPT (MUMPS, ``expand=True``). The initial guess is the ``minsnap`` plan mapped through
+differential flatness (attitude, body rates, motor thrusts) or, with ``warm_start``, the previous
+solution. Details and measured figures: ``docs/collocation.md``.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, ClassVar
+
+import casadi as ca
+import numpy as np
+
+from perchbench.dynamics import State, step
+from perchbench.errors import UserInputError
+from perchbench.flatness import flat_state
+from perchbench.launches import Launch, Target
+from perchbench.planning import PlanFailed, Planner
+from perchbench.rotations import from_quaternion, to_quaternion
+from perchbench.trajectory import KnotReferences, PiecewisePolynomialTrajectory, hermite_matrix
+from perchbench.vehicle import Vehicle
+from planners import casadi_model
+
+METHODS = ("hermite-simpson", "legendre")
+
+
+@dataclass
+class Solution:
+    """The last solve (``CollocationPlanner.last_solution``).
+
+    Attributes:
+        duration_s: final time T.
+        t_s: (K,) times of the state points (knots and collocation points / midpoints, increasing).
+        states: (K, nx) states there (``casadi_model`` layout: p, v, q, Omega[, T_motors]).
+        controls: (K, 4) motor commands there (the control parametrisation, right limits at knots).
+        status: IPOPT return_status; iterations: IPOPT iterations; solve_time_s: wall time of the IPOPT call.
+        cost: objective value; max_violation: largest constraint violation (own re-check).
+        guess: "minsnap", "minsnap (fixed duration)", "warm" or "minsnap (warm start: ...)" (fallback).
+    """
+
+    duration_s: float
+    t_s: np.ndarray
+    states: np.ndarray
+    controls: np.ndarray
+    status: str
+    iterations: int
+    solve_time_s: float
+    cost: float
+    max_violation: float
+    guess: str
+    method: str
+    intervals: int
+    knot_controls: np.ndarray  # HS: (N+1, 4) at knots; Legendre: (N, 4) per interval
+    mid_controls: np.ndarray | None  # HS: (N, 4) at midpoints; Legendre: None
+    heading_rad: float = 0.0  # psi0 kept along the plan (CollocationPlanner.launch_heading)
+
+    def interval(self, t_s, side: str = "right") -> tuple[np.ndarray, np.ndarray]:
+        """Interval index k (K,) and local s in [0, 1] of times (K,); at a knot, ``side`` picks the
+        interval after it ("right") or before it ("left") (clipped to the first / last interval)."""
+        t = np.atleast_1d(np.asarray(t_s, float))
+        n = self.intervals
+        h = self.duration_s / n
+        x = t / h
+        near = np.round(x)
+        on_knot = np.abs(x - near) < 1e-9
+        k = np.where(on_knot, near - (1 if side == "left" else 0), np.floor(x)).astype(int)
+        k = np.clip(k, 0, n - 1)
+        return k, np.clip(x - k, 0.0, 1.0)
+
+    def control(self, t_s, side: str = "right") -> np.ndarray:
+        """Motor commands (K, 4) at times (K,) from the collocation control parametrisation:
+        Hermite-Simpson - the quadratic through knot, midpoint and knot of each interval; Legendre -
+        constant per interval. ``side``: which interval a knot belongs to (see :meth:`interval`)."""
+        k, s = self.interval(t_s, side)
+        s = s[:, None]
+        if self.method == "legendre":
+            return self.knot_controls[k]
+        u0, um, u1 = self.knot_controls[k], self.mid_controls[k], self.knot_controls[k + 1]
+        return (2 * (s - 0.5) * (s - 1)) * u0 + (-4 * s * (s - 1)) * um + (2 * s * (s - 0.5)) * u1
+
+    def control_derivatives(self, t_s, side: str = "right") -> tuple[np.ndarray, np.ndarray]:
+        """First and second time derivatives (K, 4) of :meth:`control`."""
+        k, s = self.interval(t_s, side)
+        if self.method == "legendre":
+            return np.zeros((len(k), 4)), np.zeros((len(k), 4))
+        h = self.duration_s / self.intervals
+        s = s[:, None]
+        uk, um, u1 = self.knot_controls[k], self.mid_controls[k], self.knot_controls[k + 1]
+        d1 = ((4 * s - 3) * uk + (4 - 8 * s) * um + (4 * s - 1) * u1) / h
+        d2 = np.broadcast_to(4 * (uk - 2 * um + u1) / h ** 2, d1.shape).copy()
+        return d1, d2
+
+
+class CollocationPlanner(Planner):
+    """Direct collocation + IPOPT; parameters in ``collocation.toml`` (see the module docstring)."""
+
+    name: ClassVar[str] = "collocation"
+    config_file: ClassVar[Path | None] = Path(__file__).with_name("collocation.toml")
+    extra_ipopt_options: ClassVar[dict] = {}
+    """Further IPOPT options (experiments, e.g. ``{"print_timing_statistics": "yes"}``)."""
+
+    def __init__(self, vehicle: Vehicle, target: Target, config: dict[str, Any] | None = None):
+        super().__init__(vehicle, target, config)
+        c = self.config
+        where = f"planner '{self.name}'"
+        if c["method"] not in METHODS:
+            raise UserInputError(f"{where}: method must be one of {', '.join(METHODS)}, got '{c['method']}'")
+        if c["terminal_yaw"] not in ("fixed", "free"):
+            raise UserInputError(f"{where}: terminal_yaw must be 'fixed' or 'free', got '{c['terminal_yaw']}'")
+        if int(c["intervals"]) < 2:
+            raise UserInputError(f"{where}: intervals must be >= 2, got {c['intervals']}")
+        if not 1 <= int(c["legendre_degree"]) <= 9:
+            raise UserInputError(f"{where}: legendre_degree must be in 1..9, got {c['legendre_degree']}")
+        if not 0 < float(c["duration_min_s"]) < float(c["duration_max_s"]):
+            raise UserInputError(f"{where}: need 0 < duration_min_s < duration_max_s")
+        if not 0 <= float(c["thrust_margin"]) < 0.5:
+            raise UserInputError(f"{where}: thrust_margin must be in [0, 0.5), got {c['thrust_margin']}")
+        if not 0 <= float(c["body_rate_margin"]) < 1:
+            raise UserInputError(f"{where}: body_rate_margin must be in [0, 1), got {c['body_rate_margin']}")
+        if c["hermite_simpson_form"] not in ("compressed", "separated"):
+            raise UserInputError(f"{where}: hermite_simpson_form must be 'compressed' or 'separated'")
+        if c["ipopt_mu_strategy"] not in ("monotone", "adaptive"):
+            raise UserInputError(f"{where}: ipopt_mu_strategy must be 'monotone' or 'adaptive'")
+        self._ready = False
+        self.last_solution: Solution | None = None
+        self._previous: dict | None = None
+
+    # ------------------------------------------------------------------ build
+    def setup(self) -> None:
+        """Build the NLP and the IPOPT solver once (launch state and target are NLP parameters)."""
+        c = self.config
+        v = self.vehicle
+        self.method = str(c["method"])
+        self.n = n = int(c["intervals"])
+        self.nx = nx = casadi_model.state_size(v)
+        self.lag = v.motor_time_constant_s > 0
+        f = casadi_model.quaternion_rhs(v)
+        out = casadi_model.outputs(v)
+        self._outputs = out
+        self._outputs_maps = {}
+        span = v.thrust_max_n - v.thrust_min_n
+        self.u_lo = v.thrust_min_n + float(c["thrust_margin"]) * span
+        self.u_hi = v.thrust_max_n - float(c["thrust_margin"]) * span
+        u_hover = v.hover_thrust_n / 4
+        rate_max = (1 - float(c["body_rate_margin"])) * v.body_rate_max_radps
+
+        # parameters: launch state, perch point, floor height
+        p_x0 = ca.MX.sym("x0", nx)
+        p_target = ca.MX.sym("target", 3)
+        p_floor = ca.MX.sym("floor")
+        p_ey = ca.MX.sym("ey", 2)  # launch heading: e_y = (-sin psi0, cos psi0)
+        params = ca.vertcat(p_x0, p_target, p_floor, p_ey)
+
+        # running-cost integrand and path-constraint functions of one point
+        xs = ca.SX.sym("x", nx)
+        us = ca.SX.sym("u", 4)
+        eys = ca.SX.sym("ey", 2)
+        r_s = casadi_model.rotation_from_quaternion(xs[6:10])
+        heading_error = eys[0] * r_s[0, 0] + eys[1] * r_s[1, 0]  # b_x . e_y(psi0)
+        thr = xs[13:17] if self.lag else us
+        integrand = (float(c["weight_effort"]) * ca.sumsqr((thr - u_hover) / span)
+                     + float(c["weight_body_rate"]) * ca.sumsqr(xs[10:13]) / v.body_rate_max_radps ** 2
+                     + (0.0 if c["heading_constraint"] else float(c["weight_heading"])) * heading_error ** 2)
+        if self.lag:  # the commands too (they are the decision variables)
+            integrand += 1e-3 * float(c["weight_effort"]) * ca.sumsqr((us - u_hover) / span)
+        ell_1 = ca.Function("ell_1", [xs, us, eys], [integrand])
+
+        class _Ell:  # ell(x, u) with the heading parameter
+            @staticmethod
+            def map(k):
+                f_k = ell_1.map(k)
+                return lambda x_, u_: f_k(x_, u_, ca.repmat(p_ey, 1, k))
+
+        ell = _Ell
+        rate_sq = ca.Function("rate_sq", [xs], [ca.sumsqr(xs[10:13])])
+
+        # decision variables
+        w_parts, lbw, ubw = [], [], []
+
+        offsets = {}
+
+        def var(name, rows, cols, lo, hi):
+            offsets[name] = (sum(int(p.shape[0]) for p in w_parts), rows, cols)
+            sym = ca.MX.sym(name, rows * cols)
+            w_parts.append(sym)
+            lo = np.broadcast_to(np.asarray(lo, float).reshape(-1, 1), (rows, cols))
+            hi = np.broadcast_to(np.asarray(hi, float).reshape(-1, 1), (rows, cols))
+            lbw.append(lo.T.ravel())  # column-major, as ca.reshape reads the vector
+            ubw.append(hi.T.ravel())
+            return ca.reshape(sym, rows, cols)
+
+        x_lo = np.full(nx, -np.inf)
+        x_hi = np.full(nx, np.inf)
+        x_lo[6:10], x_hi[6:10] = -1.5, 1.5  # quaternion components (|q| is kept near 1)
+        x_lo[10:13], x_hi[10:13] = -rate_max, rate_max
+        if self.lag:
+            x_lo[13:17], x_hi[13:17] = v.thrust_min_n, v.thrust_max_n
+        t_final = var("T", 1, 1, float(c["duration_min_s"]), float(c["duration_max_s"]))
+        g_parts, lbg, ubg = [], [], []
+
+        def con(expr, lo, hi):
+            expr = ca.vec(expr)
+            g_parts.append(expr)
+            lbg.append(np.broadcast_to(np.asarray(lo, float), (expr.shape[0],)).copy())
+            ubg.append(np.broadcast_to(np.asarray(hi, float), (expr.shape[0],)).copy())
+
+        # interval lengths: one variable per interval, chained equal (h_0 = T/N, h_k+1 = h_k), so the final
+        # time is no dense column of the KKT matrix (each defect sees only its own h_k)
+        hvec = var("H", 1, n, float(c["duration_min_s"]) / n, float(c["duration_max_s"]) / n)
+        con(n * hvec[0] - t_final, 0, 0)
+        con(hvec[1:] - hvec[:-1], 0, 0)
+        h = ca.repmat(hvec, nx, 1)
+        if self.method == "hermite-simpson":
+            compressed = c["hermite_simpson_form"] == "compressed"
+            xk = var("Xk", nx, n, x_lo, x_hi)
+            if not compressed:
+                xm = var("Xm", nx, n, x_lo, x_hi)
+            uk = var("Uk", 4, n + 1, self.u_lo, self.u_hi)
+            um = var("Um", 4, n, self.u_lo, self.u_hi)
+            x_all = ca.horzcat(p_x0, xk)
+            fk = f.map(n + 1)(x_all, uk)
+            x_mid = 0.5 * (x_all[:, :-1] + x_all[:, 1:]) + (h / 8) * (fk[:, :-1] - fk[:, 1:])
+            if compressed:  # midpoint states are the Hermite interpolant, not variables
+                xm = x_mid
+            else:
+                con(xm - x_mid, 0, 0)
+            fm = f.map(n)(xm, um)
+            con(x_all[:, 1:] - x_all[:, :-1] - (h / 6) * (fk[:, :-1] + 4 * fm + fk[:, 1:]), 0, 0)
+            if compressed:
+                mid_states = xm  # evaluated after the solve (_mid_fun)
+            lk = ell.map(n + 1)(x_all, uk)
+            lm = ell.map(n)(xm, um)
+            running = ca.mtimes(hvec, (lk[:, :-1] + 4 * lm + lk[:, 1:]).T) / 6
+            path_x = ca.horzcat(xk[:, :-1], xm)  # every point but x0 (fixed) and the end knot
+            u_end = uk[:, n]
+            # unpacking: names of the blocks in w
+            self._blocks = ("T", "H", "Xk", "Uk", "Um") if compressed else ("T", "H", "Xk", "Xm", "Uk", "Um")
+        else:
+            d = int(c["legendre_degree"])
+            tau = np.append(0.0, ca.collocation_points(d, "legendre"))
+            cmat, dvec, bvec = _collocation_coefficients(tau)
+            self._tau = tau
+            xk = var("Xk", nx, n, x_lo, x_hi)
+            xc = [var(f"Xc{r}", nx, n, x_lo, x_hi) for r in range(1, d + 1)]
+            uk = var("U", 4, n, self.u_lo, self.u_hi)
+            x_all = ca.horzcat(p_x0, xk)
+            pts = [x_all[:, :-1]] + xc  # X_{k,j}, j = 0..d, each (nx, n)
+            fmap = f.map(n)
+            lmap = ell.map(n)
+            running = 0
+            for r in range(1, d + 1):
+                slope = sum(cmat[j, r] * pts[j] for j in range(d + 1))
+                con(h * fmap(pts[r], uk) - slope, 0, 0)
+                running += bvec[r] * ca.mtimes(hvec, lmap(pts[r], uk).T)
+            con(x_all[:, 1:] - sum(dvec[j] * pts[j] for j in range(d + 1)), 0, 0)
+            path_x = ca.horzcat(xk[:, :-1], *xc)
+            u_end = uk[:, n - 1]
+            self._blocks = ("T", "H", "Xk") + tuple(f"Xc{r}" for r in range(1, d + 1)) + ("U",)
+        x_end = xk[:, n - 1]
+        if self.method != "hermite-simpson" or c["hermite_simpson_form"] != "compressed":
+            mid_states = ca.MX.zeros(nx, 0)
+
+        # path constraints: wall, floor, body rates (also as bounds), at every point but x0 and the end
+        n_path = path_x.shape[1]
+        # wall x <= x_wall and floor z >= floor_z + clearance: simple bounds on the position entries of every
+        # state variable, set from the target at each solve (plan()); the wall bound spares the end knot
+        self._x_index, self._z_index = [], []
+        for name, (start, rows, cols) in offsets.items():
+            if name.startswith("X"):
+                cols_wall = range(cols - 1) if name == "Xk" else range(cols)
+                self._x_index += [start + col * rows + 0 for col in cols_wall]
+                self._z_index += [start + col * rows + 2 for col in range(cols)]
+        self._x_index = np.array(self._x_index, int)
+        self._offsets = offsets
+        self._z_index = np.array(self._z_index, int)
+        con(rate_sq.map(n_path + 1)(ca.horzcat(path_x, x_end)), -np.inf, rate_max ** 2)
+
+        # heading: b_x . y = 0 at every point after launch (the paper's heading construction with yaw 0,
+        # which the trackers' flatness reference assumes); else only the weight_heading cost
+        if c["heading_constraint"]:
+            heading = ca.Function("heading", [xs, eys], [heading_error])
+            # Legendre: at the knots only (one constant control per interval cannot meet it at every point)
+            pts_h = ca.horzcat(path_x, x_end) if self.method == "hermite-simpson" else xk
+            con(heading.map(pts_h.shape[1])(pts_h, ca.repmat(p_ey, 1, pts_h.shape[1])), 0, 0)
+
+        # terminal constraints
+        r_end = casadi_model.rotation_from_quaternion(x_end[6:10])
+        con(x_end[0:3] - p_target, 0, 0)
+        con(ca.vertcat(r_end[1, 2], r_end[2, 2]), 0, 0)  # b_z = (-1, 0, 0): two components ...
+        con(r_end[0, 2], -np.inf, -0.5)  # ... and the sign
+        if c["terminal_yaw"] == "fixed":
+            if not c["heading_constraint"]:  # (else already imposed at the end)
+                con(r_end[1, 0], 0, 0)  # b_x . y = 0, so b_x = +-z ...
+            con(r_end[2, 0], 0.5, np.inf)  # ... = +z: R_P = [z, y, -x]
+        con(x_end[3], float(c["normal_speed_min_mps"]), float(c["normal_speed_max_mps"]))
+        con(ca.sumsqr(x_end[4:6]), -np.inf, float(c["tangential_speed_max_mps"]) ** 2)
+        con(ca.sumsqr(x_end[10:13]), -np.inf, float(c["terminal_body_rate_max_radps"]) ** 2)
+        thr_end = x_end[13:17] if self.lag else u_end
+        con(ca.sum1(thr_end), float(c["terminal_thrust_min_n"]), np.inf)
+
+        cost = running + float(c["weight_time"]) * t_final
+        w = ca.vertcat(*w_parts)
+        g = ca.vertcat(*g_parts)
+        self._sizes = [int(s.shape[0]) for s in w_parts]
+        self._lbw = np.concatenate(lbw)
+        self._ubw = np.concatenate(ubw)
+        self._lbg = np.concatenate(lbg)
+        self._ubg = np.concatenate(ubg)
+        self.n_variables = int(w.shape[0])
+        self.n_constraints = int(g.shape[0])
+        opts = {
+            "expand": True,
+            "print_time": False,
+            "ipopt": {
+                "linear_solver": "mumps",
+                "print_level": int(c["ipopt_print_level"]),
+                "sb": "yes",
+                "max_iter": int(c["ipopt_max_iter"]),
+                "tol": float(c["ipopt_tol"]),
+                "constr_viol_tol": float(c["ipopt_constr_viol_tol"]),
+                "compl_inf_tol": float(c["ipopt_compl_inf_tol"]),
+                "acceptable_tol": float(c["ipopt_acceptable_tol"]),
+                "acceptable_iter": int(c["ipopt_acceptable_iter"]),
+                "mu_strategy": str(c["ipopt_mu_strategy"]),
+                "mu_init": float(c["ipopt_mu_init"]),
+            },
+        }
+        opts["ipopt"].update(self.extra_ipopt_options)
+        nlp = {"x": w, "f": cost, "g": g, "p": params}
+        self.solver = ca.nlpsol("collocation", "ipopt", nlp, opts)
+        self._warm_solver = None
+        # IPOPT's warm-start mode, for the solves that start from a previous solution
+        if c["warm_start"] and c["warm_start_multipliers"]:
+            warm_opts = {**opts, "ipopt": {**opts["ipopt"], "warm_start_init_point": "yes",
+                                           "warm_start_bound_push": 1e-6, "warm_start_mult_bound_push": 1e-6,
+                                           "warm_start_slack_bound_push": 1e-6}}
+            self._warm_solver = ca.nlpsol("collocation_warm", "ipopt", nlp, warm_opts)
+        self._g_fun = ca.Function("g", [w, params], [g])
+        self._mid_fun = ca.Function("xm", [w, params], [mid_states])
+        self._compressed = self.method == "hermite-simpson" and c["hermite_simpson_form"] == "compressed"
+        self._guess_planner = None
+        self._previous = None
+        self._ready = True
+        self._make_guess_planner()  # its setup (toppra import, OSQP build) belongs to the build time
+
+    # ------------------------------------------------------------------ helpers
+    def _unpack(self, w: np.ndarray) -> dict[str, np.ndarray]:
+        """Decision vector -> named blocks (matrices (rows, cols) as in setup)."""
+        out, i = {}, 0
+        rows = {"T": 1, "H": 1}
+        for name, size in zip(self._blocks, self._sizes):
+            r = rows.get(name, self.nx if name.startswith("X") else 4)
+            out[name] = np.asarray(w[i:i + size], float).reshape(-1, r).T
+            i += size
+        return out
+
+    def _pack(self, blocks: dict[str, np.ndarray]) -> np.ndarray:
+        return np.concatenate([np.asarray(blocks[name], float).T.ravel() for name in self._blocks])
+
+    @staticmethod
+    def launch_heading(launch: Launch) -> float:
+        """Heading psi0 of the launch attitude in the paper's construction: e_y = (-sin psi, cos psi, 0) is
+        horizontal and perpendicular to b_x, so psi0 = atan2(b_x . y, b_x . x). The plan keeps it (the
+        heading constraint), and its Trajectory reports it as yaw_rad."""
+        b_x = np.asarray(launch.rotation, float)[:, 0]
+        return float(np.arctan2(b_x[1], b_x[0]))
+
+    def launch_state(self, launch: Launch) -> np.ndarray:
+        """The planner state at launch: p, v, q (w >= 0), Omega[, motors at hover thrust as the plant]."""
+        x0 = np.concatenate([launch.position_m, launch.velocity_mps, to_quaternion(launch.rotation),
+                             launch.body_rate_radps])
+        if self.lag:
+            x0 = np.concatenate([x0, np.full(4, self.vehicle.hover_thrust_n / 4)])
+        return x0
+
+    def point_times(self, duration: float) -> dict[str, np.ndarray]:
+        """Times of every block's columns for a final time ``duration``."""
+        n, h = self.n, duration / self.n
+        k = np.arange(n)
+        if self.method == "hermite-simpson":
+            return {"Xk": (k + 1) * h, "Xm": (k + 0.5) * h, "Uk": np.arange(n + 1) * h, "Um": (k + 0.5) * h}
+        out = {"Xk": (k + 1) * h, "U": (k + 0.5) * h}
+        for r in range(1, len(self._tau)):
+            out[f"Xc{r}"] = (k + self._tau[r]) * h
+        return out
+
+    # ------------------------------------------------------------------ initial guess
+    def _make_guess_planner(self) -> None:
+        from planners.minsnap import MinSnapPlanner
+
+        if self._guess_planner is None:
+            c = self.config
+            self._guess_planner = MinSnapPlanner(self.vehicle, self.target, {
+                "terminal_jerk_zero": bool(c["guess_terminal_jerk_zero"]),
+                "segments": int(c["guess_segments"]),
+                "normal_speed_mps": float(c["guess_normal_speed_mps"]),
+                "feasibility_margin": float(c["guess_feasibility_margin"]),
+            })
+            self._guess_planner.setup()
+
+    def _minsnap_plan(self, launch: Launch):
+        self._make_guess_planner()
+        try:
+            return self._guess_planner.plan(launch), "minsnap"
+        except PlanFailed:  # no feasible min-snap plan: its fixed-duration QP still gives a path to map
+            t_guess = min(max(1.5, float(self.config["duration_min_s"])), float(self.config["duration_max_s"]))
+            return self._guess_planner.solve_for_duration(launch, t_guess), "minsnap (fixed duration)"
+
+    def flatness_guess(self, launch: Launch) -> tuple[np.ndarray, str]:
+        """The decision vector from the minsnap plan mapped through differential flatness."""
+        plan, source = self._minsnap_plan(launch)
+        c = self.config
+        t_plan = plan.duration
+        duration = min(max(t_plan * float(c["guess_duration_scale"]), float(c["duration_min_s"])),
+                       float(c["duration_max_s"]))
+        times = self.point_times(duration)
+        x0 = self.launch_state(launch)
+        blocks = {"T": np.array([[duration]]), "H": np.full((1, self.n), duration / self.n)}
+        # one flatness pass over every time any block needs, sorted (the quaternion sign is made
+        # continuous along it, from the launch)
+        scale = t_plan / duration
+        t_all = np.unique(np.concatenate([[0.0]] + [times[k] for k in times]))
+        smp = plan.sample(t_all * scale)
+        fs = flat_state(self.vehicle, smp)
+        q = to_quaternion(fs.attitude)
+        dots = np.einsum("ij,ij->i", q[1:], q[:-1])
+        sign = np.cumprod(np.concatenate([[1.0 if q[0] @ x0[6:10] >= 0 else -1.0], np.where(dots < 0, -1.0, 1.0)]))
+        q = q * sign[:, None]
+        motors = np.clip(fs.motor_thrust_n, self.u_lo, self.u_hi)
+        states = np.concatenate([smp.position_m, smp.velocity_mps * scale, q, fs.body_rate_radps * scale], axis=1)
+        if self.lag:
+            states = np.concatenate([states, motors], axis=1)
+        for k in times:
+            if k not in self._blocks:
+                continue
+            idx = np.clip(np.searchsorted(t_all, times[k] - 1e-12), 0, len(t_all) - 1)
+            blocks[k] = (states[idx] if k.startswith("X") else motors[idx]).T
+        return self._pack(blocks), source
+
+    # ------------------------------------------------------------------ plan
+    def plan(self, launch: Launch) -> "CollocationTrajectory":
+        """Solve the NLP for ``launch`` (IPOPT only; the NLP is built once) and return the plan as a
+        :class:`CollocationTrajectory`; raise PlanFailed with the IPOPT status when it does not solve."""
+        if not self._ready:
+            self.setup()
+        if launch.position_m[0] >= self.target.point_m[0]:
+            raise PlanFailed(f"launch x = {launch.position_m[0]:.3g} m is not in front of the wall")
+        x0 = self.launch_state(launch)
+        psi0 = self.launch_heading(launch)
+        params = np.concatenate([x0, self.target.point_m, [self.target.floor_z_m], [-np.sin(psi0), np.cos(psi0)]])
+        lbw, ubw = self._lbw.copy(), self._ubw.copy()
+        if self.config["wall_constraint"]:
+            ubw[self._x_index] = self.target.point_m[0]
+        lbw[self._z_index] = self.target.floor_z_m + float(self.config["floor_clearance_m"])
+        args = {"p": params, "lbx": lbw, "ubx": ubw, "lbg": self._lbg, "ubg": self._ubg}
+        solver = self.solver
+        if self.config["warm_start"] and self._previous is not None:
+            args["x0"] = self._shifted_previous(x0)
+            if self._warm_solver is not None:
+                args.update(lam_x0=self._previous["lam_x"], lam_g0=self._previous["lam_g"])
+                solver = self._warm_solver
+            source = "warm"
+        else:
+            args["x0"], source = self.flatness_guess(launch)
+        sol, status, iters, ok = self._solve(solver, args)
+        if not ok and source == "warm" and self.config["warm_start_fallback"]:
+            first = f"{status} after {iters} iterations"
+            args = {k: a for k, a in args.items() if k not in ("lam_x0", "lam_g0")}
+            args["x0"], source = self.flatness_guess(launch)
+            source = f"{source} (warm start: {first})"
+            sol, status, iters, ok = self._solve(self.solver, args)
+        if not ok:
+            raise PlanFailed(f"IPOPT {status} after {iters} iterations (guess: {source})")
+        w = np.asarray(sol["x"], float).ravel()
+        g = np.asarray(self._g_fun(w, params), float).ravel()
+        viol = float(max(np.max(np.maximum(self._lbg - g, 0.0), initial=0.0),
+                         np.max(np.maximum(g - self._ubg, 0.0), initial=0.0),
+                         np.max(np.maximum(lbw - w, 0.0), initial=0.0),
+                         np.max(np.maximum(w - ubw, 0.0), initial=0.0)))
+        tol = float(self.config["solution_tolerance"])
+        if not np.isfinite(viol) or viol > tol:
+            raise PlanFailed(f"IPOPT {status} after {iters} iterations but constraint violation {viol:.3g} > {tol:g}")
+        self._previous = {"x": w, "x0": x0, "lam_x": np.asarray(sol["lam_x"], float).ravel(),
+                          "lam_g": np.asarray(sol["lam_g"], float).ravel()}
+        blocks = self._unpack(w)
+        if self._compressed:
+            blocks["Xm"] = np.asarray(self._mid_fun(w, params), float)
+        duration = float(blocks["T"][0, 0])
+        times = self.point_times(duration)
+        names = [k for k in times if k.startswith("X")]
+        t_pts = np.concatenate([[0.0]] + [times[k] for k in names])
+        x_pts = np.concatenate([x0[None]] + [blocks[k].T for k in names])
+        if self.method == "hermite-simpson":
+            knot_u, mid_u = blocks["Uk"].T, blocks["Um"].T
+        else:
+            knot_u, mid_u = blocks["U"].T, None
+        self.last_solution = Solution(
+            duration_s=duration, t_s=t_pts, states=x_pts, controls=np.zeros((len(t_pts), 4)), status=status,
+            iterations=iters, solve_time_s=self._solve_time_s,
+            cost=float(sol["f"]), max_violation=viol, guess=source, method=self.method, intervals=self.n,
+            knot_controls=knot_u, mid_controls=mid_u, heading_rad=psi0)
+        order = np.argsort(t_pts, kind="stable")
+        self.last_solution.t_s = t_pts[order]
+        self.last_solution.states = x_pts[order]
+        self.last_solution.controls = self.last_solution.control(self.last_solution.t_s)
+        return self._trajectory(self.last_solution)
+
+    def _shifted_previous(self, x0: np.ndarray) -> np.ndarray:
+        """The previous solution, its positions and velocities shifted by the difference of the launch
+        states, faded out linearly in time (full at t = 0, none at the end): it then starts at this launch
+        and still ends at the perch."""
+        w = self._previous["x"].copy()
+        dx = x0[0:6] - self._previous["x0"][0:6]
+        duration = float(w[0])
+        times = self.point_times(duration)
+        for name, (start, rows, cols) in self._offsets.items():
+            if name.startswith("X"):
+                fade = 1.0 - times[name] / duration
+                idx = start + np.arange(cols)[:, None] * rows + np.arange(6)[None, :]
+                w[idx] += fade[:, None] * dx[None, :]
+        return w
+
+    def _solve(self, solver, args):
+        """One IPOPT call: (solution, return_status, iterations, success)."""
+        t0 = time.perf_counter()
+        sol = solver(**args)
+        self._solve_time_s = time.perf_counter() - t0
+        stats = solver.stats()
+        self.last_stats = stats
+        status = str(stats.get("return_status", "unknown"))
+        iters = int(stats.get("iter_count", -1))
+        ok = bool(stats.get("success", False))
+        if status == "Solved_To_Acceptable_Level" and not self.config["accept_acceptable"]:
+            ok = False
+        return sol, status, iters, ok
+
+    # ------------------------------------------------------------------ trajectory
+    def _trajectory(self, sol: Solution) -> "CollocationTrajectory":
+        """The plan as a :class:`CollocationTrajectory`, with a, jerk and snap from the model
+        (``casadi_model.outputs``) and the attitude, body-rate and thrust references at its points.
+
+        Points: the solved knots, plus ``trajectory_points_per_interval - 1`` points inside every
+        interval whose states come from integrating the model (RK4, the collocation control
+        parametrisation) from the solved knot state; on 40 intervals the collocation points alone are too
+        sparse for the flatness map to recover the plan's own motor thrusts between them. With Legendre
+        collocation the controls jump at interior knots, so those are left out. The thrust derivatives
+        come from the control parametrisation (Hermite-Simpson: the quadratic of each interval, the mean
+        of both sides at a knot; Legendre: 0 inside an interval) or, with motor lag, from
+        dT_i/dt = (u_i - T_i)/tau_m."""
+        t, x = self._dense_points(sol)
+        sides = {}
+        for side in ("right", "left"):
+            u = sol.control(t, side)
+            u_dot, u_ddot = sol.control_derivatives(t, side)
+            if self.lag:
+                tau = self.vehicle.motor_time_constant_s
+                m_dot = (u - x[:, 13:17]) / tau
+                m_ddot = (u_dot - m_dot) / tau
+            else:
+                m_dot, m_ddot = u_dot, u_ddot
+            if len(t) not in self._outputs_maps:  # mapped once per length (constant for a planner)
+                self._outputs_maps[len(t)] = self._outputs.map(len(t))
+            outs = self._outputs_maps[len(t)](x.T, u.T, m_dot.sum(axis=1)[None], m_ddot.sum(axis=1)[None])
+            sides[side] = [np.asarray(o, float) for o in outs]
+        right, left = sides["right"], sides["left"]
+        r = right[0].reshape(3, len(t), 3).transpose(1, 0, 2)
+        thrust = right[2].ravel()
+        return CollocationTrajectory(t, x[:, 0:3], x[:, 3:6], (left[1].T, right[1].T), (left[3].T, right[3].T),
+                                     (left[4].T, right[4].T), attitude=r, body_rate_radps=x[:, 10:13],
+                                     thrust_n=thrust, yaw_rad=sol.heading_rad)
+
+    def _dense_points(self, sol: Solution) -> tuple[np.ndarray, np.ndarray]:
+        """Times (M,) and planner states (M, nx) of the trajectory's points (see ``_trajectory``)."""
+        n, h = sol.intervals, sol.duration_s / sol.intervals
+        sub = max(1, int(self.config["trajectory_points_per_interval"]))
+        steps = 2  # RK4 steps per sub-segment
+        knot_t = np.arange(n + 1) * h
+        is_knot = np.abs(sol.t_s / h - np.round(sol.t_s / h)) < 1e-9
+        knot_x = sol.states[is_knot]
+        if sub == 1:
+            ts, xs = sol.t_s, sol.states
+        else:
+            v = self.vehicle
+            r = from_quaternion(knot_x[:-1, 6:10])
+            motors = knot_x[:-1, 13:17] if self.lag else None
+            state = State.make(knot_x[:-1, 0:3], knot_x[:-1, 3:6], r, knot_x[:-1, 10:13], motors)
+            dt = h / (sub * steps)
+            inner_t, inner_x = [], []
+            for jj in range(1, sub):
+                for kk in range(steps):
+                    tau = ((jj - 1) * steps + kk + 0.5) * dt
+                    u = sol.control(knot_t[:-1] + tau)
+                    state = step(v, state, u, dt, "rk4")
+                a = state.array
+                xq = [a[:, 0:3], a[:, 3:6], to_quaternion(state.rotation), a[:, 15:18]]
+                if self.lag:
+                    xq.append(a[:, 18:22])
+                inner_t.append(knot_t[:-1] + jj * sub ** -1 * h)
+                inner_x.append(np.concatenate(xq, axis=1))
+            ts = np.concatenate([knot_t] + inner_t)
+            xs = np.concatenate([knot_x] + inner_x)
+        order = np.argsort(ts, kind="stable")
+        return ts[order], xs[order]
+
+class CollocationTrajectory(KnotReferences, PiecewisePolynomialTrajectory):
+    """A plan through points t_0 = 0 < ... < t_M = T whose derivatives are those of the model.
+
+    Given at every point the model's acceleration, jerk and snap (each an array, or a pair of left and
+    right limits where the controls have a kink or a jump), the acceleration on each segment is the
+    quintic Hermite polynomial matching (a, j, s) from the right at its start and from the left at its
+    end; velocity and position are its integrals from the launch (p_0, v_0). So v, a, jerk and snap are
+    exact derivatives of one piecewise polynomial of degree 7, C1 in position and velocity at least,
+    with the model's values at the points. A global quintic correction ``delta(t)`` with
+    ``delta = delta' = delta'' = 0`` at t = 0, ``delta''(T) = 0`` and ``delta(T), delta'(T)`` equal to the
+    solved end position and velocity minus the integrated ones (the transcription error, ~1e-5 m) makes
+    the plan end exactly at the solved end state.
+
+    (Interpolating the solved p, v together with the model's a, j by Hermite polynomials on intervals of
+    ~10 ms would turn the O(h^4) inconsistency between them into a snap error of order delta_p / h^4,
+    i.e. meaningless motor thrusts in the flatness map.)
+
+    Attitude, body-rate and thrust references at the points are interpolated linearly (the attitude
+    re-projected onto SO(3)), as in :class:`perchbench.trajectory.SampledTrajectory`.
+    """
+
+    def __init__(self, t_s, position_m, velocity_mps, acceleration_mps2, jerk_mps3, snap_mps4=None,
+                 attitude=None, body_rate_radps=None, thrust_n=None, yaw_rad: float = 0.0):
+        t = np.asarray(t_s, float)
+        p, v = np.asarray(position_m, float), np.asarray(velocity_mps, float)
+
+        def sides(d):  # (left limits, right limits) at the points
+            if isinstance(d, tuple):
+                return np.asarray(d[0], float), np.asarray(d[1], float)
+            d = np.asarray(d, float)
+            return d, d
+
+        derivs = [sides(acceleration_mps2), sides(jerk_mps3)]
+        if snap_mps4 is not None:
+            derivs.append(sides(snap_mps4))
+        nd = len(derivs)
+        h = np.diff(t)
+        # acceleration: Hermite polynomial of degree 2 nd - 1 per segment, in tau = t - t_i, from the
+        # right limits at its start and the left limits at its end
+        scale = h[:, None, None] ** np.arange(nd)[None, None, :]
+        ends = np.concatenate([np.stack([d[1][:-1] for d in derivs], -1) * scale,
+                               np.stack([d[0][1:] for d in derivs], -1) * scale], axis=-1)  # (S, 3, 2 nd)
+        c_a = (ends @ hermite_matrix(nd).T) / h[:, None, None] ** np.arange(2 * nd)[None, None, :]
+        k = np.arange(2 * nd)
+        c_v = c_a / (k + 1)  # velocity increment coefficients of tau^(k+1)
+        c_p = c_a / ((k + 1) * (k + 2))  # position coefficients of tau^(k+2)
+        hp = h[:, None, None] ** k[None, None, :]
+        dv = np.sum(c_v * hp * h[:, None, None], axis=-1)
+        v_knots = v[0] + np.concatenate([np.zeros((1, 3)), np.cumsum(dv, axis=0)])
+        dp = v_knots[:-1] * h[:, None] + np.sum(c_p * hp * h[:, None, None] ** 2, axis=-1)
+        p_knots = p[0] + np.concatenate([np.zeros((1, 3)), np.cumsum(dp, axis=0)])
+        degree = 2 * nd + 1
+        coeffs = np.zeros((len(h), 3, degree + 1))
+        coeffs[:, :, 0] = p_knots[:-1]
+        coeffs[:, :, 1] = v_knots[:-1]
+        coeffs[:, :, 2:] = c_p
+        # global correction delta(t) = sum_k d_k t^k (quintic), re-expanded about each segment start
+        duration = float(t[-1])
+        self.end_correction_m = p[-1] - p_knots[-1]
+        self.end_correction_mps = v[-1] - v_knots[-1]
+        rhs = np.stack([np.zeros(3), np.zeros(3), np.zeros(3), self.end_correction_m,
+                        self.end_correction_mps * duration, np.zeros(3)])
+        d_t = (hermite_matrix(3) @ rhs) / duration ** np.arange(6)[:, None]  # (6, 3), in t
+        start = t[:-1]
+        for kk in range(6):
+            for jj in range(kk + 1):
+                coeffs[:, :, jj] += math.comb(kk, jj) * start[:, None] ** (kk - jj) * d_t[kk][None, :]
+        super().__init__(t, coeffs, np.full((len(h), 1), float(yaw_rad)))
+        self.knot_t_s = t
+        self.knot_attitude = None if attitude is None else np.asarray(attitude, float)
+        self.knot_body_rate = None if body_rate_radps is None else np.asarray(body_rate_radps, float)
+        self.knot_thrust = None if thrust_n is None else np.asarray(thrust_n, float)
+
+
+
+def _collocation_coefficients(tau: np.ndarray):
+    """Lagrange collocation matrices for the points ``tau`` (tau[0] = 0): C[j, r] = dL_j/dtau at tau_r,
+    D[j] = L_j(1), B[j] = int_0^1 L_j (the casadi direct_collocation example)."""
+    d = len(tau) - 1
+    cmat = np.zeros((d + 1, d + 1))
+    dvec = np.zeros(d + 1)
+    bvec = np.zeros(d + 1)
+    for j in range(d + 1):
+        p = np.poly1d([1.0])
+        for r in range(d + 1):
+            if r != j:
+                p *= np.poly1d([1.0, -tau[r]]) / (tau[j] - tau[r])
+        dvec[j] = p(1.0)
+        dp = np.polyder(p)
+        for r in range(d + 1):
+            cmat[j, r] = dp(tau[r])
+        bvec[j] = np.polyint(p)(1.0)
+    return cmat, dvec, bvec
+

@@ -1,0 +1,213 @@
+"""``rl``: the paper's RL planner (Sections II-C and III). The trained policy, which commands the four
+motor thrusts, is rolled out deterministically (mean action) in the nominal model from the launch state
+until the centre of mass crosses the wall; the rollout is the plan.
+
+The rollout uses :func:`perchbench.dynamics.step` with the control period and integrator the policy was
+trained with (its file's metadata, ``env.dt_s`` and ``env.integrator``), motors starting at hover
+thrust as in training. Every control step is one knot of a :class:`~perchbench.trajectory.SampledTrajectory`:
+
+* position and velocity of the rollout;
+* acceleration from the model, ``a = R e3 T / m + g`` (not by differentiating positions), with T the
+  knot's collective thrust: the mean of the commands held over the steps before and after the knot;
+* jerk from the body rates and the thrust rate, ``j = R (Omega x e3) T / m + R e3 dT/dt / m``, with
+  ``dT/dt`` the change of the commanded collective thrust across the knot over one step;
+* the attitude, body rates and collective thrust the rollout assumed (Stage III trackers use them).
+
+The last knot is the wall crossing, integrated with the model inside the step that crosses (the knot
+before it is dropped when the crossing falls in the first half of a step, so that no segment is much
+shorter than a step). A rollout that hits the floor, leaves the box, spins up, times out, or whose
+contact misses the success criteria in ``rl.toml`` raises :class:`~perchbench.planning.PlanFailed`.
+No torch: the policy runs through :mod:`perchbench.learning.numpy_policy`.
+"""
+
+from __future__ import annotations
+
+import math
+from functools import lru_cache
+from pathlib import Path
+
+import numpy as np
+
+from perchbench.dynamics import State, step
+from perchbench.launches import Launch
+from perchbench.learning.numpy_policy import observation_np, thrust_from_action_np
+from perchbench.learning.policy_file import PolicyFile, check_vehicle, load_policy
+from perchbench.planning import PlanFailed, Planner
+from perchbench.rotations import pitch_deg
+from perchbench.trajectory import SampledTrajectory
+
+SHIPPED_POLICY = Path(__file__).with_name("rl_policy.npz")
+
+
+@lru_cache(maxsize=8)
+def _cached_policy(path: str, mtime: float) -> PolicyFile:
+    return load_policy(path)
+
+
+def resolve_policy(path_text: str, vehicle) -> tuple[PolicyFile, Path]:
+    """The policy named by a config value ("" = the shipped one), checked against ``vehicle`` (warns)."""
+    path = Path(path_text) if path_text else SHIPPED_POLICY
+    mtime = path.stat().st_mtime if path.exists() else 0.0
+    policy = _cached_policy(str(path), mtime)
+    check_vehicle(policy, vehicle, path)
+    return policy, path
+
+
+def rollout(policy: PolicyFile, vehicle, target, state0: np.ndarray, max_time_s: float, box: dict | None = None):
+    """Deterministic rollout of ``policy`` from flat states (N, 22) in the nominal model.
+
+    Returns (states (K+1, N, 22), commands (K, N, 4), outcome (N,) str, crossing step (N,) int, fraction (N,)).
+    Vehicles stop being integrated after their episode ended (their states are then frozen).
+    """
+    env = policy.env
+    dt, integ = float(env["dt_s"]), env["integrator"]
+    box = box or env
+    net = policy.numpy_policy()
+    perch = np.asarray(target.point_m, dtype=float)
+    lo, hi = vehicle.thrust_min_n, vehicle.thrust_max_n
+    n = state0.shape[0]
+    x = state0.copy()
+    states, commands = [x.copy()], []
+    outcome = np.array(["running"] * n, dtype=object)
+    cross_k = np.full(n, -1)
+    frac = np.zeros(n)
+    active = np.ones(n, dtype=bool)
+    n_steps = int(math.ceil(max_time_s / dt))
+    floor_z = target.floor_z_m
+    for k in range(n_steps):
+        u = thrust_from_action_np(net.mean_action(observation_np(x, perch)), lo, hi)
+        x_new = step(vehicle, State(x), u, dt, integ).array
+        crossed = active & (x[:, 0] < perch[0]) & (x_new[:, 0] >= perch[0])
+        bad = active & ~crossed & (~np.all(np.isfinite(x_new), axis=1) | (x_new[:, 2] <= floor_z)
+                                   | (x_new[:, 0] < float(box.get("box_x_min", -3.0)))
+                                   | np.any(np.abs(x_new[:, 1:3] - perch[1:3]) > float(box.get("box_yz_max", 1.6)), axis=1)
+                                   | (np.linalg.norm(x_new[:, 15:18], axis=1) > float(box.get("max_body_rate_radps", 30.0))))
+        for i in np.flatnonzero(crossed):
+            outcome[i], cross_k[i] = "contact", k
+            frac[i] = (perch[0] - x[i, 0]) / (x_new[i, 0] - x[i, 0])
+        for i in np.flatnonzero(bad):
+            xi = x_new[i]
+            outcome[i] = ("floor" if xi[2] <= floor_z else "diverged")
+        commands.append(u)
+        x_new[~active] = x[~active]
+        active &= ~(crossed | bad)
+        states.append(x_new.copy())
+        x = x_new
+        if not active.any():
+            break
+    outcome[active] = "timeout"
+    return np.array(states), np.array(commands), outcome, cross_k, frac
+
+
+def crossing_state(vehicle, x_k: np.ndarray, u_k: np.ndarray, dt: float, integrator: str, frac: float,
+                   wall_x: float) -> tuple[np.ndarray, float]:
+    """The state on the wall inside step k, integrated with the model from ``x_k`` (22,) under ``u_k`` for
+    ``s dt``; ``s`` starts from the linear-interpolation fraction and is refined by secant steps so that
+    the crossing is consistent with the model (linear interpolation of p is off by ~a dt^2 / 8, which a
+    Hermite segment of a few ms turns into km/s^3 of jerk)."""
+    def at(s):
+        return step(vehicle, State(x_k[None]), u_k[None], s * dt, integrator).array[0]
+    s0, s1 = max(frac, 1e-6), min(1.0, max(frac, 1e-6) * 1.01 + 1e-4)
+    f0, f1 = at(s0)[0] - wall_x, at(s1)[0] - wall_x
+    for _ in range(4):
+        if abs(f1) < 1e-12 or f1 == f0:
+            break
+        s0, s1, f0 = s1, float(np.clip(s1 - f1 * (s1 - s0) / (f1 - f0), 1e-6, 1.0)), f1
+        f1 = at(s1)[0] - wall_x
+    xc = at(s1)
+    xc[0] = wall_x
+    return xc, s1
+
+
+def trajectory_from_rollout(vehicle, dt: float, integrator: str, states: np.ndarray, commands: np.ndarray,
+                            k_cross: int, frac: float, wall_x: float = 0.0) -> tuple[SampledTrajectory, np.ndarray]:
+    """Knots 0..k_cross and the crossing of one vehicle's rollout (states (K+1, 22), commands (K, 4)).
+
+    The commands are held over each step, so the model's acceleration jumps at every knot; a knot takes
+    the mean of the collective thrusts on either side, ``T_k = (T_cmd[k-1] + T_cmd[k]) / 2``, and the
+    thrust rate ``(T_cmd[k] - T_cmd[k-1]) / dt`` (at the first knot the command, rate 0). On the crossing
+    knot (inside a step) the thrust is that step's command, rate 0.
+    """
+    xc, s = crossing_state(vehicle, states[k_cross], commands[k_cross], dt, integrator, frac, wall_x)
+    # drop the knot before the crossing when the crossing falls early in the step: no segment much
+    # shorter than a step
+    keep = k_cross + 1 if (s >= 0.5 or k_cross == 0) else k_cross
+    xs = np.concatenate([states[:keep], xc[None]], axis=0)
+    t = np.concatenate([dt * np.arange(keep), [dt * (k_cross + s)]])
+    t_cmd = commands[: k_cross + 1].sum(axis=1)
+    thrust = np.empty(keep + 1)
+    t_rate = np.zeros(keep + 1)
+    thrust[0] = t_cmd[0]
+    if keep > 1:
+        thrust[1:keep] = 0.5 * (t_cmd[0:keep - 1] + t_cmd[1:keep])
+        t_rate[1:keep] = (t_cmd[1:keep] - t_cmd[0:keep - 1]) / dt
+    thrust[keep] = t_cmd[k_cross]
+    rot = xs[:, 6:15].reshape(-1, 3, 3)
+    omega = xs[:, 15:18]
+    m = vehicle.mass_kg
+    bz = rot[:, :, 2]
+    acc = bz * (thrust / m)[:, None] + vehicle.gravity_vector
+    bz_dot = np.einsum("kij,kj->ki", rot, np.cross(omega, np.array([0.0, 0.0, 1.0])))
+    jerk = bz_dot * (thrust / m)[:, None] + bz * (t_rate / m)[:, None]
+    traj = SampledTrajectory(t, xs[:, 0:3], xs[:, 3:6], acc, jerk, attitude=rot, body_rate_radps=omega,
+                             thrust_n=thrust)
+    return traj, xc
+
+
+class RLPlanner(Planner):
+    """The trained policy's deterministic rollout in the nominal model (parameters in ``rl.toml``)."""
+
+    name = "rl"
+    config_file = Path(__file__).with_name("rl.toml")
+
+    def setup(self) -> None:
+        self.policy, self.policy_path = resolve_policy(str(self.config["policy"]), self.vehicle)
+
+    def _ensure(self) -> None:
+        if not hasattr(self, "policy"):
+            self.setup()
+
+    def plan(self, launch: Launch) -> SampledTrajectory:
+        self._ensure()
+        x0 = np.zeros((1, 22))
+        x0[0, 0:3], x0[0, 3:6] = launch.position_m, launch.velocity_mps
+        x0[0, 6:15], x0[0, 15:18] = np.asarray(launch.rotation).reshape(9), launch.body_rate_radps
+        x0[0, 18:22] = self.vehicle.hover_thrust_n / 4
+        states, commands, outcome, k_cross, frac = rollout(self.policy, self.vehicle, self.target, x0,
+                                                           float(self.config["max_time_s"]))
+        if outcome[0] != "contact":
+            raise PlanFailed(f"policy rollout ended with {outcome[0]} before reaching the wall")
+        dt = float(self.policy.env["dt_s"])
+        traj, xc = trajectory_from_rollout(self.vehicle, dt, self.policy.env["integrator"], states[:, 0], commands[:, 0],
+                                           int(k_cross[0]), float(frac[0]), float(self.target.point_m[0]))
+        err_cm = 100 * float(np.hypot(*(xc[1:3] - self.target.point_m[1:3])))
+        pitch = float(pitch_deg(xc[6:15].reshape(3, 3)))
+        if err_cm > self.config["contact_error_max_cm"]:
+            raise PlanFailed(f"policy rollout misses the perch point by {err_cm:.1f} cm")
+        if abs(pitch - 90.0) > self.config["pitch_error_max_deg"]:
+            raise PlanFailed(f"policy rollout reaches the wall at pitch {pitch:.1f} deg")
+        if xc[3] > self.config["normal_speed_max_mps"]:
+            raise PlanFailed(f"policy rollout hits the wall at {xc[3]:.2f} m/s")
+        return traj
+
+    def plan_batch(self, launches: list[Launch]) -> list[SampledTrajectory | None]:
+        """Plan many launches in one batched rollout; None where the rollout did not perch."""
+        self._ensure()
+        n = len(launches)
+        x0 = np.zeros((n, 22))
+        for i, la in enumerate(launches):
+            x0[i, 0:3], x0[i, 3:6] = la.position_m, la.velocity_mps
+            x0[i, 6:15], x0[i, 15:18] = np.asarray(la.rotation).reshape(9), la.body_rate_radps
+        x0[:, 18:22] = self.vehicle.hover_thrust_n / 4
+        states, commands, outcome, k_cross, frac = rollout(self.policy, self.vehicle, self.target, x0,
+                                                           float(self.config["max_time_s"]))
+        dt = float(self.policy.env["dt_s"])
+        out: list[SampledTrajectory | None] = []
+        for i in range(n):
+            if outcome[i] != "contact":
+                out.append(None)
+                continue
+            traj, _ = trajectory_from_rollout(self.vehicle, dt, self.policy.env["integrator"], states[:, i], commands[:, i],
+                                              int(k_cross[i]), float(frac[i]), float(self.target.point_m[0]))
+            out.append(traj)
+        return out

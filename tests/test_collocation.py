@@ -1,0 +1,232 @@
+"""The ``collocation`` planner: the CasADi model against the numpy physics, the constraints at the
+solution, open-loop replay of the solved thrusts in the plant integrator, the failure path and an
+end-to-end run."""
+
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from perchbench.cli import main
+from perchbench.dynamics import State, derivative, step
+from perchbench.errors import PlanFailed
+from perchbench.feasibility import check_feasibility
+from perchbench.launches import load_launch_set
+from perchbench.rotations import attitude_error_deg, from_quaternion
+from perchbench.vehicle import Vehicle, load_vehicle
+from planners import casadi_model
+from planners.collocation import CollocationPlanner
+
+REPLAY_DT_S = 0.001
+
+
+def _random_quaternions(rng, n):
+    q = rng.normal(size=(n, 4))
+    return q / np.linalg.norm(q, axis=1, keepdims=True)
+
+
+def _vehicles():
+    lagged = Vehicle(name="lagged", mass_kg=0.8, inertia_kgm2=np.array([[0.003, 1e-4, -2e-4], [1e-4, 0.0025, 5e-5],
+                                                                         [-2e-4, 5e-5, 0.005]]),
+                     arm_length_m=0.15, torque_coefficient_m=0.012, thrust_min_n=0.1, thrust_max_n=5.0,
+                     motor_time_constant_s=0.03)
+    return [load_vehicle("default"), load_vehicle("crazyflie"), lagged]
+
+
+@pytest.mark.parametrize("vehicle", _vehicles(), ids=lambda v: v.name)
+def test_casadi_model_matches_numpy_dynamics(vehicle):
+    rng = np.random.default_rng(1)
+    n = 50
+    q = _random_quaternions(rng, n)
+    r = from_quaternion(q)
+    p, v, w = rng.normal(size=(n, 3)), rng.normal(size=(n, 3)), rng.normal(scale=5.0, size=(n, 3))
+    motors = rng.uniform(vehicle.thrust_min_n, vehicle.thrust_max_n, size=(n, 4))
+    u = rng.uniform(vehicle.thrust_min_n, vehicle.thrust_max_n, size=(n, 4))
+    x22 = State.make(p, v, r, w, motors).array
+    ref = derivative(vehicle, x22, u)
+    scale = np.maximum(1.0, np.abs(ref))
+
+    # the 22-entry form, entry for entry
+    f22 = casadi_model.flat_rhs(vehicle)
+    got = np.asarray(f22.map(n)(x22.T, u.T)).T
+    assert np.all(np.abs(got - ref) <= 1e-9 * scale)
+
+    # the planner's quaternion form: same p, v, Omega (and motor) derivatives, and d R(q)/dt = R hat(Omega)
+    fq = casadi_model.quaternion_rhs(vehicle)
+    nx = casadi_model.state_size(vehicle)
+    xq = np.concatenate([p, v, q, w] + ([motors] if nx == 17 else []), axis=1)
+    dq = np.asarray(fq.map(n)(xq.T, u.T)).T
+    assert np.all(np.abs(dq[:, 0:6] - ref[:, 0:6]) <= 1e-9 * scale[:, 0:6])
+    assert np.all(np.abs(dq[:, 10:13] - ref[:, 15:18]) <= 1e-9 * scale[:, 15:18])
+    if nx == 17:
+        assert np.all(np.abs(dq[:, 13:17] - ref[:, 18:22]) <= 1e-9 * scale[:, 18:22])
+    qs = ca.SX.sym("q", 4)
+    r_of_q = casadi_model.rotation_from_quaternion(qs)
+    r_flat = ca.reshape(r_of_q.T, 9, 1)  # row-major, as STATE_LAYOUT
+    jac = ca.Function("rotation_jacobian", [qs], [ca.jacobian(r_flat, qs), r_flat])
+    for i in range(n):
+        j_i, r_i = jac(q[i])
+        assert np.allclose(np.asarray(r_i).ravel(), r[i].ravel(), atol=1e-12)
+        r_dot = np.asarray(j_i) @ dq[i, 6:10]
+        assert np.all(np.abs(r_dot - ref[i, 6:15]) <= 1e-9 * scale[i, 6:15])
+
+
+@pytest.fixture(scope="module")
+def solved():
+    """The default planner on four paper launches: (planner, [(launch, trajectory, solution)])."""
+    vehicle = load_vehicle("default")
+    launch_set = load_launch_set("paper")
+    planner = CollocationPlanner(vehicle, launch_set.target)
+    planner.setup()
+    out = []
+    for launch in launch_set.generate(4, seed=0):
+        traj = planner.plan(launch)
+        out.append((launch, traj, planner.last_solution))
+    return planner, out
+
+
+def test_constraints_met_at_the_solution(solved):
+    planner, results = solved
+    c = planner.config
+    v = planner.vehicle
+    target = planner.target
+    for launch, traj, sol in results:
+        assert sol.status in ("Solve_Succeeded", "Solved_To_Acceptable_Level") and sol.max_violation <= 1e-5
+        x = sol.states
+        assert c["duration_min_s"] <= sol.duration_s <= c["duration_max_s"]
+        assert np.allclose(x[0, 0:3], launch.position_m) and np.allclose(x[0, 3:6], launch.velocity_mps)
+        # terminal: perch point, b_z = -x, b_x = +z (terminal_yaw = fixed), speeds, body rate
+        end = x[-1]
+        r_end = from_quaternion(end[6:10])
+        assert np.allclose(end[0:3], target.point_m, atol=1e-5)
+        assert np.allclose(r_end[:, 2], [-1, 0, 0], atol=1e-5)
+        assert np.allclose(r_end[:, 0], [0, 0, 1], atol=1e-5)
+        assert c["normal_speed_min_mps"] - 1e-6 <= end[3] <= c["normal_speed_max_mps"] + 1e-6
+        assert np.hypot(end[4], end[5]) <= c["tangential_speed_max_mps"] + 1e-6
+        assert np.linalg.norm(end[10:13]) <= c["terminal_body_rate_max_radps"] + 1e-6
+        # path: before the wall, above the floor, body rates and motor thrusts within the limits
+        assert np.all(x[:-1, 0] <= target.point_m[0] + 1e-6)
+        assert np.all(x[:, 2] >= target.floor_z_m + c["floor_clearance_m"] - 1e-6)
+        rate_max = (1 - c["body_rate_margin"]) * v.body_rate_max_radps
+        assert np.all(np.linalg.norm(x[:, 10:13], axis=1) <= rate_max + 1e-6)
+        u = np.concatenate([sol.knot_controls, sol.mid_controls])
+        assert np.all(u >= planner.u_lo - 1e-6) and np.all(u <= planner.u_hi + 1e-6)
+        assert np.all(np.abs(np.linalg.norm(x[:, 6:10], axis=1) - 1) < 1e-3)
+        # the Trajectory: starts at launch, ends at the perch, passes the harness's feasibility check
+        s0, s1 = traj.sample(0.0), traj.sample(traj.duration)
+        assert np.allclose(s0.position_m, launch.position_m, atol=1e-9)
+        assert np.allclose(s1.position_m, target.point_m, atol=1e-6)
+        assert np.allclose(s1.attitude[:, 2], [-1, 0, 0], atol=1e-5)
+        assert check_feasibility(traj, v, margin=0.05).feasible
+        # its derivatives are those of one curve
+        t = np.linspace(0.1, traj.duration - 0.1, 7)
+        e = 1e-5
+        fd = (traj.sample(t + e).position_m - traj.sample(t - e).position_m) / (2 * e)
+        assert np.allclose(fd, traj.sample(t).velocity_mps, atol=1e-6)
+
+
+def _replay(planner, launch, sol):
+    """The solved motor commands in the plant integrator (RK4, no feedback): steps of at most
+    REPLAY_DT_S that divide every collocation interval, each holding the control parametrisation's
+    value at the step's midpoint. Returns the state at t = T."""
+    v = planner.vehicle
+    state = State.make(launch.position_m, launch.velocity_mps, launch.rotation[None], launch.body_rate_radps,
+                       np.full((1, 4), v.hover_thrust_n / 4))
+    per_interval = int(np.ceil(sol.duration_s / sol.intervals / REPLAY_DT_S))
+    n_steps = per_interval * sol.intervals
+    dt = sol.duration_s / n_steps
+    for k in range(n_steps):
+        u = sol.control((k + 0.5) * dt)
+        state = step(v, state, u, dt, "rk4")
+    return state
+
+
+def test_open_loop_replay_reaches_the_perch(solved):
+    planner, results = solved
+    for launch, _, sol in results:
+        final = _replay(planner, launch, sol)
+        err_cm = 100 * np.linalg.norm(final.position_m[0] - planner.target.point_m)
+        att_deg = float(attitude_error_deg(final.rotation[0]))
+        assert err_cm <= 2.0, (launch.index, err_cm)
+        assert att_deg <= 3.0, (launch.index, att_deg)
+
+
+def test_legendre_and_warm_start():
+    vehicle = load_vehicle("default")
+    launch_set = load_launch_set("paper")
+    launches = launch_set.generate(2, seed=3)
+    planner = CollocationPlanner(vehicle, launch_set.target, {"method": "legendre", "warm_start": True})
+    planner.setup()
+    guesses = []
+    for launch in launches:
+        traj = planner.plan(launch)
+        guesses.append(planner.last_solution.guess)
+        assert np.allclose(traj.sample(traj.duration).position_m, launch_set.target.point_m, atol=1e-6)
+        final = _replay(planner, launch, planner.last_solution)
+        assert 100 * np.linalg.norm(final.position_m[0] - launch_set.target.point_m) <= 2.0
+        assert attitude_error_deg(final.rotation[0]) <= 3.0
+    assert guesses == ["minsnap", "warm"]
+
+
+def test_motor_lag_vehicle():
+    """With motor_time_constant_s > 0 the motor thrusts are states and the controls the commands."""
+    vehicle = load_vehicle("default").scaled(motor_time_constant_s=0.02, name="lagged")
+    launch_set = load_launch_set("paper")
+    launch = launch_set.generate(2, seed=0)[1]
+    planner = CollocationPlanner(vehicle, launch_set.target)
+    traj = planner.plan(launch)
+    sol = planner.last_solution
+    assert sol.states.shape[1] == 17
+    assert np.allclose(sol.states[0, 13:17], vehicle.hover_thrust_n / 4)
+    assert check_feasibility(traj, vehicle, margin=0.05).feasible
+    final = _replay(planner, launch, sol)
+    assert 100 * np.linalg.norm(final.position_m[0] - launch_set.target.point_m) <= 2.0
+    assert attitude_error_deg(final.rotation[0]) <= 3.0
+
+
+def test_failure_gives_plan_failed_with_the_ipopt_status():
+    vehicle = load_vehicle("default")
+    launch_set = load_launch_set("paper")
+    launch = launch_set.generate(1, seed=0)[0]
+    planner = CollocationPlanner(vehicle, launch_set.target, {"ipopt_max_iter": 2})
+    with pytest.raises(PlanFailed, match="IPOPT Maximum_Iterations_Exceeded"):
+        planner.plan(launch)
+    # a target out of reach within the time bounds: 1 m away in at most 0.35 s with these motors
+    weak = Vehicle(name="weak", mass_kg=1.0, inertia_kgm2=[0.0023, 0.0023, 0.004], arm_length_m=0.17,
+                   torque_coefficient_m=0.016, thrust_min_n=0.0, thrust_max_n=3.0)
+    planner = CollocationPlanner(weak, launch_set.target, {"duration_max_s": 0.35, "ipopt_max_iter": 100})
+    with pytest.raises(PlanFailed, match="IPOPT (Infeasible_Problem_Detected|Restoration_Failed|"
+                                         "Maximum_Iterations_Exceeded|Local_Infeasibility)"):
+        planner.plan(launch)
+
+
+def _rows(path: Path) -> list[dict]:
+    with path.open(newline="") as fh:
+        return list(csv.DictReader(fh))
+
+
+def test_run_end_to_end(tmp_path: Path):
+    out = tmp_path / "colloc"
+    assert main(["run", "--planner", "collocation", "--n", "3", "--out", str(out), "--quiet"]) == 0
+    rows = _rows(out / "results.csv")
+    assert len(rows) == 3 and all(r["planner"] == "collocation" for r in rows)
+    for r in rows:
+        assert r["reason"] == "perched", r
+        assert abs(float(r["contact_y_cm"])) < 1 and abs(float(r["contact_z_cm"])) < 1
+        assert abs(float(r["pitch_deg"]) - 90) < 3
+        assert r["feasible"] == "True"
+
+
+def test_plan_failed_rows_through_the_harness(tmp_path: Path):
+    out = tmp_path / "fail"
+    assert main(["run", "--planner", "collocation", "--n", "2", "--out", str(out), "--quiet",
+                 "--set", "collocation.ipopt_max_iter=1"]) == 0
+    rows = _rows(out / "results.csv")
+    assert len(rows) == 2
+    for r in rows:
+        assert r["reason"] == "plan_failed" and r["success"] == "False"
+        assert "IPOPT Maximum_Iterations_Exceeded" in r["detail"]

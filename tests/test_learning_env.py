@@ -1,0 +1,221 @@
+"""The torch perching environment, networks, policy files, checkpoints and a short training run."""
+
+import json
+import math
+import warnings
+
+import numpy as np
+import pytest
+import torch
+
+from perchbench.dynamics import State, step
+from perchbench.errors import UserInputError
+from perchbench.learning import env as tenv
+from perchbench.learning import numpy_policy as npol
+from perchbench.learning.env import EnvConfig, PerchEnv, TorchModel, step_torch
+from perchbench.learning.networks import Actor
+from perchbench.learning.policy_file import check_vehicle, load_policy, save_policy
+from perchbench.learning.train import TrainConfig, Trainer, eval_states, evaluate
+from perchbench.rotations import project_to_so3
+from perchbench.vehicle import load_vehicle
+
+torch.set_num_threads(1)
+
+
+def _random_states(n, seed):
+    rng = np.random.default_rng(seed)
+    rot = project_to_so3(rng.normal(size=(n, 3, 3)))
+    return np.concatenate([rng.normal(size=(n, 3)), rng.normal(size=(n, 3)), rot.reshape(n, 9),
+                           3 * rng.normal(size=(n, 3)), rng.uniform(0, 6.5, (n, 4))], axis=1), rng
+
+
+@pytest.mark.parametrize("integrator", ["euler", "rk4"])
+@pytest.mark.parametrize("motor_lag", [0.0, 0.03])
+def test_env_step_matches_core_dynamics_float64(integrator, motor_lag):
+    vehicle = load_vehicle("default").scaled(mass_scale=1.1, motor_time_constant_s=motor_lag)
+    x, rng = _random_states(200, 1)
+    u = rng.uniform(0, 6.5, (200, 4))
+    for dt in (0.001, 0.01):
+        ref = step(vehicle, State(x.copy()), u, dt, integrator).array
+        got = step_torch(TorchModel(vehicle, torch.float64), torch.tensor(x), torch.tensor(u), dt, integrator).numpy()
+        assert np.max(np.abs(ref - got)) < 1e-10
+
+
+def test_env_rollout_matches_core_dynamics_over_many_steps():
+    vehicle = load_vehicle("crazyflie")
+    x, rng = _random_states(16, 2)
+    x[:, 15:18] *= 0.1
+    model = TorchModel(vehicle, torch.float64)
+    xt = torch.tensor(x)
+    for k in range(100):
+        u = rng.uniform(vehicle.thrust_min_n, vehicle.thrust_max_n, (16, 4))
+        x = step(vehicle, State(x), u, 0.005, "rk4").array
+        xt = step_torch(model, xt, torch.tensor(u), 0.005, "rk4")
+    assert np.max(np.abs(x - xt.numpy())) < 1e-10
+
+
+def test_constants_shared_with_numpy_side():
+    assert (npol.OBS_SIZE, npol.POS_SCALE_M, npol.VEL_SCALE_MPS, npol.RATE_SCALE_RADPS) == (
+        tenv.OBS_SIZE, tenv.POS_SCALE_M, tenv.VEL_SCALE_MPS, tenv.RATE_SCALE_RADPS)
+
+
+def test_numpy_forward_matches_torch():
+    torch.manual_seed(3)
+    actor = Actor(hover_action=-0.3)
+    with torch.no_grad():
+        for p in actor.parameters():
+            p.add_(0.3 * torch.randn_like(p))
+    x, _ = _random_states(500, 4)
+    perch = np.array([0.0, 0.1, -0.2])
+    obs_t = tenv.observation(torch.tensor(x), torch.tensor(perch))
+    obs_n = npol.observation_np(x, perch)
+    np.testing.assert_allclose(obs_n, obs_t.numpy(), atol=1e-12)
+    linears = [m for m in actor.net if isinstance(m, torch.nn.Linear)]
+    net = npol.NumpyPolicy([(m.weight.detach().double().numpy(), m.bias.detach().double().numpy()) for m in linears])
+    with torch.no_grad():  # float64 on both sides: the comparison is of the maths, not of float32 rounding
+        z_t = actor.double()(obs_t).numpy()
+        thrust_t = tenv.thrust_from_action(torch.tensor(z_t), 0.0, 6.5).numpy()
+    z_n = net.mean_action(obs_n)
+    np.testing.assert_allclose(z_n, z_t, atol=1e-6)
+    np.testing.assert_allclose(npol.thrust_from_action_np(z_n, 0.0, 6.5), thrust_t, atol=1e-6)
+
+
+def test_action_mapping_inside_motor_limits_and_hover():
+    z = torch.linspace(-20, 20, 101)[:, None].repeat(1, 4)
+    t = tenv.thrust_from_action(z, 0.5, 6.5)
+    assert t.min() >= 0.5 and t.max() <= 6.5
+    hover = tenv.action_from_thrust(2.4525, 0.0, 6.5)
+    assert abs(tenv.thrust_from_action(torch.tensor([hover], dtype=torch.float64), 0.0, 6.5).item() - 2.4525) < 1e-9
+
+
+def test_env_episode_ends_and_reset():
+    vehicle = load_vehicle("default")
+    env = PerchEnv(vehicle, 64, EnvConfig(max_time_s=0.5), seed=0)
+    env.reset()
+    z = torch.full((64, 4), tenv.action_from_thrust(0.0, 0.0, 6.5))  # motors off: everyone falls
+    ended = torch.zeros(64, dtype=torch.bool)
+    for _ in range(60):
+        _, r, done, info = env.step(z)
+        ended |= done
+        assert torch.all(torch.isfinite(r))
+    assert ended.all()  # floor or the 0.5 s time limit
+    # a vehicle flying at the wall at the perch point ends with a contact
+    x = env.sample_launch(1)
+    x[0, 0:3] = torch.tensor([-0.005, 0.0, 0.0])
+    x[0, 3:6] = torch.tensor([1.0, 0.0, 0.0])
+    x_new, r, outcome, success = env.transition(x, torch.zeros(1, 4), torch.zeros(1))
+    assert tenv.OUTCOMES[int(outcome[0])] == "contact" and not bool(success[0])  # level: bad attitude
+
+
+def _tiny_cfg(**kw):
+    base = dict(n_envs=64, rollout_len=8, buffer_segments=2, epochs=1, minibatches=2, eval_every=2, eval_n=16,
+                checkpoint_every=1000)
+    base.update(kw)
+    return TrainConfig(**base)
+
+
+def test_checkpoint_round_trip_resumes_exactly(tmp_path):
+    env_cfg = EnvConfig()
+    straight = Trainer(env_cfg, _tiny_cfg(), seed=5, out=None, progress=False)
+    for _ in range(4):
+        straight.iterate()
+    first = Trainer(env_cfg, _tiny_cfg(), seed=5, out=tmp_path, progress=False)
+    for _ in range(2):
+        first.iterate()
+    first.save_checkpoint()
+    resumed = Trainer.resume(tmp_path, progress=False)
+    assert resumed.iteration == 2
+    for _ in range(2):
+        resumed.iterate()
+    for a, b in zip(straight.actor.parameters(), resumed.actor.parameters()):
+        assert torch.equal(a, b)
+    for a, b in zip(straight.critic.parameters(), resumed.critic.parameters()):
+        assert torch.equal(a, b)
+    assert torch.equal(straight.env.state, resumed.env.state)
+
+
+def test_resume_without_checkpoint_is_a_clear_error(tmp_path):
+    with pytest.raises(UserInputError, match="no checkpoint.pt"):
+        Trainer.resume(tmp_path)
+
+
+def test_policy_file_round_trip_and_errors(tmp_path):
+    trainer = Trainer(EnvConfig(), _tiny_cfg(), seed=0, out=None, progress=False)
+    path = trainer.export(tmp_path / "p.npz")
+    pol = load_policy(path)
+    assert pol.metadata["vehicle"]["name"] == "default" and pol.env["dt_s"] == 0.01
+    assert pol.metadata["seed"] == 0 and "train_config" in pol.metadata
+    obs = np.zeros((3, 18))
+    with torch.no_grad():
+        z_t = trainer.actor(torch.zeros(3, 18)).double().numpy()
+    np.testing.assert_allclose(pol.numpy_policy().mean_action(obs), z_t, atol=1e-5)  # float32 training net
+
+    bad = tmp_path / "corrupt.npz"
+    bad.write_bytes(b"this is not a zip file")
+    with pytest.raises(UserInputError, match="corrupt.npz"):
+        load_policy(bad)
+    truncated = tmp_path / "truncated.npz"
+    truncated.write_bytes(path.read_bytes()[:200])
+    with pytest.raises(UserInputError, match="truncated.npz"):
+        load_policy(truncated)
+    with pytest.raises(UserInputError, match="not found"):
+        load_policy(tmp_path / "missing.npz")
+    # mismatched: wrong input size, wrong output size, wrong format marker
+    w = [(np.zeros((32, 17)), np.zeros(32)), (np.zeros((4, 32)), np.zeros(4))]
+    save_policy(tmp_path / "in.npz", w, np.zeros(4), {"env": {}, "vehicle": {}})
+    with pytest.raises(UserInputError, match="layer 0"):
+        load_policy(tmp_path / "in.npz")
+    w = [(np.zeros((32, 18)), np.zeros(32)), (np.zeros((3, 32)), np.zeros(3))]
+    save_policy(tmp_path / "out.npz", w, np.zeros(4), {"env": {}, "vehicle": {}})
+    with pytest.raises(UserInputError, match="4 motor actions"):
+        load_policy(tmp_path / "out.npz")
+    arrays = dict(np.load(path))
+    arrays["metadata"] = np.array(json.dumps({"format": "something-else"}))
+    np.savez(tmp_path / "fmt.npz", **arrays)
+    with pytest.raises(UserInputError, match="format"):
+        load_policy(tmp_path / "fmt.npz")
+
+
+def test_policy_on_another_vehicle_warns(tmp_path):
+    trainer = Trainer(EnvConfig(), _tiny_cfg(), seed=0, out=None, progress=False)
+    pol = load_policy(trainer.export(tmp_path / "p.npz"))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert check_vehicle(pol, load_vehicle("default"))
+    with pytest.warns(UserWarning, match="crazyflie"):
+        assert not check_vehicle(pol, load_vehicle("crazyflie"))
+
+
+def test_gymnasium_env_and_vector_env():
+    gymnasium = pytest.importorskip("gymnasium")
+    env = gymnasium.make("perchbench.learning.gym_env:perchbench/Perch-v0")
+    obs, _ = env.reset(seed=1)
+    assert obs.shape == (18,) and obs.dtype == np.float32
+    for _ in range(400):
+        obs, r, terminated, truncated, info = env.step(np.full(4, -1.0, dtype=np.float32))  # motors off
+        if terminated or truncated:
+            break
+    assert terminated and info["outcome"] == "floor"
+    vec = gymnasium.make_vec("perchbench/Perch-v0", num_envs=8, vectorization_mode="vector_entry_point")
+    obs, _ = vec.reset(seed=0)
+    obs, r, terminated, truncated, info = vec.step(np.zeros((8, 4), dtype=np.float32))
+    assert obs.shape == (8, 18) and r.shape == (8,) and terminated.shape == (8,)
+
+
+def test_short_training_run_raises_the_return():
+    """~1.5-2.5 min (2 shared cores): 130 iterations of the committed config (4.3 M vehicle-steps, seed 0)
+    raise the deterministic return on 128 held-out paper launches by at least MARGIN over the untrained
+    policy. (The first ~50 iterations dip below the start while the critic learns the crash penalty; the
+    committed run went from -23 to -5 by iteration 120.)"""
+    MARGIN = 5.0
+    cfg = TrainConfig(eval_every=10_000, checkpoint_every=10_000)
+    trainer = Trainer(EnvConfig(), cfg, seed=0, out=None, progress=False)
+    states = eval_states(trainer.env_cfg, trainer.vehicle, 128, 777)
+    before = evaluate(trainer.actor, trainer.vehicle, trainer.env_cfg, states)["return"]
+    for _ in range(ITERATIONS):
+        trainer.iterate()
+    after = evaluate(trainer.actor, trainer.vehicle, trainer.env_cfg, states)["return"]
+    assert after > before + MARGIN, (before, after)
+
+
+ITERATIONS = 130

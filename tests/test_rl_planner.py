@@ -1,0 +1,139 @@
+"""The shipped RL policy through the ``rl`` planner and the ``policy`` tracker, and ``perchbench train``."""
+
+import csv
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from perchbench.cli import main
+from perchbench.errors import PlanFailed, UserInputError
+from perchbench.launches import load_launch_set
+from perchbench.learning.policy_file import load_policy, save_policy
+from perchbench.rotations import pitch_deg
+from perchbench.trajectory import SampledTrajectory
+from perchbench.vehicle import load_vehicle
+from planners.rl import SHIPPED_POLICY, RLPlanner
+
+
+def _planner(**cfg):
+    ls = load_launch_set("paper")
+    return RLPlanner(load_vehicle("default"), ls.target, cfg or None), ls
+
+
+def test_shipped_policy_has_its_metadata():
+    pol = load_policy(SHIPPED_POLICY)
+    meta = pol.metadata
+    for key in ("train_config", "command", "seed", "vehicle", "env", "log_summary"):
+        assert key in meta
+    assert meta["vehicle"]["name"] == "default"
+    assert "perchbench train" in meta["command"]
+
+
+def test_rl_plan_is_a_model_consistent_sampled_trajectory():
+    planner, ls = _planner()
+    vehicle = planner.vehicle
+    traj = planner.plan(ls.generate(1, 11)[0])
+    assert isinstance(traj, SampledTrajectory)
+    end = traj.sample(traj.duration)
+    assert abs(end.position_m[0]) < 1e-9  # ends on the wall
+    assert np.hypot(*end.position_m[1:]) < 0.05 and abs(pitch_deg(end.attitude) - 90) < 10
+    # acceleration from the model at the knots: a = R e3 T / m + g (not differentiated positions)
+    k = traj.knot_t_s
+    s = traj.sample(k)
+    a_model = s.attitude[:, :, 2] * (s.thrust_n / vehicle.mass_kg)[:, None] + vehicle.gravity_vector
+    np.testing.assert_allclose(s.acceleration_mps2[:-1], a_model[:-1], atol=1e-9)
+    # and the velocity the rollout flew is consistent with it (RK4 steps of 10 ms)
+    dv = np.diff(s.velocity_mps, axis=0)[:-1] / np.diff(k)[:-1, None]
+    a_mid = 0.5 * (s.acceleration_mps2[:-2] + s.acceleration_mps2[1:-1])
+    assert np.median(np.abs(dv - a_mid)) < 0.5
+
+
+def test_rl_rollout_that_does_not_perch_is_plan_failed(tmp_path):
+    pol = load_policy(SHIPPED_POLICY)
+    zero = [(np.zeros_like(w), np.zeros_like(b)) for w, b in pol.weights]  # 3.25 N per motor: climbs away
+    path = save_policy(tmp_path / "climb.npz", zero, pol.log_std, {k: v for k, v in pol.metadata.items()
+                                                                    if k not in ("format", "version", "obs_size", "act_size")})
+    planner, ls = _planner(policy=str(path))
+    with pytest.raises(PlanFailed, match="before reaching the wall"):
+        planner.plan(ls.generate(1, 0)[0])
+
+
+def test_planning_imports_no_torch():
+    code = ("import sys; from perchbench.launches import load_launch_set; from perchbench.vehicle import load_vehicle;"
+            "from planners.rl import RLPlanner; import trackers.policy; ls = load_launch_set('paper');"
+            "p = RLPlanner(load_vehicle('default'), ls.target); p.setup(); p.plan(ls.generate(1, 3)[0]);"
+            "assert 'torch' not in sys.modules, 'torch imported'")
+    subprocess.run([sys.executable, "-c", code], check=True)
+
+
+def _rows(path):
+    with open(path) as fh:
+        return list(csv.DictReader(fh))
+
+
+def _perched(tmp_path, tracker):
+    out = tmp_path / tracker
+    assert main(["run", "--planner", "rl", "--tracker", tracker, "--n", "20", "--seed", "4242", "--out", str(out),
+                 "--quiet"]) == 0
+    rows = _rows(out / "results.csv")
+    assert len(rows) == 20
+    return sum(r["reason"] == "perched" for r in rows)
+
+
+def test_shipped_policy_perches_19_of_20(tmp_path):
+    """The policy flying the plant itself (``--tracker policy``): measured 20/20 here, 200/200 on seed 2026."""
+    assert _perched(tmp_path, "policy") >= 19
+
+
+def test_shipped_policy_with_pd_geometric_regression_guard(tmp_path):
+    """``--planner rl`` with the default tracker: measured 14/20 on this seed (179/200 on seed 2026); a guard
+    against regressions, well below the issue's target (see the xfail below and docs/rl.md)."""
+    assert _perched(tmp_path, "pd-geometric") >= 12
+
+
+@pytest.mark.xfail(strict=True, reason="target not met: pd-geometric tracks the policy's ~19 rad/s flips with "
+                   "10-14 deg attitude error (14/20 on seed 4242, 179/200 on seed 2026); docs/rl.md")
+def test_shipped_policy_with_pd_geometric_perches_19_of_20(tmp_path):
+    assert _perched(tmp_path, "pd-geometric") >= 19
+
+
+def test_policy_tracker_flies_the_plant(tmp_path):
+    out = tmp_path / "pol"
+    assert main(["run", "--planner", "rl", "--tracker", "policy", "--n", "5", "--seed", "4242", "--out", str(out),
+                 "--quiet"]) == 0
+    rows = _rows(out / "results.csv")
+    assert len(rows) == 5 and sum(r["reason"] == "perched" for r in rows) >= 4
+
+
+def test_policy_tracker_needs_the_rl_planner(capsys):
+    assert main(["run", "--planner", "minsnap", "--tracker", "policy", "--n", "1", "--quiet"]) == 2
+    assert "only works with --planner rl" in capsys.readouterr().err
+
+
+def test_train_without_torch_is_a_one_line_error(monkeypatch, capsys, tmp_path):
+    monkeypatch.setitem(sys.modules, "torch", None)
+    assert main(["train", "--steps", "10", "--out", str(tmp_path / "t")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "torch" in err[0] and err[0].startswith("perchbench: error:")
+
+
+def test_train_cli_log_curve_checkpoint_and_resume(tmp_path, capsys):
+    cfg = tmp_path / "tiny.toml"
+    cfg.write_text("[train]\nn_envs = 64\nrollout_len = 8\nepochs = 1\nminibatches = 2\neval_every = 2\n"
+                   "eval_n = 16\ncheckpoint_every = 2\n")
+    out = tmp_path / "run"
+    assert main(["train", "--config", str(cfg), "--steps", "1024", "--out", str(out), "--quiet"]) == 0
+    for name in ("log.csv", "learning_curve.png", "checkpoint.pt", "policy.npz", "config.toml"):
+        assert (out / name).is_file(), name
+    assert len(_rows(out / "log.csv")) == 2
+    assert main(["train", "--config", str(cfg), "--steps", "1024", "--out", str(out), "--quiet"]) == 2  # exists
+    assert main(["train", "--resume", str(out), "--steps", "2048", "--quiet"]) == 0
+    rows = _rows(out / "log.csv")
+    assert [int(r["iteration"]) for r in rows] == [1, 2, 3, 4]
+    load_policy(out / "policy.npz")
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[train]\nno_such_key = 1\n")
+    assert main(["train", "--config", str(bad), "--out", str(tmp_path / "x"), "--quiet"]) == 2
+    assert "no_such_key" in capsys.readouterr().err

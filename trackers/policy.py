@@ -1,0 +1,38 @@
+"""``policy``: no tracking at all; the RL policy flies the plant's motors itself (the paper's comparison).
+
+Only with ``--planner rl`` (``requires_planner``). Every ``1 / rate_hz`` seconds (default: every plant
+step, 1 kHz) the deterministic policy maps the measured plant state to the four motor thrusts; the plan
+is ignored. It runs under the scenario's mismatch like any tracker (the simulator applies the actuation
+delay and the plant's mass, inertia and motor lag), while the policy itself only knows the nominal
+vehicle. Note that the policy was trained at its own control period (``env.dt_s`` of the policy file,
+10 ms for the shipped one); here it is evaluated more often, at the plant's rate, as the issue asks.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from perchbench.dynamics import State
+from perchbench.tracking import Tracker
+
+
+class PolicyTracker(Tracker):
+    """The trained policy as a feedback controller (parameters in ``policy.toml``)."""
+
+    name = "policy"
+    config_file = Path(__file__).with_name("policy.toml")
+    requires_planner = "rl"
+
+    def reset(self, trajectories, launches, horizon_s: float) -> None:
+        from planners.rl import resolve_policy
+        policy, _ = resolve_policy(str(self.config["policy"]), self.vehicle)
+        self._net = policy.numpy_policy()
+        self._n = len(launches)
+
+    def command(self, t_s: float, state: State) -> np.ndarray:
+        return self._net.thrust(state.array, self.target.point_m, self.vehicle.thrust_min_n, self.vehicle.thrust_max_n)
+
+    def stage(self) -> np.ndarray:
+        return np.zeros(self._n, dtype=int)
