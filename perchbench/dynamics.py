@@ -125,7 +125,7 @@ def derivative(vehicle: Vehicle, x: np.ndarray, command_n: np.ndarray,
     """
     m = vehicle.mass_kg
     j = vehicle.inertia_kgm2
-    j_inv = np.linalg.inv(j)
+    j_inv = vehicle.inverse_inertia_kgm2
     tau_m = vehicle.motor_time_constant_s
     thrust_motor = x[:, 18:22] if tau_m > 0 else command_n
     torque, collective = wrench(vehicle, thrust_motor)
@@ -145,8 +145,12 @@ def derivative(vehicle: Vehicle, x: np.ndarray, command_n: np.ndarray,
     r_dot[:, :, 1] = -r[:, :, 0] * wz[:, None] + r[:, :, 2] * wx[:, None]
     r_dot[:, :, 2] = r[:, :, 0] * wy[:, None] - r[:, :, 1] * wx[:, None]
     dx[:, 6:15] = r_dot.reshape(-1, 9)
-    j_omega = omega @ j.T
-    dx[:, 15:18] = (torque - np.cross(omega, j_omega)) @ j_inv.T
+    jw = omega @ j.T  # Omega x J Omega, written out (np.cross is slow on small batches)
+    gyro = np.empty_like(omega)
+    gyro[:, 0] = wy * jw[:, 2] - wz * jw[:, 1]
+    gyro[:, 1] = wz * jw[:, 0] - wx * jw[:, 2]
+    gyro[:, 2] = wx * jw[:, 1] - wy * jw[:, 0]
+    dx[:, 15:18] = (torque - gyro) @ j_inv.T
     if tau_m > 0:
         dx[:, 18:22] = (command_n - x[:, 18:22]) / tau_m
     else:

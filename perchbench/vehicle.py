@@ -32,6 +32,7 @@ here thrust is along body +z (``docs/conventions.md``), so the row is ``+1``.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -89,19 +90,24 @@ class Vehicle:
         """Collective thrust that balances gravity (N)."""
         return self.mass_kg * self.gravity_mps2
 
-    @property
+    @functools.cached_property
     def allocation_matrix(self) -> np.ndarray:
-        """(4, 4) map from motor thrusts [T1..T4] (N) to [tau_x, tau_y, tau_z (N m), T (N)]."""
+        """(4, 4) map from motor thrusts [T1..T4] (N) to [tau_x, tau_y, tau_z (N m), T (N)] (read-only)."""
         d = self.arm_length_m / np.sqrt(2.0)
         c = self.torque_coefficient_m
-        return np.array(
+        return _read_only(np.array(
             [[-d, d, d, -d], [d, -d, d, -d], [c, c, -c, -c], [1.0, 1.0, 1.0, 1.0]]
-        )
+        ))
 
-    @property
+    @functools.cached_property
     def inverse_allocation_matrix(self) -> np.ndarray:
-        """(4, 4) map from [tau_x, tau_y, tau_z, T] to motor thrusts [T1..T4]."""
-        return np.linalg.inv(self.allocation_matrix)
+        """(4, 4) map from [tau_x, tau_y, tau_z, T] to motor thrusts [T1..T4] (read-only)."""
+        return _read_only(np.linalg.inv(self.allocation_matrix))
+
+    @functools.cached_property
+    def inverse_inertia_kgm2(self) -> np.ndarray:
+        """J^-1 (3, 3) (read-only)."""
+        return _read_only(np.linalg.inv(self.inertia_kgm2))
 
     def scaled(self, *, mass_scale: float = 1.0, inertia_scale: float = 1.0,
                motor_time_constant_s: float | None = None, name: str | None = None) -> "Vehicle":
@@ -132,6 +138,11 @@ class Vehicle:
         out = asdict(self)
         out["inertia_kgm2"] = self.inertia_kgm2.tolist()
         return out
+
+
+def _read_only(a: np.ndarray) -> np.ndarray:
+    a.setflags(write=False)
+    return a
 
 
 def _validate(v: Vehicle) -> None:
