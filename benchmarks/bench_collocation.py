@@ -30,18 +30,11 @@ import time
 import numpy as np
 
 from perchbench.errors import PlanFailed
+from perchbench.config import parse_key_values
 from perchbench.feasibility import check_feasibility
 from perchbench.launches import load_launch_set
 from perchbench.vehicle import load_vehicle
 from planners.collocation import CollocationPlanner
-
-
-def parse_sets(items):
-    out = {}
-    for item in items or []:
-        key, _, value = item.partition("=")
-        out[key.strip()] = value.strip()
-    return out
 
 
 def run_mode(mode: str, vehicle, launch_set, launches, overrides: dict, repeat: int) -> dict:
@@ -93,7 +86,7 @@ def main(argv=None) -> int:
     vehicle = load_vehicle(args.vehicle)
     launch_set = load_launch_set("paper")
     launches = launch_set.generate(args.n, seed=args.seed)
-    overrides = parse_sets(args.set)
+    overrides = parse_key_values(args.set)
     print(f"collocation planner, {args.n} paper launches (seed {args.seed}), vehicle {vehicle.name}, "
           f"repeat {args.repeat}, overrides {overrides or 'none'}")
     for mode in [m.strip() for m in args.modes.split(",") if m.strip()]:

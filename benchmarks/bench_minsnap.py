@@ -18,18 +18,11 @@ import time
 
 import numpy as np
 
+from perchbench.config import parse_key_values
 from perchbench.feasibility import check_feasibility
 from perchbench.launches import load_launch_set
 from perchbench.vehicle import load_vehicle
 from planners.minsnap import MinSnapPlanner
-
-
-def parse_sets(items):
-    out = {}
-    for item in items or []:
-        key, _, value = item.partition("=")
-        out[key.strip()] = value.strip()
-    return out
 
 
 def main(argv=None) -> int:
@@ -45,7 +38,7 @@ def main(argv=None) -> int:
     vehicle = load_vehicle(args.vehicle)
     launch_set = load_launch_set("paper")
     launches = launch_set.generate(args.n, seed=args.seed)
-    planner = MinSnapPlanner(vehicle, launch_set.target, parse_sets(args.set))
+    planner = MinSnapPlanner(vehicle, launch_set.target, parse_key_values(args.set))
     t0 = time.perf_counter()
     planner.setup()
     build_ms = 1e3 * (time.perf_counter() - t0)

@@ -81,3 +81,14 @@ def parse_assignment(text: str) -> tuple[str, str, str]:
     if not scope or not key:
         raise UserInputError(f"--set expects SCOPE.KEY=VALUE, got '{text}'")
     return scope.strip(), key.strip(), value.strip()
+
+
+def parse_key_values(items: list[str] | None) -> dict[str, str]:
+    """``["KEY=VALUE", ...]`` -> {KEY: VALUE} (strings; :func:`merge_config` converts and checks them)."""
+    out = {}
+    for item in items or []:
+        if "=" not in item:
+            raise UserInputError(f"expected KEY=VALUE, got '{item}'")
+        key, _, value = item.partition("=")
+        out[key.strip()] = value.strip()
+    return out

@@ -60,7 +60,7 @@ outer loops open (the classical cascade analysis) and the closed loop from its r
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from typing import Any
 
 import control as ct
@@ -201,6 +201,15 @@ def _closed(open_loop: ct.StateSpace) -> ct.StateSpace:
     return ct.feedback(open_loop, 1)
 
 
+def _at_points(inner: list[Loop], points, position_loops) -> list[Loop]:
+    """The body-axis loops (the same at every operating point) and the position loops of each point."""
+    out: list[Loop] = []
+    for point in points:
+        out += [replace(lp, point=point) for lp in inner]
+        out += position_loops(point)
+    return out
+
+
 def _position_loops(tracker: str, point: str, k_x: np.ndarray, k_v: np.ndarray, scale: float,
                     ctx: LoopContext, attitude_closed: dict[str, ct.StateSpace]) -> list[Loop]:
     """Position loops per world axis; ``scale`` is 1 (pd: acceleration) or 1/m (se3: force)."""
@@ -249,13 +258,8 @@ def pd_geometric_loops(config: dict[str, Any], ctx: LoopContext, points=OPERATIN
                           "PID on the body rate, tau = J dOmega_c"))
         inner.append(Loop("pd-geometric", "", "attitude", axis, l_att, t_att, "rate",
                           "P on e_R, rate loop closed"))
-    out = []
-    for point in points:
-        for lp in inner:
-            out.append(Loop(lp.tracker, point, lp.loop, lp.axis, lp.open_loop, lp.closed_loop, lp.authority,
-                            lp.note))
-        out += _position_loops("pd-geometric", point, k_x, k_v, 1.0, ctx, att_closed)
-    return out
+    return _at_points(inner, points, lambda point: _position_loops("pd-geometric", point, k_x, k_v, 1.0, ctx,
+                                                                   att_closed))
 
 
 def se3_loops(config: dict[str, Any], ctx: LoopContext, points=OPERATING_POINTS) -> list[Loop]:
@@ -274,13 +278,8 @@ def se3_loops(config: dict[str, Any], ctx: LoopContext, points=OPERATING_POINTS)
         att_closed[axis] = t_att
         inner.append(Loop("se3", "", "attitude", axis, l_att, t_att, "torque",
                           "PD on e_R, e_Omega (broken at the torque input)"))
-    out = []
-    for point in points:
-        for lp in inner:
-            out.append(Loop(lp.tracker, point, lp.loop, lp.axis, lp.open_loop, lp.closed_loop, lp.authority,
-                            lp.note))
-        out += _position_loops("se3", point, k_x, k_v, 1.0 / ctx.vehicle.mass_kg, ctx, att_closed)
-    return out
+    return _at_points(inner, points, lambda point: _position_loops("se3", point, k_x, k_v,
+                                                                   1.0 / ctx.vehicle.mass_kg, ctx, att_closed))
 
 
 LOOP_BUILDERS = {"pd-geometric": pd_geometric_loops, "se3": se3_loops}
