@@ -68,7 +68,10 @@ class ReferenceTable:
             cols["attitude"].append(s.attitude if plan_att else fs.attitude)
             plan_rate = use_plan_attitude and s.body_rate_radps is not None
             cols["body_rate_radps"].append(s.body_rate_radps if plan_rate else fs.body_rate_radps)
-            cols["body_accel_radps2"].append(fs.body_accel_radps2)
+            if plan_rate:
+                cols["body_accel_radps2"].append(np.gradient(s.body_rate_radps, dt_s, axis=0))
+            else:
+                cols["body_accel_radps2"].append(fs.body_accel_radps2)
             cols["thrust_n"].append(s.thrust_n if (use_plan_attitude and s.thrust_n is not None) else fs.thrust_n)
         arrays = {name: np.stack(v) for name, v in cols.items()}
         return cls(dt_s=dt_s, t_s=t, duration_s=np.array([tr.duration for tr in trajectories]), **arrays)

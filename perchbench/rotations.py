@@ -142,6 +142,44 @@ def rotation_from_thrust_axis(b_z: np.ndarray, yaw_rad: np.ndarray) -> np.ndarra
     return np.stack([b_x, b_y, b_z], axis=-1)
 
 
+def tilt_to_thrust_axis(rotation: np.ndarray, b_z: np.ndarray) -> np.ndarray:
+    """``rotation`` (..., 3, 3) turned by the smallest rotation that takes its thrust axis onto ``b_z``
+    (..., 3): the attitude with thrust axis ``b_z`` nearest to ``rotation`` (no turn about the axis).
+
+    With ``a`` the current axis and ``c = a . b``, ``s = a x b``: ``Q = I + hat(s) + hat(s)^2 / (1 + c)``
+    (Rodrigues); for ``b`` opposite to ``a`` (c -> -1) the turn is about ``rotation``'s x axis by pi.
+    Returns (..., 3, 3).
+    """
+    r = np.asarray(rotation, dtype=float)
+    b = np.asarray(b_z, dtype=float)
+    b = b / np.linalg.norm(b, axis=-1, keepdims=True)
+    a = r[..., :, 2]
+    c = np.sum(a * b, axis=-1)
+    s = np.cross(a, b)
+    k = hat(s)
+    near_opposite = c < -1.0 + 1e-9
+    q = np.eye(3) + k + (k @ k) / np.where(near_opposite, 1.0, 1.0 + c)[..., None, None]
+    if np.any(near_opposite):
+        flip = axis_angle(r[..., :, 0], np.full(c.shape, np.pi))
+        q = np.where(near_opposite[..., None, None], flip, q)
+    return q @ r
+
+
+def thrust_axis_heading(rotation: np.ndarray) -> np.ndarray:
+    """A heading psi for :func:`rotation_from_thrust_axis` from an attitude ``rotation`` (..., 3, 3).
+
+    ``psi = atan2(-R01, R11)``, the heading of the body y axis. The construction's ``b_y`` is ``e_y``
+    projected onto the plane normal to ``b_z``, so this rebuilds ``rotation`` exactly whenever ``b_y`` is
+    horizontal (hover with roll or pitch about a horizontal axis), and it stays smooth through pitch
+    90 deg, where the heading of ``b_x`` (Euler ZYX yaw, ``atan2(R10, R00)``) is undefined. With ``b_z``
+    horizontal the construction can only make ``b_x = +-z``: a rotation about the thrust axis away from
+    that is not representable by any heading, and the rebuilt attitude differs by it. Returns (...) in
+    (-pi, pi].
+    """
+    r = np.asarray(rotation, dtype=float)
+    return np.arctan2(-r[..., 0, 1], r[..., 1, 1])
+
+
 def perch_attitude(yaw_rad: float = 0.0) -> np.ndarray:
     """The perched attitude R_P: thrust axis ``b_z = -x`` (underside to the wall), heading ``yaw_rad``."""
     return rotation_from_thrust_axis(np.array([-1.0, 0.0, 0.0]), np.asarray(yaw_rad, dtype=float))

@@ -22,19 +22,24 @@ No torch: the policy runs through :mod:`perchbench.learning.numpy_policy`.
 
 from __future__ import annotations
 
+import dataclasses
 import math
+import warnings
 from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
 
 from perchbench.dynamics import State, step
+from perchbench.errors import UserInputError
 from perchbench.launches import Launch
 from perchbench.learning.numpy_policy import observation_np, thrust_from_action_np
 from perchbench.learning.policy_file import PolicyFile, check_vehicle, load_policy
 from perchbench.planning import PlanFailed, Planner
-from perchbench.rotations import pitch_deg
+from perchbench.rotations import pitch_deg, thrust_axis_heading
 from perchbench.trajectory import SampledTrajectory
+from perchbench.vehicle import vehicle_from_dict
+from planners import rl_rollout
 
 SHIPPED_POLICY = Path(__file__).with_name("rl_policy.npz")
 
@@ -44,13 +49,23 @@ def _cached_policy(path: str, mtime: float) -> PolicyFile:
     return load_policy(path)
 
 
-def resolve_policy(path_text: str, vehicle) -> tuple[PolicyFile, Path]:
-    """The policy named by a config value ("" = the shipped one), checked against ``vehicle`` (warns)."""
+def resolve_policy(path_text: str, vehicle, warn: bool = True) -> tuple[PolicyFile, Path]:
+    """The policy named by a config value ("" = the shipped one), checked against ``vehicle`` (warns
+    unless ``warn`` is false)."""
     path = Path(path_text) if path_text else SHIPPED_POLICY
     mtime = path.stat().st_mtime if path.exists() else 0.0
     policy = _cached_policy(str(path), mtime)
-    check_vehicle(policy, vehicle, path)
+    if warn:
+        check_vehicle(policy, vehicle, path)
     return policy, path
+
+
+def policy_vehicle(policy: PolicyFile, path: Path):
+    """The vehicle a policy was trained for, from its metadata."""
+    data = dict(policy.metadata["vehicle"])
+    gravity = data.pop("gravity_mps2", None)
+    vehicle = vehicle_from_dict(data, f"vehicle in the metadata of policy {path}")
+    return vehicle if gravity is None else dataclasses.replace(vehicle, gravity_mps2=float(gravity))
 
 
 def rollout(policy: PolicyFile, vehicle, target, state0: np.ndarray, max_time_s: float, box: dict | None = None):
@@ -120,15 +135,19 @@ def crossing_state(vehicle, x_k: np.ndarray, u_k: np.ndarray, dt: float, integra
 
 
 def trajectory_from_rollout(vehicle, dt: float, integrator: str, states: np.ndarray, commands: np.ndarray,
-                            k_cross: int, frac: float, wall_x: float = 0.0) -> tuple[SampledTrajectory, np.ndarray]:
+                            k_cross: int, frac: float, wall_x: float = 0.0,
+                            crossing: tuple[np.ndarray, float] | None = None) -> tuple[SampledTrajectory, np.ndarray]:
     """Knots 0..k_cross and the crossing of one vehicle's rollout (states (K+1, 22), commands (K, 4)).
 
     The commands are held over each step, so the model's acceleration jumps at every knot; a knot takes
     the mean of the collective thrusts on either side, ``T_k = (T_cmd[k-1] + T_cmd[k]) / 2``, and the
     thrust rate ``(T_cmd[k] - T_cmd[k-1]) / dt`` (at the first knot the command, rate 0). On the crossing
-    knot (inside a step) the thrust is that step's command, rate 0.
+    knot (inside a step) the thrust is that step's command, rate 0. ``crossing``: the crossing state and
+    step fraction when already known (the compiled rollout finds them), else :func:`crossing_state`.
     """
-    xc, s = crossing_state(vehicle, states[k_cross], commands[k_cross], dt, integrator, frac, wall_x)
+    if crossing is None:
+        crossing = crossing_state(vehicle, states[k_cross], commands[k_cross], dt, integrator, frac, wall_x)
+    xc, s = crossing
     # drop the knot before the crossing when the crossing falls early in the step: no segment much
     # shorter than a step
     keep = k_cross + 1 if (s >= 0.5 or k_cross == 0) else k_cross
@@ -149,8 +168,9 @@ def trajectory_from_rollout(vehicle, dt: float, integrator: str, states: np.ndar
     acc = bz * (thrust / m)[:, None] + vehicle.gravity_vector
     bz_dot = np.einsum("kij,kj->ki", rot, np.cross(omega, np.array([0.0, 0.0, 1.0])))
     jerk = bz_dot * (thrust / m)[:, None] + bz * (t_rate / m)[:, None]
-    traj = SampledTrajectory(t, xs[:, 0:3], xs[:, 3:6], acc, jerk, attitude=rot, body_rate_radps=omega,
-                             thrust_n=thrust)
+    yaw = np.unwrap(thrust_axis_heading(rot))
+    traj = SampledTrajectory(t, xs[:, 0:3], xs[:, 3:6], acc, jerk, yaw_rad=yaw, attitude=rot,
+                             body_rate_radps=omega, thrust_n=thrust)
     return traj, xc
 
 
@@ -161,7 +181,19 @@ class RLPlanner(Planner):
     config_file = Path(__file__).with_name("rl.toml")
 
     def setup(self) -> None:
-        self.policy, self.policy_path = resolve_policy(str(self.config["policy"]), self.vehicle)
+        mode = str(self.config["rollout_vehicle"])
+        if mode not in ("policy", "run"):
+            raise UserInputError(f"planner 'rl': parameter 'rollout_vehicle' must be 'policy' or 'run', got {mode!r}")
+        self.policy, self.policy_path = resolve_policy(str(self.config["policy"]), self.vehicle, warn=mode == "run")
+        self.model_vehicle = policy_vehicle(self.policy, self.policy_path) if mode == "policy" else self.vehicle
+        self._compiled = None
+        if bool(self.config["compiled"]) and rl_rollout.AVAILABLE and len(self.policy.weights) == 3:
+            self._compiled = rl_rollout.CompiledRollout(self.policy.weights, self.model_vehicle, self.policy.env)
+            rl_rollout.warm_up(self._compiled)
+        if self.model_vehicle != self.vehicle:
+            warnings.warn(f"planner 'rl': the plans are the policy's rollouts on its own vehicle "
+                          f"'{self.model_vehicle.name}', flown on '{self.vehicle.name}'; --retime toppra fits "
+                          "them to the flown vehicle's thrust limits", UserWarning, stacklevel=2)
 
     def _ensure(self) -> None:
         if not hasattr(self, "policy"):
@@ -172,14 +204,24 @@ class RLPlanner(Planner):
         x0 = np.zeros((1, 22))
         x0[0, 0:3], x0[0, 3:6] = launch.position_m, launch.velocity_mps
         x0[0, 6:15], x0[0, 15:18] = np.asarray(launch.rotation).reshape(9), launch.body_rate_radps
-        x0[0, 18:22] = self.vehicle.hover_thrust_n / 4
-        states, commands, outcome, k_cross, frac = rollout(self.policy, self.vehicle, self.target, x0,
-                                                           float(self.config["max_time_s"]))
-        if outcome[0] != "contact":
-            raise PlanFailed(f"policy rollout ended with {outcome[0]} before reaching the wall")
-        dt = float(self.policy.env["dt_s"])
-        traj, xc = trajectory_from_rollout(self.vehicle, dt, self.policy.env["integrator"], states[:, 0], commands[:, 0],
-                                           int(k_cross[0]), float(frac[0]), float(self.target.point_m[0]))
+        x0[0, 18:22] = self.model_vehicle.hover_thrust_n / 4
+        dt, integ = float(self.policy.env["dt_s"]), self.policy.env["integrator"]
+        wall_x = float(self.target.point_m[0])
+        if self._compiled is not None:
+            states, commands, outcome, k_cross, frac = self._compiled.run(
+                x0[0], self.target.point_m, self.target.floor_z_m, float(self.config["max_time_s"]))
+            if outcome != "contact":
+                raise PlanFailed(f"policy rollout ended with {outcome} before reaching the wall")
+            crossing = self._compiled.crossing(states[k_cross], commands[k_cross], frac, wall_x)
+            traj, xc = trajectory_from_rollout(self.model_vehicle, dt, integ, states, commands, k_cross, frac, wall_x,
+                                               crossing=crossing)
+        else:
+            states, commands, outcome, k_cross, frac = rollout(self.policy, self.model_vehicle, self.target, x0,
+                                                               float(self.config["max_time_s"]))
+            if outcome[0] != "contact":
+                raise PlanFailed(f"policy rollout ended with {outcome[0]} before reaching the wall")
+            traj, xc = trajectory_from_rollout(self.model_vehicle, dt, integ, states[:, 0], commands[:, 0],
+                                               int(k_cross[0]), float(frac[0]), wall_x)
         err_cm = 100 * float(np.hypot(*(xc[1:3] - self.target.point_m[1:3])))
         pitch = float(pitch_deg(xc[6:15].reshape(3, 3)))
         if err_cm > self.config["contact_error_max_cm"]:
@@ -198,8 +240,8 @@ class RLPlanner(Planner):
         for i, la in enumerate(launches):
             x0[i, 0:3], x0[i, 3:6] = la.position_m, la.velocity_mps
             x0[i, 6:15], x0[i, 15:18] = np.asarray(la.rotation).reshape(9), la.body_rate_radps
-        x0[:, 18:22] = self.vehicle.hover_thrust_n / 4
-        states, commands, outcome, k_cross, frac = rollout(self.policy, self.vehicle, self.target, x0,
+        x0[:, 18:22] = self.model_vehicle.hover_thrust_n / 4
+        states, commands, outcome, k_cross, frac = rollout(self.policy, self.model_vehicle, self.target, x0,
                                                            float(self.config["max_time_s"]))
         dt = float(self.policy.env["dt_s"])
         out: list[SampledTrajectory | None] = []
@@ -207,7 +249,7 @@ class RLPlanner(Planner):
             if outcome[i] != "contact":
                 out.append(None)
                 continue
-            traj, _ = trajectory_from_rollout(self.vehicle, dt, self.policy.env["integrator"], states[:, i], commands[:, i],
+            traj, _ = trajectory_from_rollout(self.model_vehicle, dt, self.policy.env["integrator"], states[:, i], commands[:, i],
                                               int(k_cross[i]), float(frac[i]), float(self.target.point_m[0]))
             out.append(traj)
         return out

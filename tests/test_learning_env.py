@@ -54,6 +54,56 @@ def test_env_rollout_matches_core_dynamics_over_many_steps():
     assert np.max(np.abs(x - xt.numpy())) < 1e-10
 
 
+@pytest.mark.parametrize("integrator", ["euler", "rk4"])
+@pytest.mark.parametrize("motor_lag", [0.0, 0.03])
+def test_compiled_transition_matches_the_torch_transition(integrator, motor_lag):
+    """The numba kernel (perchbench/learning/env_kernel.py, the CPU default) against the torch transition
+    in float64 on states that reach every outcome: outcomes and success exactly, rewards to 1e-10, and
+    next states against perchbench.dynamics.step (SVD projection) to 1e-10. (The torch step's fixed
+    Newton-Schulz count is off the SVD for the spinning states, which turn by up to ~1.4 rad in one
+    Euler step, so states and rewards are compared with torch below the env's spin limit only; the
+    kernel iterates to convergence and falls back to the SVD.)"""
+    vehicle = load_vehicle("default").scaled(motor_time_constant_s=motor_lag)
+    cfg = EnvConfig(integrator=integrator)
+    env_c = PerchEnv(vehicle, 1, cfg, dtype=torch.float64, backend="numba")
+    env_t = PerchEnv(vehicle, 1, cfg, dtype=torch.float64, backend="torch")
+    x, rng = _random_states(4000, 5)
+    x[:, 0] = rng.uniform(-0.02, 0.01, 4000)            # near the wall: contacts (and a few starting past it)
+    x[:1000, 0] = rng.uniform(-1.5, -0.3, 1000)
+    x[1000:1300, 2] = cfg.floor_z + rng.uniform(-0.01, 0.01, 300)   # floor
+    x[1300:1500, 1] = rng.choice([-1, 1], 200) * (cfg.box_yz_max + rng.uniform(-0.01, 0.01, 200))  # box
+    x[1500:1700, 15:18] *= 12                           # spin
+    x[1700:1750, 3] = np.nan                            # non-finite: box, state kept
+    good = slice(1750, 2000)                            # about to perch: successes
+    x[good, 0:3] = np.c_[np.full(250, -0.005), rng.normal(0, 0.02, (250, 2))]
+    x[good, 3:6] = np.c_[np.full(250, 1.0), rng.normal(0, 0.1, (250, 2))]
+    x[good, 6:15] = np.array([[0.0, 0.0, -1.0], [0.0, 1.0, 0.0], [1.0, 0.0, 0.0]]).reshape(9)
+    x[good, 15:18] = rng.normal(0, 0.5, (250, 3))
+    t = torch.tensor(rng.uniform(0, cfg.max_time_s, 4000))
+    z = torch.tensor(rng.normal(size=(4000, 4)))
+    xt = torch.tensor(x)
+    got = env_c.transition(xt, z, t)
+    ref = env_t.transition(xt, z, t)
+    np.testing.assert_array_equal(got[2].numpy(), ref[2].numpy())
+    np.testing.assert_array_equal(got[3].numpy(), ref[3].numpy())
+    fin = np.isfinite(ref[1].numpy())
+    assert np.array_equal(fin, np.isfinite(got[1].numpy()))
+    u = tenv.thrust_from_action(z, vehicle.thrust_min_n, vehicle.thrust_max_n).numpy()
+    core = step(vehicle, State(x.copy()), u, cfg.dt_s, integrator).array
+    assert np.max(np.abs(got[0].numpy()[fin] - core[fin])) < 1e-10
+    calm = fin & (np.linalg.norm(x[:, 15:18], axis=1) < cfg.max_body_rate_radps)
+    assert np.max(np.abs(got[0].numpy()[calm] - ref[0].numpy()[calm])) < 1e-8
+    assert np.max(np.abs(got[1].numpy()[calm] - ref[1].numpy()[calm])) < 1e-10
+    counts = np.bincount(ref[2].numpy(), minlength=6)
+    assert np.all(counts[:6] > 0), counts  # running, contact, floor, box, spin, timeout all reached
+    assert ref[3].numpy().any()
+
+
+def test_env_backend_is_checked():
+    with pytest.raises(UserInputError, match="allowed: auto, numba, torch"):
+        PerchEnv(load_vehicle("default"), 2, backend="cuda")
+
+
 def test_constants_shared_with_numpy_side():
     assert (npol.OBS_SIZE, npol.POS_SCALE_M, npol.VEL_SCALE_MPS, npol.RATE_SCALE_RADPS) == (
         tenv.OBS_SIZE, tenv.POS_SCALE_M, tenv.VEL_SCALE_MPS, tenv.RATE_SCALE_RADPS)

@@ -60,6 +60,40 @@ def test_rl_rollout_that_does_not_perch_is_plan_failed(tmp_path):
         planner.plan(ls.generate(1, 0)[0])
 
 
+def test_compiled_rollout_matches_the_numpy_rollout():
+    """The numba kernel (planners/rl_rollout.py) and the numpy rollout on perchbench.dynamics give the same
+    plans to 1e-10, including failures (the planning-time target is measured by benchmarks/bench_rl.py)."""
+    from planners import rl_rollout
+
+    assert rl_rollout.AVAILABLE
+    compiled, ls = _planner()
+    plain, _ = _planner(compiled=False)
+    compiled.setup()
+    plain.setup()
+    assert compiled._compiled is not None and plain._compiled is None
+    for launch in ls.generate(12, 77):
+        try:
+            a = compiled.plan(launch)
+        except PlanFailed as err:
+            with pytest.raises(PlanFailed, match=str(err).split(" by ")[0]):
+                plain.plan(launch)
+            continue
+        b = plain.plan(launch)
+        np.testing.assert_allclose(a.knot_t_s, b.knot_t_s, atol=1e-12)
+        for x, y in zip(a.knot_values, b.knot_values):
+            np.testing.assert_allclose(x, y, atol=1e-10)
+        np.testing.assert_allclose(a.knot_attitude, b.knot_attitude, atol=1e-10)
+        np.testing.assert_allclose(a.knot_body_rate, b.knot_body_rate, atol=1e-10)
+    # floor and timeout outcomes agree as well: a policy that commands nothing falls to the floor
+    pol = compiled.policy
+    zero = [(np.zeros_like(w), np.full_like(b, -20.0 if i == 2 else 0.0)) for i, (w, b) in enumerate(pol.weights)]
+    drop = rl_rollout.CompiledRollout(zero, compiled.model_vehicle, pol.env)
+    x0 = np.zeros(22)
+    x0[0], x0[6:15] = -1.0, np.eye(3).reshape(9)
+    _, _, outcome, k, _ = drop.run(x0, np.zeros(3), -1.5, 3.0)
+    assert outcome == "floor" and abs((k + 1) * 0.01 - np.sqrt(2 * 1.5 / 9.81)) < 0.02
+
+
 def test_planning_imports_no_torch():
     code = ("import sys; from perchbench.launches import load_launch_set; from perchbench.vehicle import load_vehicle;"
             "from planners.rl import RLPlanner; import trackers.policy; ls = load_launch_set('paper');"
@@ -87,16 +121,33 @@ def test_shipped_policy_perches_19_of_20(tmp_path):
     assert _perched(tmp_path, "policy") >= 19
 
 
-def test_shipped_policy_with_pd_geometric_regression_guard(tmp_path):
-    """``--planner rl`` with the default tracker: measured 14/20 on this seed (179/200 on seed 2026); a guard
-    against regressions, well below the issue's target (see the xfail below and docs/rl.md)."""
-    assert _perched(tmp_path, "pd-geometric") >= 12
-
-
-@pytest.mark.xfail(strict=True, reason="target not met: pd-geometric tracks the policy's ~19 rad/s flips with "
-                   "10-14 deg attitude error (14/20 on seed 4242, 179/200 on seed 2026); docs/rl.md")
 def test_shipped_policy_with_pd_geometric_perches_19_of_20(tmp_path):
+    """The issue's test: ``--planner rl`` with the default tracker (plan attitude and angular-acceleration
+    feed-forward) perches >= 19 of 20 on a seed not used in training (measured 20/20)."""
     assert _perched(tmp_path, "pd-geometric") >= 19
+
+
+def test_rl_trajectory_carries_the_rollout_heading():
+    """The rl plan's yaw is the rollout's heading (``thrust_axis_heading``, unwrapped), so the tracker's
+    R_c and R_P turn the way the policy turns (it turns through up to ~180 deg of heading while it flips;
+    a yaw-0 reference made the tracker flip the other way)."""
+    from perchbench.launches import Target
+    from perchbench.registry import planner_class
+    from perchbench.rotations import rotation_angle, rotation_from_thrust_axis, thrust_axis_heading
+    from perchbench.vehicle import load_vehicle
+
+    planner = planner_class("rl")(load_vehicle("default"), Target.default(), None)
+    turned = 0.0
+    for launch in load_launch_set("paper").generate(4, 4242):
+        traj = planner.plan(launch)
+        s = traj.sample(traj.knot_t_s)
+        assert np.allclose(s.yaw_rad, np.unwrap(thrust_axis_heading(s.attitude)), atol=1e-9)
+        assert np.max(np.abs(np.diff(s.yaw_rad))) < np.pi  # unwrapped: no 2 pi jumps
+        rebuilt = rotation_from_thrust_axis(s.attitude[0, :, 2], s.yaw_rad[0])
+        # launch attitude (tilt <= 7 deg about a horizontal axis): rebuilt up to the yaw-tilt coupling
+        assert np.degrees(rotation_angle(rebuilt, s.attitude[0])) < 0.5
+        turned = max(turned, abs(s.yaw_rad[-1] - s.yaw_rad[0]))
+    assert turned > np.radians(45)
 
 
 def test_policy_tracker_flies_the_plant(tmp_path):

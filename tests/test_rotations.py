@@ -273,3 +273,23 @@ def test_rotation_from_thrust_axis_regular_at_perch():
         assert_rotation(rp)
         np.testing.assert_allclose(rp[:, 2], [-1.0, 0.0, 0.0], atol=1e-15)
         np.testing.assert_allclose(rp[:, 0] @ [-np.sin(yaw), np.cos(yaw), 0.0], 0.0, atol=1e-15)
+
+
+def test_tilt_to_thrust_axis_is_the_smallest_turn_onto_the_axis():
+    from perchbench.rotations import rotation_angle, tilt_to_thrust_axis
+
+    rng = np.random.default_rng(3)
+    r = expm_so3(rng.normal(size=(200, 3)))
+    b = rng.normal(size=(200, 3))
+    b /= np.linalg.norm(b, axis=1, keepdims=True)
+    out = tilt_to_thrust_axis(r, b)
+    assert np.allclose(out[:, :, 2], b, atol=1e-12)
+    assert np.allclose(out @ np.swapaxes(out, 1, 2), np.eye(3), atol=1e-12)
+    assert np.allclose(np.linalg.det(out), 1.0)
+    # the turn is exactly the angle between the axes: nothing about the axis is added
+    between = np.arccos(np.clip(np.sum(r[:, :, 2] * b, axis=1), -1, 1))
+    assert np.allclose(rotation_angle(r, out), between, atol=1e-7)
+    # already aligned: unchanged; opposite: a half turn
+    assert np.allclose(tilt_to_thrust_axis(r, r[:, :, 2]), r, atol=1e-12)
+    flipped = tilt_to_thrust_axis(r[:3], -r[:3, :, 2])
+    assert np.allclose(flipped[:, :, 2], -r[:3, :, 2], atol=1e-12)

@@ -204,3 +204,41 @@ def test_gains_come_from_the_config_file_and_can_be_overridden(name):
     custom = cls(VEHICLE, TARGET, {"epsilon_m": 0.02, "k_x": [1.0, 2.0, 3.0]})
     assert custom.epsilon_m == 0.02
     np.testing.assert_array_equal(custom.k_x, [1.0, 2.0, 3.0])
+
+
+def test_angular_acceleration_feedforward_tightens_attitude_tracking():
+    """On a fast circle (3 rad/s) the reference's angular acceleration is non-zero; feeding it forward
+    (``angular_acceleration_feedforward``) must reduce the attitude error of pd-geometric."""
+    trajs, launches = flights()
+    errs = {}
+    for ff in (False, True):
+        tracker = PDGeometricTracker(VEHICLE, TARGET, {"angular_acceleration_feedforward": ff})
+        res = fly(tracker, VEHICLE, SCENARIO, TARGET, trajs[:1], launches[:1], SIM, record=[0])[0]
+        log = res.log
+        ref = flat_state(VEHICLE, trajs[0].sample(np.clip(log.t_s, 0, trajs[0].duration))).attitude
+        rot = log.state[:, 6:15].reshape(-1, 3, 3)
+        cos = (np.einsum("kij,kij->k", ref, rot) - 1) / 2
+        errs[ff] = np.degrees(np.arccos(np.clip(cos, -1, 1)))[log.t_s > 0.5].mean()
+    assert errs[True] < 0.7 * errs[False], errs
+
+
+def test_desired_attitude_plan_equals_heading_on_flatness_references():
+    """With flatness references R_ref = rotation_from_thrust_axis(b_z_ref, psi), tilting R_ref onto b_zc
+    (``desired_attitude = "plan"``) differs from the heading construction only at second order in the
+    tracking error: flights on their reference agree to 0.1 mm, the one launched 20 cm off to 3 mm."""
+    trajs, launches = flights()
+    out = {}
+    for mode in ("heading", "plan"):
+        tracker = PDGeometricTracker(VEHICLE, TARGET, {"desired_attitude": mode})
+        res = fly(tracker, VEHICLE, SCENARIO, TARGET, trajs, launches, SIM, record=range(len(launches)))
+        out[mode] = [r.log.state[:, 0:3] for r in res]
+    for i, (a, b) in enumerate(zip(out["heading"], out["plan"])):
+        n = min(len(a), len(b))
+        assert np.max(np.abs(a[:n] - b[:n])) < (3e-3 if i == 2 else 1e-4)
+
+
+def test_desired_attitude_must_be_known():
+    from perchbench.errors import UserInputError
+
+    with pytest.raises(UserInputError, match="'heading' or 'plan'"):
+        PDGeometricTracker(VEHICLE, TARGET, {"desired_attitude": "lee"})

@@ -34,7 +34,15 @@ loop still sets ``T_c``.
     tau       = J dOmega_c + Omega x J Omega           (eq. rotor_dynamic solved for tau)
     [T1..T4]  = perchbench.allocation.motor_thrusts(vehicle, tau, T_c)
 
-discretised at the control period ``h``: the integral is a forward sum ``I += h e_Omega`` clamped to
+plus, with ``angular_acceleration_feedforward = true`` (default; not in the paper), the reference's
+angular acceleration ``dOmega_c += R^T R_c dOmega_ref`` (re-expressed like ``Omega_ref`` below, zero in
+stage III), so that the rate loop does not lag a plan that accelerates its rotation. With
+``use_plan_attitude = true`` (default) ``R_ref``, ``Omega_ref`` and ``dOmega_ref`` are the plan's own
+where it has them (``rl``, ``collocation``), else flatness. ``desired_attitude = "plan"`` replaces the
+heading construction of ``R_c`` (and ``R_P``) by the plan's attitude tilted onto ``b_zc`` (onto ``-x``)
+by the smallest rotation. Measurements: ``docs/trackers.md``.
+
+The inner loop is discretised at the control period ``h``: the integral is a forward sum ``I += h e_Omega`` clamped to
 ``+-integrator_limit_rad`` per axis; the derivative is the backward difference of ``e_Omega`` passed
 through a first-order low-pass with cut-off ``derivative_filter_hz`` (the first tick uses 0).
 
@@ -64,9 +72,10 @@ import numpy as np
 
 from perchbench.allocation import motor_thrusts
 from perchbench.dynamics import State
+from perchbench.errors import UserInputError
 from perchbench.launches import Launch, Target
 from perchbench.reference import ReferenceTable
-from perchbench.rotations import rotation_from_thrust_axis, vee
+from perchbench.rotations import rotation_from_thrust_axis, tilt_to_thrust_axis, vee
 from perchbench.tracking import Tracker
 from perchbench.trajectory import Trajectory
 from perchbench.vehicle import Vehicle
@@ -130,7 +139,8 @@ class StagedReferenceTracker(Tracker):
         return float(self.config["epsilon_m"])
 
     def reset(self, trajectories: list[Trajectory], launches: list[Launch], horizon_s: float) -> None:
-        self.table = ReferenceTable.build(trajectories, self.vehicle, 1.0 / self.rate_hz, horizon_s)
+        self.table = ReferenceTable.build(trajectories, self.vehicle, 1.0 / self.rate_hz, horizon_s,
+                                          use_plan_attitude=bool(self.config.get("use_plan_attitude", False)))
         self._stage = np.full(len(trajectories), STAGE_PATH)
         self._reset_state(len(trajectories))
 
@@ -172,6 +182,12 @@ class PDGeometricTracker(StagedReferenceTracker):
         self.integrator_limit = gain_vector(c, "integrator_limit_rad")
         self.reexpress = bool(c.get("reexpress_reference_rate", True))
         self.use_rate_feedforward = bool(c.get("rate_feedforward", True))
+        mode = c.get("desired_attitude", "heading")
+        if mode not in ("heading", "plan"):
+            raise UserInputError(f"tracker 'pd-geometric': parameter 'desired_attitude' must be 'heading' or "
+                                 f"'plan', got {mode!r}")
+        self.attitude_from_plan = mode == "plan"
+        self.use_accel_feedforward = self.use_rate_feedforward and bool(c.get("angular_acceleration_feedforward", False))
         h = 1.0 / self.rate_hz
         fc = float(c["derivative_filter_hz"])
         tau_f = 1.0 / (2 * np.pi * fc) if fc > 0 else 0.0
@@ -199,14 +215,19 @@ class PDGeometricTracker(StagedReferenceTracker):
         a_c = self.k_x * (x_ref - x) + self.k_v * (v_ref - v) + a_ref
         f = veh.mass_kg * (a_c - veh.gravity_vector)
         thrust = np.linalg.norm(f, axis=-1)
-        r_c = thrust_attitude(veh, f, yaw_ref, r_ref)
+        if self.attitude_from_plan:
+            r_c = tilt_to_thrust_axis(r_ref, np.where(thrust[:, None] > 1e-9, f, r_ref[:, :, 2]))
+        else:
+            r_c = thrust_attitude(veh, f, yaw_ref, r_ref)
         if self.reexpress:
             omega_ref = matvec(transpose(r_c) @ r_ref, omega_ref)
 
         # stage II -> III
         perch = self._update_stage(x)
         if np.any(perch):
-            r_c = np.where(perch[:, None, None], perch_attitudes(yaw_ref), r_c)
+            r_p = (tilt_to_thrust_axis(r_ref, np.broadcast_to([-1.0, 0.0, 0.0], f.shape)) if self.attitude_from_plan
+                   else perch_attitudes(yaw_ref))
+            r_c = np.where(perch[:, None, None], r_p, r_c)
             omega_ref = np.where(perch[:, None], 0.0, omega_ref)
 
         # outer loop
@@ -224,6 +245,12 @@ class PDGeometricTracker(StagedReferenceTracker):
         self._derivative = self._derivative + self._alpha * (raw - self._derivative)
         self._prev_error = e_w
         domega_c = self.k_p * e_w + self.k_i * self._integral + self.k_d * self._derivative
+        if self.use_accel_feedforward:
+            dw = tab.body_accel_radps2[:, k]
+            if self.reexpress:
+                dw = matvec(transpose(r_c) @ r_ref, dw)
+            dw = np.where(perch[:, None], 0.0, dw)
+            domega_c = domega_c + matvec(r_t @ r_c, dw)
 
         j = veh.inertia_kgm2
         torque = domega_c @ j.T + np.cross(omega, omega @ j.T)

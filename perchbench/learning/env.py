@@ -63,6 +63,7 @@ import torch
 
 from perchbench.config import merge_config
 from perchbench.errors import UserInputError
+from perchbench.learning import env_kernel
 from perchbench.vehicle import Vehicle
 
 OBS_SIZE = 18
@@ -222,7 +223,14 @@ class PerchEnv:
     """
 
     def __init__(self, vehicle: Vehicle, n: int, config: EnvConfig | None = None, seed: int = 0,
-                 dtype=torch.float32, device="cpu"):
+                 dtype=torch.float32, device="cpu", backend: str = "auto"):
+        if backend not in ("auto", "numba", "torch"):
+            raise UserInputError(f"unknown environment backend '{backend}'; allowed: auto, numba, torch")
+        if backend == "auto":
+            backend = "numba" if (env_kernel.AVAILABLE and str(device) == "cpu") else "torch"
+        if backend == "numba" and not env_kernel.AVAILABLE:
+            raise UserInputError("environment backend 'numba' needs numba (pip install numba)")
+        self.backend = backend
         self.vehicle = vehicle
         self.n = int(n)
         self.config = config or EnvConfig()
@@ -241,6 +249,11 @@ class PerchEnv:
         self.state = torch.zeros(self.n, 22, **kw)
         self.t = torch.zeros(self.n, **kw)
         self.ep_return = torch.zeros(self.n, **kw)
+        self._kernel_params = env_kernel.pack_params(vehicle, self.config, self.hover_motor)
+        self._kernel_model = tuple(np.ascontiguousarray(a, dtype=float) for a in (
+            vehicle.inertia_kgm2, vehicle.inverse_inertia_kgm2, vehicle.allocation_matrix, vehicle.gravity_vector))
+        self._kernel_perch = np.asarray(self.config.perch_point, dtype=float)
+        self._kernel_work: tuple | None = None
 
     # -------------------------------------------------------------------- launches
     def sample_launch(self, k: int) -> torch.Tensor:
@@ -270,7 +283,34 @@ class PerchEnv:
 
     # -------------------------------------------------------------------- dynamics + reward
     def transition(self, x: torch.Tensor, z: torch.Tensor, t: torch.Tensor):
-        """One step without resets: (next state, reward, outcome code, success) for states ``x``."""
+        """One step without resets: (next state, reward, outcome code, success) for states ``x``.
+
+        Runs :func:`perchbench.learning.env_kernel.transition_kernel` (``backend = "numba"``, the default
+        on the CPU) or :meth:`transition_torch`; the two agree to 1e-10 in float64 (a test)."""
+        if self.backend == "numba":
+            return self.transition_compiled(x, z, t)
+        return self.transition_torch(x, z, t)
+
+    def transition_compiled(self, x: torch.Tensor, z: torch.Tensor, t: torch.Tensor):
+        """:meth:`transition_torch` by the compiled kernel (float64 inside, results in the env's dtype)."""
+        f64 = torch.float64
+        xs = x.detach().to(f64).contiguous().numpy()
+        zs = z.detach().to(f64).contiguous().numpy()
+        ts = t.detach().to(f64).contiguous().numpy()
+        n = xs.shape[0]
+        if self._kernel_work is None or self._kernel_work[0].shape[0] != n:
+            self._kernel_work = (np.empty((n, 4)), np.empty((n, 5, 22)))
+        x_new = np.empty_like(xs)
+        reward = np.empty(n)
+        outcome = np.empty(n, dtype=np.int64)
+        success = np.empty(n, dtype=np.bool_)
+        env_kernel.transition_kernel(xs, zs, ts, self._kernel_perch, self._kernel_params, *self._kernel_model,
+                                     x_new, reward, outcome, success, *self._kernel_work)
+        return (torch.from_numpy(x_new).to(x.dtype), torch.from_numpy(reward).to(x.dtype), torch.from_numpy(outcome),
+                torch.from_numpy(success))
+
+    def transition_torch(self, x: torch.Tensor, z: torch.Tensor, t: torch.Tensor):
+        """One step without resets in torch ops (any device); see :meth:`transition`."""
         c, m = self.config, self.model
         thrust = thrust_from_action(z, m.thrust_min, m.thrust_max)
         x_new = step_torch(m, x, thrust, c.dt_s, c.integrator)
