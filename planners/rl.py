@@ -68,8 +68,12 @@ def policy_vehicle(policy: PolicyFile, path: Path):
     return vehicle if gravity is None else dataclasses.replace(vehicle, gravity_mps2=float(gravity))
 
 
-def rollout(policy: PolicyFile, vehicle, target, state0: np.ndarray, max_time_s: float, box: dict | None = None):
+def rollout(policy: PolicyFile, vehicle, target, state0: np.ndarray, max_time_s: float, box: dict | None = None,
+            aim: np.ndarray | None = None):
     """Deterministic rollout of ``policy`` from flat states (N, 22) in the nominal model.
+
+    ``aim`` (3,) or (N, 3): the point the policy is told to perch at (default the target's perch
+    point); its x must be the wall's.
 
     Returns (states (K+1, N, 22), commands (K, N, 4), outcome (N,) str, crossing step (N,) int, fraction (N,)).
     Vehicles stop being integrated after their episode ended (their states are then frozen).
@@ -78,7 +82,7 @@ def rollout(policy: PolicyFile, vehicle, target, state0: np.ndarray, max_time_s:
     dt, integ = float(env["dt_s"]), env["integrator"]
     box = box or env
     net = policy.numpy_policy()
-    perch = np.asarray(target.point_m, dtype=float)
+    perch = np.asarray(target.point_m if aim is None else aim, dtype=float)
     lo, hi = vehicle.thrust_min_n, vehicle.thrust_max_n
     n = state0.shape[0]
     x = state0.copy()
@@ -92,14 +96,15 @@ def rollout(policy: PolicyFile, vehicle, target, state0: np.ndarray, max_time_s:
     for k in range(n_steps):
         u = thrust_from_action_np(net.mean_action(observation_np(x, perch)), lo, hi)
         x_new = step(vehicle, State(x), u, dt, integ).array
-        crossed = active & (x[:, 0] < perch[0]) & (x_new[:, 0] >= perch[0])
+        wall = perch[..., 0]
+        crossed = active & (x[:, 0] < wall) & (x_new[:, 0] >= wall)
         bad = active & ~crossed & (~np.all(np.isfinite(x_new), axis=1) | (x_new[:, 2] <= floor_z)
                                    | (x_new[:, 0] < float(box.get("box_x_min", -3.0)))
-                                   | np.any(np.abs(x_new[:, 1:3] - perch[1:3]) > float(box.get("box_yz_max", 1.6)), axis=1)
+                                   | np.any(np.abs(x_new[:, 1:3] - perch[..., 1:3]) > float(box.get("box_yz_max", 1.6)), axis=1)
                                    | (np.linalg.norm(x_new[:, 15:18], axis=1) > float(box.get("max_body_rate_radps", 30.0))))
         for i in np.flatnonzero(crossed):
             outcome[i], cross_k[i] = "contact", k
-            frac[i] = (perch[0] - x[i, 0]) / (x_new[i, 0] - x[i, 0])
+            frac[i] = (np.broadcast_to(wall, (n,))[i] - x[i, 0]) / (x_new[i, 0] - x[i, 0])
         for i in np.flatnonzero(bad):
             xi = x_new[i]
             outcome[i] = ("floor" if xi[2] <= floor_z else "diverged")
@@ -199,30 +204,52 @@ class RLPlanner(Planner):
         if not hasattr(self, "policy"):
             self.setup()
 
-    def plan(self, launch: Launch) -> SampledTrajectory:
-        self._ensure()
-        x0 = np.zeros((1, 22))
-        x0[0, 0:3], x0[0, 3:6] = launch.position_m, launch.velocity_mps
-        x0[0, 6:15], x0[0, 15:18] = np.asarray(launch.rotation).reshape(9), launch.body_rate_radps
-        x0[0, 18:22] = self.model_vehicle.hover_thrust_n / 4
+    def _initial_state(self, launches: list[Launch]) -> np.ndarray:
+        x0 = np.zeros((len(launches), 22))
+        for i, la in enumerate(launches):
+            x0[i, 0:3], x0[i, 3:6] = la.position_m, la.velocity_mps
+            x0[i, 6:15], x0[i, 15:18] = np.asarray(la.rotation).reshape(9), la.body_rate_radps
+        x0[:, 18:22] = self.model_vehicle.hover_thrust_n / 4
+        return x0
+
+    def _rollout_one(self, x0: np.ndarray, aim: np.ndarray):
+        """One rollout aiming at ``aim``: (outcome, crossing state or None, a function building its trajectory)."""
         dt, integ = float(self.policy.env["dt_s"]), self.policy.env["integrator"]
         wall_x = float(self.target.point_m[0])
+        max_time = float(self.config["max_time_s"])
         if self._compiled is not None:
-            states, commands, outcome, k_cross, frac = self._compiled.run(
-                x0[0], self.target.point_m, self.target.floor_z_m, float(self.config["max_time_s"]))
+            states, commands, outcome, k_cross, frac = self._compiled.run(x0, aim, self.target.floor_z_m, max_time)
             if outcome != "contact":
-                raise PlanFailed(f"policy rollout ended with {outcome} before reaching the wall")
+                return outcome, None, None
             crossing = self._compiled.crossing(states[k_cross], commands[k_cross], frac, wall_x)
-            traj, xc = trajectory_from_rollout(self.model_vehicle, dt, integ, states, commands, k_cross, frac, wall_x,
-                                               crossing=crossing)
-        else:
-            states, commands, outcome, k_cross, frac = rollout(self.policy, self.model_vehicle, self.target, x0,
-                                                               float(self.config["max_time_s"]))
-            if outcome[0] != "contact":
-                raise PlanFailed(f"policy rollout ended with {outcome[0]} before reaching the wall")
-            traj, xc = trajectory_from_rollout(self.model_vehicle, dt, integ, states[:, 0], commands[:, 0],
-                                               int(k_cross[0]), float(frac[0]), wall_x)
-        err_cm = 100 * float(np.hypot(*(xc[1:3] - self.target.point_m[1:3])))
+            return outcome, crossing[0], lambda: trajectory_from_rollout(
+                self.model_vehicle, dt, integ, states, commands, k_cross, frac, wall_x, crossing=crossing)[0]
+        states, commands, outcome, k_cross, frac = rollout(self.policy, self.model_vehicle, self.target, x0[None],
+                                                           max_time, aim=aim)
+        if outcome[0] != "contact":
+            return str(outcome[0]), None, None
+        k, f = int(k_cross[0]), float(frac[0])
+        crossing = crossing_state(self.model_vehicle, states[k, 0], commands[k, 0], dt, integ, f, wall_x)
+        return "contact", crossing[0], lambda: trajectory_from_rollout(
+            self.model_vehicle, dt, integ, states[:, 0], commands[:, 0], k, f, wall_x, crossing=crossing)[0]
+
+    def plan(self, launch: Launch) -> SampledTrajectory:
+        """The policy's rollout from ``launch``, re-aimed ``aim_corrections`` times (see rl.toml)."""
+        self._ensure()
+        x0 = self._initial_state([launch])[0]
+        perch = np.asarray(self.target.point_m, dtype=float)
+        aim = perch.copy()
+        outcome, xc, build = self._rollout_one(x0, aim)
+        if xc is None:
+            raise PlanFailed(f"policy rollout ended with {outcome} before reaching the wall")
+        best_aim, miss = aim.copy(), xc[1:3] - perch[1:3]
+        for _ in range(int(self.config["aim_corrections"])):
+            aim[1:3] -= miss
+            _, x2, build2 = self._rollout_one(x0, aim)
+            if x2 is None or np.hypot(*(x2[1:3] - perch[1:3])) >= np.hypot(*miss):
+                break  # keep the best rollout so far
+            xc, build, best_aim, miss = x2, build2, aim.copy(), x2[1:3] - perch[1:3]
+        err_cm = 100 * float(np.hypot(*miss))
         pitch = float(pitch_deg(xc[6:15].reshape(3, 3)))
         if err_cm > self.config["contact_error_max_cm"]:
             raise PlanFailed(f"policy rollout misses the perch point by {err_cm:.1f} cm")
@@ -230,26 +257,35 @@ class RLPlanner(Planner):
             raise PlanFailed(f"policy rollout reaches the wall at pitch {pitch:.1f} deg")
         if xc[3] > self.config["normal_speed_max_mps"]:
             raise PlanFailed(f"policy rollout hits the wall at {xc[3]:.2f} m/s")
+        traj = build()
+        traj.aim_point_m = best_aim
         return traj
 
     def plan_batch(self, launches: list[Launch]) -> list[SampledTrajectory | None]:
-        """Plan many launches in one batched rollout; None where the rollout did not perch."""
+        """Plan many launches in batched rollouts (the numpy model), re-aimed like :meth:`plan`; None where
+        no rollout perched. (The success criteria of ``rl.toml`` are not applied here.)"""
         self._ensure()
         n = len(launches)
-        x0 = np.zeros((n, 22))
-        for i, la in enumerate(launches):
-            x0[i, 0:3], x0[i, 3:6] = la.position_m, la.velocity_mps
-            x0[i, 6:15], x0[i, 15:18] = np.asarray(la.rotation).reshape(9), la.body_rate_radps
-        x0[:, 18:22] = self.model_vehicle.hover_thrust_n / 4
-        states, commands, outcome, k_cross, frac = rollout(self.policy, self.model_vehicle, self.target, x0,
-                                                           float(self.config["max_time_s"]))
-        dt = float(self.policy.env["dt_s"])
-        out: list[SampledTrajectory | None] = []
-        for i in range(n):
-            if outcome[i] != "contact":
-                out.append(None)
-                continue
-            traj, _ = trajectory_from_rollout(self.model_vehicle, dt, self.policy.env["integrator"], states[:, i], commands[:, i],
-                                              int(k_cross[i]), float(frac[i]), float(self.target.point_m[0]))
-            out.append(traj)
-        return out
+        x0 = self._initial_state(launches)
+        perch = np.asarray(self.target.point_m, dtype=float)
+        aims = np.tile(perch, (n, 1))
+        best: list[SampledTrajectory | None] = [None] * n
+        best_err = np.full(n, np.inf)
+        dt, integ = float(self.policy.env["dt_s"]), self.policy.env["integrator"]
+        for _ in range(1 + int(self.config["aim_corrections"])):
+            states, commands, outcome, k_cross, frac = rollout(self.policy, self.model_vehicle, self.target, x0,
+                                                               float(self.config["max_time_s"]), aim=aims)
+            improved = np.zeros(n, dtype=bool)
+            for i in range(n):
+                if outcome[i] != "contact":
+                    continue
+                traj, xc = trajectory_from_rollout(self.model_vehicle, dt, integ, states[:, i], commands[:, i],
+                                                   int(k_cross[i]), float(frac[i]), float(perch[0]))
+                miss = xc[1:3] - perch[1:3]
+                if np.hypot(*miss) < best_err[i]:
+                    traj.aim_point_m = aims[i].copy()
+                    best[i], best_err[i], improved[i] = traj, np.hypot(*miss), True
+                    aims[i, 1:3] -= miss
+            if not improved.any():
+                break
+        return best

@@ -6,6 +6,10 @@ is ignored. It runs under the scenario's mismatch like any tracker (the simulato
 delay and the plant's mass, inertia and motor lag), while the policy itself only knows the nominal
 vehicle. Note that the policy was trained at its own control period (``env.dt_s`` of the policy file,
 10 ms for the shipped one); here it is evaluated more often, at the plant's rate, as the issue asks.
+
+The policy is told to perch at the plan's aim point (``use_plan_aim = true``): the point the ``rl``
+planner's re-aimed rollout was told (``aim_corrections`` in ``rl.toml``), so that both sides of the
+comparison use the same goal; ``false`` tells it the perch point itself.
 """
 
 from __future__ import annotations
@@ -30,9 +34,13 @@ class PolicyTracker(Tracker):
         policy, _ = resolve_policy(str(self.config["policy"]), self.vehicle)
         self._net = policy.numpy_policy()
         self._n = len(launches)
+        perch = np.asarray(self.target.point_m, dtype=float)
+        use_aim = bool(self.config["use_plan_aim"])
+        self._aims = np.array([getattr(tr, "aim_point_m", perch) if (use_aim and tr is not None) else perch
+                               for tr in trajectories]).reshape(-1, 3)
 
     def command(self, t_s: float, state: State) -> np.ndarray:
-        return self._net.thrust(state.array, self.target.point_m, self.vehicle.thrust_min_n, self.vehicle.thrust_max_n)
+        return self._net.thrust(state.array, self._aims, self.vehicle.thrust_min_n, self.vehicle.thrust_max_n)
 
     def stage(self) -> np.ndarray:
         return np.zeros(self._n, dtype=int)
