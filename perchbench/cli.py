@@ -15,6 +15,9 @@ from pathlib import Path
 from perchbench.config import parse_assignment
 from perchbench.errors import UserInputError
 
+RETIME_METHODS = ("none", "toppra")
+"""perchbench.retime.RETIME_METHODS, spelled out so that the CLI starts without importing numpy."""
+
 
 class _Parser(argparse.ArgumentParser):
     def error(self, message: str):  # one line, exit 2
@@ -49,7 +52,7 @@ def _seed(text: str) -> int:
     return value
 
 
-RUN_DEFAULTS = {"n": 50, "seed": 0, "launches": "paper", "vehicle": "default"}
+RUN_DEFAULTS = {"n": 50, "seed": 0, "launches": "paper", "vehicle": "default", "retime": "none"}
 
 
 def _common(p: argparse.ArgumentParser) -> None:
@@ -65,8 +68,12 @@ def _common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--save-flights", action="store_true", help="write flights/<...>.csv for every launch")
     p.add_argument("--force", action="store_true", help="overwrite an existing results folder")
     p.add_argument("--set", action="append", default=[], metavar="SCOPE.KEY=VALUE", dest="assignments",
-                   help="override a parameter: a planner or tracker name, 'criteria' or 'simulation' as SCOPE "
-                        "(e.g. --set pd-geometric.epsilon_m=0.05); repeatable")
+                   help="override a parameter: a planner or tracker name, 'criteria', 'simulation' or (with "
+                        "--retime toppra) 'retime' as SCOPE (e.g. --set pd-geometric.epsilon_m=0.05); repeatable")
+    p.add_argument("--retime", choices=RETIME_METHODS, default=None,
+                   help="toppra: re-parameterise every plan in time before tracking, as fast as the --vehicle's "
+                        "collective thrust allows (a fraction of it, retime.thrust_fraction) and never faster "
+                        "than the plan, on the plan's own path (docs/retime.md); none (default): fly plans as planned")
     p.add_argument("--workers", type=_positive_int, default=None,
                    help=f"worker processes (default: the number of cores, {os.cpu_count()}); results do not depend on it")
     p.add_argument("--executor", choices=("local", "ray"), default="local",
@@ -164,7 +171,7 @@ def _given(args, planners, trackers, scenarios) -> dict:
     """The run settings the user gave on the command line (None: not given)."""
     return {"planners": planners, "trackers": trackers, "scenarios": scenarios, "n": args.n,
             "seed": args.seed, "launches": args.launches, "vehicle": args.vehicle,
-            "save_flights": True if args.save_flights else None,
+            "save_flights": True if args.save_flights else None, "retime": args.retime,
             "overrides": _overrides(args.assignments) or None}
 
 
@@ -194,7 +201,8 @@ def _run(args, planners, trackers, scenarios, extra_config=None) -> int:
                        save_flights=args.save_flights, force=args.force, overrides=_overrides(args.assignments),
                        progress=not args.quiet, command=command, skip_incompatible=args.command != "run",
                        workers=workers, extra_config=extra_config or {}, batch_size=args.batch_size,
-                       executor=args.executor, ray_address=args.ray_address)
+                       executor=args.executor, ray_address=args.ray_address,
+                       retime=args.retime or RUN_DEFAULTS["retime"])
     harness = Harness(spec)
     out = harness.run()
     build_report(out)

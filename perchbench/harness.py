@@ -3,6 +3,7 @@
     launches = launch_set.generate(n, seed)
     task = (planner, a chunk of launches):
         planner.setup() once per process (build time), plan(launch) per launch (planning time),
+        [--retime toppra: the plan re-parameterised for the flown vehicle (retime time)],
         feasibility check, then fly the chunk with every tracker x scenario -> metrics -> rows
 
 Everything the run needs is resolved and validated before anything is computed (a bad name or file
@@ -38,6 +39,8 @@ from perchbench.feasibility import check_feasibility
 from perchbench.launches import Launch, Target, load_launch_set
 from perchbench.metrics import SuccessCriteria, flight_metrics
 from perchbench.registry import planner_class, tracker_class
+from perchbench.retime import RetimeConfig, check_method, retime_toppra
+from perchbench.retime import prepare as prepare_retime
 from perchbench.results import (RESULT_COLUMNS, ResultsWriter, flight_filename, read_results, write_flight,
                                 write_json)
 from perchbench.scenario import Scenario, load_scenario
@@ -49,8 +52,11 @@ FIGURE_LAUNCHES = 4
 """The first launches of every combination are always flown with a trace (for the report figures)."""
 
 SPEC_KEYS = ("planners", "trackers", "scenarios", "n", "seed", "launches", "vehicle", "save_flights",
-             "overrides", "feasibility_margin")
+             "overrides", "feasibility_margin", "retime")
 """The settings that define a run's results (stored in config.json, checked on resume)."""
+
+SPEC_DEFAULTS = {"retime": "none"}
+"""Values of settings that older config.json files do not store (their runs had them at this value)."""
 
 
 @dataclass
@@ -58,6 +64,7 @@ class RunSpec:
     """Everything that defines a run (the CLI builds one from its flags).
 
     ``scenarios`` holds preset names, TOML paths or :class:`Scenario` objects (sweeps build those).
+    ``retime``: ``none`` or ``toppra`` (every plan re-parameterised for the flown vehicle, perchbench.retime).
     """
 
     planners: list[str]
@@ -81,6 +88,7 @@ class RunSpec:
     ray_address: str | None = None
     resume: bool = False
     extra_config: dict = field(default_factory=dict)
+    retime: str = "none"
 
 
 @dataclass
@@ -90,6 +98,7 @@ class PlanRecord:
     plan_time_ms: float
     detail: str
     feasible: bool | None
+    retime_ms: float | None = None
 
 
 @dataclass(frozen=True)
@@ -109,6 +118,7 @@ class Task:
     feasibility_margin: float
     save_flights: bool
     flights_dir: str
+    retime: RetimeConfig | None = None
 
 
 @dataclass
@@ -164,8 +174,11 @@ class _PlannerCache:
 _PROCESS_CACHE = _PlannerCache()  # one per process: what lets a worker set a planner up only once
 
 
-def plan_launches(planner, launches, vehicle: Vehicle, margin: float) -> list[PlanRecord]:
-    """Plan each launch, timing the planner call alone; failures become records without a plan."""
+def plan_launches(planner, launches, vehicle: Vehicle, margin: float,
+                  retime: RetimeConfig | None = None) -> list[PlanRecord]:
+    """Plan each launch, timing the planner call alone; failures become records without a plan. With
+    ``retime``, each plan is then re-parameterised for ``vehicle`` (:func:`perchbench.retime.retime_toppra`,
+    timed apart as ``retime_ms``) and the feasibility check is of the retimed plan."""
     records = []
     for launch in launches:
         t0 = time.perf_counter()
@@ -183,9 +196,22 @@ def plan_launches(planner, launches, vehicle: Vehicle, margin: float) -> list[Pl
             records.append(PlanRecord(launch, None, 1e3 * (time.perf_counter() - t0),
                                       f"planner error: {type(err).__name__}: {err}", None))
             continue
+        retime_ms = None
+        if retime is not None:
+            t1 = time.perf_counter()
+            try:
+                traj = retime_toppra(traj, vehicle, retime)
+            except PlanFailed as err:
+                records.append(PlanRecord(launch, None, elapsed, str(err), None, 1e3 * (time.perf_counter() - t1)))
+                continue
+            except Exception as err:  # noqa: BLE001 - a numerical failure must not end the run
+                records.append(PlanRecord(launch, None, elapsed, f"retime error: {type(err).__name__}: {err}", None,
+                                          1e3 * (time.perf_counter() - t1)))
+                continue
+            retime_ms = 1e3 * (time.perf_counter() - t1)
         report = check_feasibility(traj, vehicle, margin)
         records.append(PlanRecord(launch, traj, elapsed, "" if report.feasible else report.detail,
-                                  report.feasible))
+                                  report.feasible, retime_ms))
     return records
 
 
@@ -193,7 +219,8 @@ def _base_row(task: Task, tracker: str, scenario: str, rec: PlanRecord) -> dict:
     la = rec.launch
     return {
         "planner": task.planner, "tracker": tracker, "scenario": scenario, "seed": task.seed,
-        "launch": la.index, "detail": rec.detail, "plan_time_ms": rec.plan_time_ms, "feasible": rec.feasible,
+        "launch": la.index, "detail": rec.detail, "plan_time_ms": rec.plan_time_ms, "retime_ms": rec.retime_ms,
+        "feasible": rec.feasible,
         "x0": la.position_m[0], "y0": la.position_m[1], "z0": la.position_m[2],
         "vx0": la.velocity_mps[0], "vy0": la.velocity_mps[1], "vz0": la.velocity_mps[2],
         "plan_duration_s": None if rec.trajectory is None else rec.trajectory.duration,
@@ -203,7 +230,9 @@ def _base_row(task: Task, tracker: str, scenario: str, rec: PlanRecord) -> dict:
 def run_task(task: Task, cache: _PlannerCache | None = None) -> TaskResult:
     """Plan and fly one task; returns its rows (in any order)."""
     planner, build_ms = (cache or _PROCESS_CACHE).get(task)
-    plans = plan_launches(planner, task.launches, task.vehicle, task.feasibility_margin)
+    if task.retime is not None:
+        prepare_retime()  # toppra's import is set-up, not retime time
+    plans = plan_launches(planner, task.launches, task.vehicle, task.feasibility_margin, task.retime)
     ok = [r for r in plans if r.trajectory is not None]
     rows = []
     for t_name, s_index in task.combos:
@@ -245,6 +274,7 @@ class Harness:
                 raise UserInputError("--executor ray needs Ray: pip install 'perchbench[ray]'") from None
         if not spec.planners:
             raise UserInputError("no planner given")
+        check_method(spec.retime)
         self.vehicle = load_vehicle(spec.vehicle)
         self.launch_set = load_launch_set(spec.launches)
         self.target = self.launch_set.target
@@ -255,6 +285,8 @@ class Harness:
         self.planner_classes = {p: planner_class(p) for p in spec.planners}
         self.tracker_classes = {t: tracker_class(t) for t in spec.trackers}
         known = set(spec.planners) | set(spec.trackers) | {"criteria", "simulation"}
+        if spec.retime != "none":
+            known.add("retime")
         for scope in spec.overrides:
             if scope not in known:
                 raise UserInputError(
@@ -264,6 +296,8 @@ class Harness:
         sim_defaults = asdict(SimulationConfig())
         self.sim_config = SimulationConfig(**merge_config(sim_defaults, spec.overrides.get("simulation"),
                                                           "simulation"))
+        self.retime_config = (RetimeConfig.from_overrides(spec.overrides.get("retime"))
+                              if spec.retime == "toppra" else None)
         # construct every component now so bad parameters fail before any work
         self.planner_configs = {name: cls(self.vehicle, self.target, spec.overrides.get(name)).config
                                 for name, cls in self.planner_classes.items()}
@@ -319,6 +353,8 @@ class Harness:
             "scenarios": scenarios,
             "simulation": asdict(self.sim_config),
             "criteria": self.criteria.to_dict(),
+            "retime": {"method": spec.retime,
+                       "config": None if self.retime_config is None else self.retime_config.to_dict()},
             "feasibility_margin": spec.feasibility_margin,
             "save_flights": spec.save_flights,
             "workers": spec.workers,
@@ -356,7 +392,7 @@ class Harness:
                     scenarios=tuple(self.scenarios), overrides=spec.overrides,
                     sim_config=self.sim_config, criteria=self.criteria, seed=spec.seed,
                     feasibility_margin=spec.feasibility_margin, save_flights=spec.save_flights,
-                    flights_dir=str(self.out / "flights")))
+                    flights_dir=str(self.out / "flights"), retime=self.retime_config))
         return tasks
 
     def expected_keys(self) -> list[tuple]:
@@ -462,10 +498,14 @@ def _load_json(path: Path) -> dict:
 
 
 def _read_complete_rows(path: Path) -> list[dict]:
-    """Rows of a results.csv, without a torn last line (a run killed mid-write)."""
+    """Rows of a results.csv, without a torn last line (a run killed mid-write). A column added since
+    the file was written (``retime_ms``) reads as empty."""
     rows = read_results(path)
-    return [r for r in rows if None not in r and all(r.get(c) is not None for c in RESULT_COLUMNS)
-            and r.get("reason")]
+    with open(path, newline="", encoding="utf-8") as fh:
+        header = fh.readline().strip().split(",")
+    needed = [c for c in RESULT_COLUMNS if c in header]
+    return [{**{c: "" for c in RESULT_COLUMNS if c not in header}, **r} for r in rows
+            if None not in r and all(r.get(c) is not None for c in needed) and r.get("reason")]
 
 
 def resume_spec(out: Path, given: dict) -> dict:
@@ -474,6 +514,7 @@ def resume_spec(out: Path, given: dict) -> dict:
     stored = config.get("spec")
     if not stored:
         raise UserInputError(f"cannot resume {out}: config.json has no run settings")
+    stored = {**SPEC_DEFAULTS, **stored}
     for key, value in given.items():
         if value is None:
             continue

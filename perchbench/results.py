@@ -18,11 +18,11 @@ from perchbench.simulation import FlightLog
 
 RESULT_COLUMNS = (
     "planner", "tracker", "scenario", "seed", "launch", "success", "reason", "detail", "plan_time_ms",
-    "feasible", "time_to_contact_s", "contact_y_cm", "contact_z_cm", "contact_error_cm", "pitch_deg",
+    "retime_ms", "feasible", "time_to_contact_s", "contact_y_cm", "contact_z_cm", "contact_error_cm", "pitch_deg",
     "attitude_error_deg", "normal_speed_mps", "tangential_speed_mps", "body_rate_radps", "tracking_rms_cm",
     "x0", "y0", "z0", "vx0", "vy0", "vz0", "plan_duration_s",
 )
-TIMING_COLUMNS = ("plan_time_ms",)
+TIMING_COLUMNS = ("plan_time_ms", "retime_ms")
 FLIGHT_COLUMNS = ("t", "x", "y", "z", "vx", "vy", "vz", "qw", "qx", "qy", "qz", "wx", "wy", "wz",
                   "T1", "T2", "T3", "T4", "ref_x", "ref_y", "ref_z")
 

@@ -25,7 +25,6 @@ it does not). The returned plan is always OSQP's solution at the chosen duration
 from __future__ import annotations
 
 import dataclasses
-import functools
 import logging
 import math
 from dataclasses import dataclass
@@ -38,6 +37,7 @@ import scipy.sparse as sp
 from perchbench.errors import UserInputError
 from perchbench.launches import Launch, Target
 from perchbench.planning import PlanFailed, Planner
+from perchbench.toppra_path import facet_normals, make_arclength_path, make_outer_thrust_constraint, toppra_modules
 from perchbench.trajectory import PiecewisePolynomialTrajectory
 from perchbench.vehicle import Vehicle
 
@@ -143,114 +143,6 @@ def _powers(durations) -> np.ndarray:
     np.multiply(t, t, out=out[:, 2])
     np.multiply(out[:, 2], t, out=out[:, 3])
     return out
-
-
-# ------------------------------------------------------------------------------------ toppra pieces
-def _toppra_modules():
-    import toppra  # noqa: F401  (imported lazily: it pulls in matplotlib)
-    import toppra.algorithm
-    import toppra.constraint
-    from toppra.interpolator import AbstractGeometricPath
-    from toppra.solverwrapper.cy_seidel_solverwrapper import seidelWrapper
-
-    return toppra, AbstractGeometricPath, seidelWrapper
-
-
-def _make_thrust_constraint(toppra, normals: np.ndarray, thrust_max_n: float, mass_kg: float,
-                            gravity_mps2: float):
-    """``n_i . m (q' sdd + q'' sd^2 - g) <= F`` for unit normals n_i: an outer polyhedral
-    approximation of the ball |m (q' sdd + q'' sd^2 - g)| <= F (every facet touches the ball), so the
-    toppra time is not longer than under the ball itself."""
-
-    class ThrustConstraint(toppra.constraint.LinearConstraint):
-        def __init__(self):
-            super().__init__()
-            self.identical = True
-            self.dof = 3
-            self._f = np.asarray(normals, float)
-            self._g = np.full(len(normals), float(thrust_max_n))
-            self._c = -mass_kg * np.array([0.0, 0.0, -gravity_mps2])
-
-        def compute_constraint_params(self, path, gridpoints, *args, **kwargs):
-            if hasattr(path, "first_second"):
-                q1, q2 = path.first_second(gridpoints)
-            else:
-                q1, q2 = path(gridpoints, 1), path(gridpoints, 2)
-            c = np.broadcast_to(self._c, q1.shape).copy()
-            return mass_kg * q1, mass_kg * q2, c, self._f, self._g, None, None
-
-    return ThrustConstraint()
-
-
-def _facet_normals() -> np.ndarray:
-    """14 unit normals: the 6 axis directions and the 8 cube diagonals."""
-    axes = np.concatenate([np.eye(3), -np.eye(3)])
-    diag = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], float) / math.sqrt(3)
-    return np.concatenate([axes, diag])
-
-
-@functools.lru_cache(maxsize=None)
-def _arclength_path_class(AbstractGeometricPath):
-    """The toppra path class of :func:`_make_arclength_path` (defined once: toppra loads lazily)."""
-
-    class ArcLengthPath(AbstractGeometricPath):
-        def __init__(self, evaluate, n_table: int):
-            self._evaluate = evaluate
-            u = np.linspace(0.0, 1.0, n_table)
-            p = evaluate(u, 0)
-            s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(p, axis=0), axis=1))])
-            self.length_m = float(s[-1])
-            self._sigma = s / self.length_m if self.length_m > 0 else u
-            self._u = u
-
-        def u_of(self, sigma):
-            return np.interp(sigma, self._sigma, self._u)
-
-        def first_second(self, sigma):
-            """(dq/dsigma, d2q/dsigma2) at path positions sigma (K,), each (K, 3)."""
-            u = self.u_of(np.asarray(sigma, float))
-            d1 = self._evaluate(u, 1)
-            d2 = self._evaluate(u, 2)
-            inv_speed = 1.0 / np.sqrt(np.sum(d1 * d1, axis=1, keepdims=True))
-            tangent = d1 * inv_speed
-            normal = d2 - np.sum(d2 * tangent, axis=1, keepdims=True) * tangent
-            return self.length_m * tangent, (self.length_m * inv_speed) ** 2 * normal
-
-        def __call__(self, path_positions, order=0):
-            scalar = np.ndim(path_positions) == 0
-            sigma = np.atleast_1d(np.asarray(path_positions, float))
-            if order == 0:
-                out = self._evaluate(self.u_of(sigma), 0)
-            elif order in (1, 2):
-                out = self.first_second(sigma)[order - 1]
-            else:
-                raise ValueError(f"invalid order {order}")
-            return out[0] if scalar else out
-
-        @property
-        def dof(self):
-            return 3
-
-        @property
-        def path_interval(self):
-            return np.array([0.0, 1.0])
-
-        @property
-        def waypoints(self):
-            return None
-
-    return ArcLengthPath
-
-
-def _make_arclength_path(AbstractGeometricPath, evaluate, n_table: int):
-    """The min-snap path re-parameterised by normalised arc length sigma = s / L in [0, 1].
-
-    ``evaluate(u, order)`` gives d^order p / du^order (K, 3) at normalised times u. The arc length is
-    tabulated on ``n_table`` polyline points; derivatives follow from the chain rule:
-    dq/dsigma = L t and d2q/dsigma2 = L^2 (p'' - (p'' . t) t) / |p'|^2 with t = p' / |p'|, so
-    |dq/dsigma| = L everywhere (non-zero, as toppra needs).
-    """
-    return _arclength_path_class(AbstractGeometricPath)(evaluate, n_table)
 
 
 # ------------------------------------------------------------------------------------ planner
@@ -453,11 +345,11 @@ class MinSnapPlanner(Planner):
         self._ready = True
 
     def _setup_toppra(self) -> None:
-        toppra, abstract_path, seidel = _toppra_modules()
+        toppra, abstract_path, seidel = toppra_modules()
         logging.getLogger("toppra").setLevel(logging.ERROR)  # its per-call warnings would flood a run
         v = self.vehicle
-        constraint = _make_thrust_constraint(toppra, _facet_normals(), 4 * self._motor_hi, v.mass_kg,
-                                             v.gravity_mps2)
+        constraint = make_outer_thrust_constraint(toppra, facet_normals(), 4 * self._motor_hi, v.mass_kg,
+                                                  v.gravity_mps2)
         grid = np.linspace(0.0, 1.0, int(self.config["toppra_gridpoints"]) + 1)
         line = toppra.SplineInterpolator([0.0, 1.0], [[0.0, 0.0, 0.0], [1.0, 0.0, 0.0]])
         algo = toppra.algorithm.TOPPRA([constraint], line, gridpoints=grid, solver_wrapper="seidel")
@@ -724,7 +616,7 @@ class MinSnapPlanner(Planner):
             return self._evaluate_normalised(coef, u, order)
 
         n_table = int(self.config["toppra_arclength_samples"])
-        arc = _make_arclength_path(abstract_path, evaluate, n_table)
+        arc = make_arclength_path(abstract_path, evaluate, n_table)
         length = arc.length_m
         if not length > 1e-9:
             raise RuntimeError("path of zero length")

@@ -44,6 +44,17 @@ def build_report(out_dir: str | Path) -> Path:
             f"|pitch − 90| ≤ {config['criteria']['pitch_error_max_deg']}°, normal speed ≤ "
             f"{config['criteria']['normal_speed_max_mps']} m/s" if "criteria" in config else "",
         ]
+        retime = config.get("retime") or {"method": "none"}
+        if retime.get("method", "none") != "none":
+            params = ", ".join(f"{k} {v}" for k, v in (retime.get("config") or {}).items())
+            lines.append(f"- plans retimed: `{retime['method']}` for vehicle "
+                         f"`{config.get('vehicle', {}).get('name', '?')}` ({params}); docs/retime.md")
+            for planner in dict.fromkeys(r["planner"] for r in rows):
+                times = np.array([float(r["retime_ms"]) for r in rows
+                                  if r["planner"] == planner and r.get("retime_ms") not in ("", None)])
+                if times.size:
+                    lines.append(f"- retime time, {planner}: median {np.median(times):.2f} ms, "
+                                 f"p95 {np.percentile(times, 95):.2f} ms (not in the planning time)")
         builds = {k: v.get("build_time_ms") for k, v in config.get("planners", {}).items()}
         if builds:
             lines.append("- planner build (one-off set-up) time: " + ", ".join(
