@@ -242,3 +242,20 @@ def test_desired_attitude_must_be_known():
 
     with pytest.raises(UserInputError, match="'heading' or 'plan'"):
         PDGeometricTracker(VEHICLE, TARGET, {"desired_attitude": "lee"})
+
+
+def test_se3_gains_follow_the_vehicle():
+    """se3's gains (m omega^2, J omega^2 of the reference vehicle) scale with the flown vehicle's mass and
+    inertia: the crazyflie gets the default vehicle's loop frequencies, and follows the same circle."""
+    cf = load_vehicle("crazyflie")
+    scaled, raw = SE3Tracker(cf, TARGET), SE3Tracker(cf, TARGET, {"scale_gains_to_vehicle": False})
+    np.testing.assert_allclose(scaled.k_x, raw.k_x * cf.mass_kg / 1.0)
+    np.testing.assert_allclose(scaled.k_R, raw.k_R * np.diag(cf.inertia_kgm2) / np.array([0.0023, 0.0023, 0.004]))
+    ref = SE3Tracker(VEHICLE, TARGET)
+    np.testing.assert_allclose(ref.k_x, SE3Tracker(VEHICLE, TARGET, {"scale_gains_to_vehicle": False}).k_x)
+    # natural frequency of the position loop sqrt(k_x / m): the same on both vehicles
+    np.testing.assert_allclose(np.sqrt(scaled.k_x / cf.mass_kg), np.sqrt(ref.k_x / VEHICLE.mass_kg))
+    trajs, launches = flights()
+    res = fly(scaled, cf, SCENARIO, TARGET, trajs[:1], launches[:1], SIM, record=[0])[0]
+    _, err = position_error(res, trajs[0].duration)
+    assert err.max() < ON_TRAJECTORY_MAX_ERROR_M

@@ -72,6 +72,12 @@ class SE3Tracker(StagedReferenceTracker):
         self.k_v = gain_vector(c, "k_v")
         self.k_R = gain_vector(c, "k_R")
         self.k_W = gain_vector(c, "k_Omega")
+        if bool(c.get("scale_gains_to_vehicle", True)):
+            # the gains are m omega^2, J omega^2 ... of the reference vehicle: keep the loops' frequencies
+            mass_ratio = vehicle.mass_kg / float(c["reference_mass_kg"])
+            inertia_ratio = np.diag(vehicle.inertia_kgm2) / gain_vector(c, "reference_inertia_kgm2")
+            self.k_x, self.k_v = self.k_x * mass_ratio, self.k_v * mass_ratio
+            self.k_R, self.k_W = self.k_R * inertia_ratio, self.k_W * inertia_ratio
         self.reexpress = bool(c.get("reexpress_reference_rate", True))
         self.use_rate_feedforward = bool(c.get("rate_feedforward", True))
 
