@@ -1,4 +1,4 @@
-"""Flatness-based feasibility check, run on every plan; its verdict lands in the results.
+"""Feasibility check of a plan against a vehicle's limits, run on every plan; its verdict lands in the results.
 
 A plan is feasible for a vehicle when, sampled every ``dt_s`` over ``[0, duration]``, the inputs that
 differential flatness (:mod:`perchbench.flatness`) says it needs stay inside the limits shrunk by a
@@ -7,6 +7,13 @@ margin ``m`` (a fraction of each range):
 * every motor thrust in ``[T_min + m (T_max - T_min), T_max - m (T_max - T_min)]``;
 * the collective thrust in ``[4 T_min + 4 m (T_max - T_min), 4 T_max - 4 m (T_max - T_min)]``;
 * the body-rate norm at most ``(1 - m) * body_rate_max_radps``.
+
+Where the plan carries its own collective thrust and body rates (``rl``'s rollout, ``collocation``'s
+model; the trackers use them too, ``use_plan_attitude``), the inputs come from those instead of from
+flatness of the sampled positions: ``dOmega/dt`` by differences of the sampled rates,
+``tau = J dOmega/dt + Omega x J Omega`` and ``[T_1..T_4] = A^-1 [tau; T]``. (Flatness of a rollout's
+Hermite interpolant differentiates its knot jerks once more and gives motor thrusts of hundreds of
+newtons that no part of the plan asks for.)
 """
 
 from __future__ import annotations
@@ -51,12 +58,19 @@ def check_feasibility(trajectory: Trajectory, vehicle: Vehicle, margin: float = 
     """Check a plan against ``vehicle``'s limits with ``margin`` (see the module docstring)."""
     n = max(3, int(np.ceil(trajectory.duration / dt_s)) + 1)
     t = np.linspace(0.0, trajectory.duration, n)
-    fs = flat_state(vehicle, trajectory.sample(t))
+    sample = trajectory.sample(t)
+    if sample.thrust_n is not None and sample.body_rate_radps is not None:
+        thrust, omega = np.asarray(sample.thrust_n, float), np.asarray(sample.body_rate_radps, float)
+        j = vehicle.inertia_kgm2
+        torque = np.gradient(omega, t, axis=0) @ j.T + np.cross(omega, omega @ j.T)
+        motors = np.concatenate([torque, thrust[:, None]], axis=1) @ vehicle.inverse_allocation_matrix.T
+    else:
+        fs = flat_state(vehicle, sample)
+        thrust, omega, motors = fs.thrust_n, fs.body_rate_radps, fs.motor_thrust_n
     span = vehicle.thrust_max_n - vehicle.thrust_min_n
     lo, hi = vehicle.thrust_min_n + margin * span, vehicle.thrust_max_n - margin * span
     rate_limit = (1 - margin) * vehicle.body_rate_max_radps
-    motors = fs.motor_thrust_n
-    rates = np.linalg.norm(fs.body_rate_radps, axis=-1)
+    rates = np.linalg.norm(omega, axis=-1)
     violations = []
     if not np.all(np.isfinite(motors)) or not np.all(np.isfinite(rates)):
         violations.append("non-finite inputs")
@@ -65,10 +79,10 @@ def check_feasibility(trajectory: Trajectory, vehicle: Vehicle, margin: float = 
             violations.append(f"motor thrust {motors.min():.3g} N < {lo:.3g} N")
         if motors.max() > hi:
             violations.append(f"motor thrust {motors.max():.3g} N > {hi:.3g} N")
-        if fs.thrust_n.max() > 4 * hi:
-            violations.append(f"collective thrust {fs.thrust_n.max():.3g} N > {4 * hi:.3g} N")
-        if fs.thrust_n.min() < 4 * lo:
-            violations.append(f"collective thrust {fs.thrust_n.min():.3g} N < {4 * lo:.3g} N")
+        if thrust.max() > 4 * hi:
+            violations.append(f"collective thrust {thrust.max():.3g} N > {4 * hi:.3g} N")
+        if thrust.min() < 4 * lo:
+            violations.append(f"collective thrust {thrust.min():.3g} N < {4 * lo:.3g} N")
         if rates.max() > rate_limit:
             violations.append(f"body rate {rates.max():.3g} rad/s > {rate_limit:.3g} rad/s")
     return FeasibilityReport(
@@ -76,7 +90,7 @@ def check_feasibility(trajectory: Trajectory, vehicle: Vehicle, margin: float = 
         margin=margin,
         min_motor_thrust_n=float(np.nanmin(motors)),
         max_motor_thrust_n=float(np.nanmax(motors)),
-        max_collective_thrust_n=float(np.nanmax(fs.thrust_n)),
+        max_collective_thrust_n=float(np.nanmax(thrust)),
         max_body_rate_radps=float(np.nanmax(rates)),
         violations=tuple(violations),
     )

@@ -122,3 +122,20 @@ def test_sampling_covers_the_whole_plan(quad):
     rep = check_feasibility(traj, quad, margin=0.0, dt_s=0.01)
     assert not rep.feasible
     assert rep.max_motor_thrust_n == pytest.approx((G + 30.0) / 4, rel=1e-9)
+
+
+def test_a_plan_with_its_own_inputs_is_checked_on_them():
+    """An rl rollout carries its thrust and body rates: the check uses them (motor thrusts back from
+    A^-1 [J dOmega + Omega x J Omega; T]), which stay within the motor limits the policy was squashed
+    into, instead of flatness of the Hermite interpolant (hundreds of newtons)."""
+    from perchbench.launches import Target, load_launch_set
+    from planners.rl import RLPlanner
+
+    vehicle = load_vehicle("default")
+    planner = RLPlanner(vehicle, Target.default(), None)
+    for launch in load_launch_set("paper").generate(3, 2026):
+        report = check_feasibility(planner.plan(launch), vehicle, margin=0.0)
+        span = vehicle.thrust_max_n - vehicle.thrust_min_n
+        assert vehicle.thrust_min_n - 0.05 * span <= report.min_motor_thrust_n
+        assert report.max_motor_thrust_n <= vehicle.thrust_max_n + 0.05 * span
+        assert report.max_collective_thrust_n <= 4 * vehicle.thrust_max_n + 1e-9

@@ -359,8 +359,9 @@ class PerchEnv:
         x_new, reward, outcome, success = self.transition(self.state, z, self.t)
         done = outcome > 0
         self.ep_return = self.ep_return + reward
+        final_obs = observation(x_new, self.perch_point)
         info = {"outcome": outcome, "success": success, "episode_return": self.ep_return[done].clone(),
-                "final_obs": observation(x_new, self.perch_point),
+                "final_obs": final_obs,
                 "episode_outcome": outcome[done].clone(), "episode_success": success[done].clone()}
         self.t = self.t + self.config.dt_s
         n_done = int(done.sum())
@@ -369,8 +370,12 @@ class PerchEnv:
             x_new[done] = self.sample_launch(n_done)
             self.t = torch.where(done, torch.zeros_like(self.t), self.t)
             self.ep_return = torch.where(done, torch.zeros_like(self.ep_return), self.ep_return)
+            obs = final_obs.clone()
+            obs[done] = observation(x_new[done], self.perch_point)
+        else:
+            obs = final_obs.clone()  # no episode ended: the same observation (a copy, so neither aliases)
         self.state = x_new
-        return observation(self.state, self.perch_point), reward, done, info
+        return obs, reward, done, info
 
 
 def attitude_error(x: torch.Tensor) -> torch.Tensor:
