@@ -69,7 +69,8 @@ def _common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--force", action="store_true", help="overwrite an existing results folder")
     p.add_argument("--set", action="append", default=[], metavar="SCOPE.KEY=VALUE", dest="assignments",
                    help="override a parameter: a planner or tracker name, 'criteria', 'simulation' or (with "
-                        "--retime toppra) 'retime' as SCOPE (e.g. --set pd-geometric.epsilon_m=0.05); repeatable")
+                        "--retime toppra) 'retime' as SCOPE (e.g. --set pd-geometric.epsilon_m=0.05; a key of a "
+                        "table: --set pd-geometric.design.attitude_zeta=0.9); repeatable")
     p.add_argument("--retime", choices=RETIME_METHODS, default=None,
                    help="toppra: re-parameterise every plan in time before tracking, as fast as the --vehicle's "
                         "collective thrust allows (a fraction of it, retime.thrust_fraction) and never faster "
@@ -163,7 +164,13 @@ def _overrides(assignments: list[str]) -> dict[str, dict]:
     out: dict[str, dict] = {}
     for text in assignments:
         scope, key, value = parse_assignment(text)
-        out.setdefault(scope, {})[key] = value
+        node = out.setdefault(scope, {})
+        *tables, leaf = key.split(".")  # pd-geometric.design.attitude_zeta=0.9: a key of a nested table
+        for table in tables:
+            node = node.setdefault(table, {})
+            if not isinstance(node, dict):
+                raise UserInputError(f"--set {text}: '{table}' is a value, not a table")
+        node[leaf] = value
     return out
 
 

@@ -15,6 +15,7 @@ from perchbench.analysis import LoopContext, loop_margins, tracker_loops
 from perchbench.analysis.loops import AnalysisSettings
 from perchbench.analysis.margins import disk_margin_from_sensitivity, response_metrics, step_metrics
 from perchbench.cli import main
+from perchbench.errors import UserInputError
 from perchbench.launches import Launch, Target
 from perchbench.registry import tracker_class
 from perchbench.rotations import axis_angle
@@ -79,9 +80,9 @@ def test_loops_follow_the_config_and_the_perch_linearisation():
     veh = load_vehicle("default")
     ctx = LoopContext(veh, load_scenario("nominal"), 500.0)
     loops = {lp.label: lp for lp in tracker_loops("pd-geometric", _config("pd-geometric"), ctx)}
-    # ideal motors, no delay but the ZOH: the rate loop crosses over at about k_p = 50
+    # ideal motors, no delay but the ZOH: the rate loop crosses over at about k_p
     m = loop_margins(loops["hover/rate/pitch"].open_loop, OMEGA)
-    assert m.gain_crossover_radps == pytest.approx(50.0, rel=0.02)
+    assert m.gain_crossover_radps == pytest.approx(_config("pd-geometric")["k_p"][1], rel=0.02)
     # hover: z is the thrust axis; perch: x is, and z goes through the pitch attitude loop
     assert loops["hover/position/z"].authority == "thrust"
     assert loops["perch/position/z"].authority == "attitude"
@@ -109,6 +110,10 @@ def _nonlinear_attitude_step(tracker: str, scenario: str, overrides: dict, theta
     veh = load_vehicle("default")
     sc = load_scenario(scenario)
     cfg = {"k_x": [0.0] * 3, "k_v": [0.0] * 3, **overrides}
+    if tracker == "pd-geometric":  # the derived default gains, flown as manual ones with the position loop off
+        from perchbench.analysis.design import DESIGNED_KEYS
+        default = tracker_class(tracker)(veh, Target.default()).config
+        cfg = {"gains": "manual", **{k: default[k] for k in DESIGNED_KEYS}, **cfg}
     trk = tracker_class(tracker)(veh, Target.default(), cfg)
     traj = PiecewisePolynomialTrajectory(np.array([0.0, 0.1]), np.array([[[-3.0], [0.0], [0.0]]]))
     launch = Launch(0, np.array([-3.0, 0.0, 0.0]), np.zeros(3),
@@ -126,8 +131,8 @@ def _nonlinear_attitude_step(tracker: str, scenario: str, overrides: dict, theta
 
 @pytest.mark.parametrize("tracker,scenario,overrides", [
     ("pd-geometric", "nominal", {}),
-    # a well-damped lagged case (the defaults' attitude mode under mismatch is nearly undamped, which
-    # makes its overshoot depend on detail; docs/analysis.md)
+    # a well-damped lagged case (under mismatch the derived defaults' rate loop has PM 31 deg: its
+    # overshoot, 18 % in flight against 15 % linear, depends on detail the model leaves out)
     ("pd-geometric", "mismatch", {"k_R": [9.0, 9.0, 3.0], "k_p": [29.0, 29.0, 10.0], "k_i": [11.6, 11.6, 0.0]}),
     ("se3", "nominal", {}),
     ("se3", "mismatch", {}),
@@ -194,6 +199,10 @@ def test_cli_writes_analysis_md_and_pngs(tmp_path: Path):
     ["analyze", "--tracker", "policy"],
     ["analyze", "--tracker", "se3", "--design"],
     ["analyze", "--tracker", "se3", "--set", "pd-geometric.k_p=3"],
+    ["analyze", "--tracker", "pd-geometric", "--set", "pd-geometric.k_p=3"],   # derived unless gains=manual
+    ["analyze", "--tracker", "pd-geometric", "--set", "pd-geometric.gains=auto"],
+    ["analyze", "--tracker", "pd-geometric", "--set", "pd-geometric.design.nope=1"],
+    ["analyze", "--tracker", "pd-geometric", "--set", "pd-geometric.epsilon_m.x=1"],
     ["analyze", "--tracker", "se3", "--set", "se3.nope=3"],
     ["analyze", "--tracker", "se3", "--scenario", "nope"],
     ["analyze", "--tracker", "se3", "--set", "analysis.pade_order=0"],
@@ -213,3 +222,58 @@ def test_cli_design_prints_toml(capsys):
     data = tomllib.loads(capsys.readouterr().out)
     assert set(data) == {"k_x", "k_v", "k_R", "k_p", "k_i", "k_d"}
     assert all(len(v) == 3 and all(isinstance(x, float) for x in v) for v in data.values())
+
+
+# ---------------------------------------------------------------- gains = "design" (the default)
+def test_design_targets_defaults_are_the_tracker_toml_table():
+    from dataclasses import asdict
+
+    from perchbench.analysis.design import DesignTargets
+    from perchbench.config import load_defaults
+    cls = tracker_class("pd-geometric")
+    assert load_defaults(cls.config_file)["design"] == asdict(DesignTargets())
+
+
+def test_default_pd_geometric_gains_are_derived_and_follow_the_vehicle():
+    from dataclasses import replace
+
+    from perchbench.analysis.design import DESIGNED_KEYS, DesignTargets, design_pd_geometric
+    cls = tracker_class("pd-geometric")
+    veh = load_vehicle("default")
+    tracker = cls(veh, Target.default())
+    assert tracker.config["gains"] == "design"
+    res = design_pd_geometric(tracker.config, veh, load_scenario("mismatch"), DesignTargets())
+    for key in DESIGNED_KEYS:
+        assert tracker.config[key] == pytest.approx(res.gains[key], rel=1e-12), key
+    np.testing.assert_allclose(tracker.k_p, res.gains["k_p"], rtol=1e-12)
+    np.testing.assert_allclose(tracker.k_x, res.gains["k_x"], rtol=1e-12)
+    # the hand-tuned set is still there, as gains = "manual"
+    manual = cls(veh, Target.default(), {"gains": "manual"})
+    np.testing.assert_array_equal(manual.k_p, [50.0, 50.0, 20.0])
+    # a design scenario that keeps the vehicle's motor lag: a faster motor gets faster loops
+    sc = {"design_scenario": "latency"}
+    slow = cls(replace(veh, motor_time_constant_s=0.04), Target.default(), sc)
+    fast = cls(replace(veh, motor_time_constant_s=0.01), Target.default(), sc)
+    assert fast.k_p[0] > 1.2 * slow.k_p[0] and fast.k_R[0] > slow.k_R[0]
+
+
+def test_derived_gains_conflict_with_explicit_ones():
+    cls = tracker_class("pd-geometric")
+    veh = load_vehicle("default")
+    with pytest.raises(UserInputError, match="derived when gains = 'design'"):
+        cls(veh, Target.default(), {"k_p": [3.0, 3.0, 3.0]})
+    with pytest.raises(UserInputError, match="'design' or 'manual'"):
+        cls(veh, Target.default(), {"gains": "auto"})
+    with pytest.raises(UserInputError, match="unknown parameter 'nope'"):
+        cls(veh, Target.default(), {"design": {"nope": 1.0}})
+
+
+def test_cli_nested_set_reaches_the_design_table(tmp_path: Path):
+    """``--set pd-geometric.design.KEY=VALUE`` changes the targets, and config.json records the gains
+    that were flown: position PM >= 30 deg gives w_p = 5.71 rad/s, k_x = w_p^2 (docs/analysis.md)."""
+    out = tmp_path / "run"
+    assert main(["run", "--planner", "minsnap", "--n", "2", "--seed", "0", "--out", str(out), "--quiet",
+                 "--workers", "1", "--set", "pd-geometric.design.position_phase_margin_deg=30"]) == 0
+    cfg = json.loads((out / "config.json").read_text())["trackers"]["pd-geometric"]["config"]
+    assert cfg["design"]["position_phase_margin_deg"] == 30.0
+    assert cfg["k_x"][0] == pytest.approx(5.71 ** 2, rel=0.01)

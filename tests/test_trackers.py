@@ -201,7 +201,8 @@ def test_gains_come_from_the_config_file_and_can_be_overridden(name):
     default = cls(VEHICLE, TARGET)
     assert default.rate_hz == 500.0
     assert 0 < default.epsilon_m < 0.05
-    custom = cls(VEHICLE, TARGET, {"epsilon_m": 0.02, "k_x": [1.0, 2.0, 3.0]})
+    manual = {"gains": "manual"} if name == "pd-geometric" else {}  # pd-geometric derives k_x unless manual
+    custom = cls(VEHICLE, TARGET, {"epsilon_m": 0.02, "k_x": [1.0, 2.0, 3.0], **manual})
     assert custom.epsilon_m == 0.02
     np.testing.assert_array_equal(custom.k_x, [1.0, 2.0, 3.0])
 

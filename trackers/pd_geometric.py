@@ -59,8 +59,11 @@ of ``R_c`` itself would also contain the rate of the feedback correction, which 
 of ``a_c``; like the paper, this is left to the feedback loops.) With ``false`` the raw ``Omega_ref``
 is used, which differs by ``(I - R_c^T R_ref) Omega_ref``, second order in the tracking error.
 
-Parameters live in ``pd_geometric.toml`` beside this module; the tuning is explained in
-``docs/trackers.md``.
+Parameters live in ``pd_geometric.toml`` beside this module. With ``gains = "design"`` (the default)
+``k_x, k_v, k_R, k_p, k_i`` are derived at construction for ``vehicle`` by
+:func:`perchbench.analysis.design.designed_gains` (python-control pole placement for the ``[design]``
+margin targets under ``design_scenario``; ``docs/analysis.md``); ``gains = "manual"`` takes the TOML's
+values (the hand-tuned set, ``docs/trackers.md``).
 """
 
 from __future__ import annotations
@@ -173,6 +176,17 @@ class PDGeometricTracker(StagedReferenceTracker):
     def __init__(self, vehicle: Vehicle, target: Target, config: dict[str, Any] | None = None):
         super().__init__(vehicle, target, config)
         c = self.config
+        if c["gains"] == "design":
+            from perchbench.analysis.design import DESIGNED_KEYS, designed_gains
+
+            given = [k for k in DESIGNED_KEYS if k in (config or {})]
+            if given:
+                raise UserInputError(f"tracker 'pd-geometric': {', '.join(given)} are derived when gains = 'design'; "
+                                     f"add --set pd-geometric.gains=manual to set them")
+            c.update(designed_gains(c, vehicle))
+        elif c["gains"] != "manual":
+            raise UserInputError(f"tracker 'pd-geometric': parameter 'gains' must be 'design' or 'manual', "
+                                 f"got {c['gains']!r}")
         self.k_x = gain_vector(c, "k_x")
         self.k_v = gain_vector(c, "k_v")
         self.k_R = gain_vector(c, "k_R")

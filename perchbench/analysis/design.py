@@ -24,11 +24,13 @@ of a *design scenario* (default ``mismatch``: 30 ms motor lag, 10 ms delay, +20 
 Because the tracker inverts the nominal inertia (``tau = J dOmega_c``) the loops are normalised by J:
 the gains follow the vehicle through its motor lag (when the design scenario keeps the vehicle's own),
 the control rate and the design scenario's mismatch. ``perchbench analyze --tracker pd-geometric
---design`` prints the result as TOML (``docs/analysis.md``).
+--design`` prints the result as TOML (``docs/analysis.md``). These are ``pd-geometric``'s default gains:
+``gains = "design"`` in its TOML calls :func:`designed_gains` at set-up.
 """
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import asdict, dataclass
 from typing import Any
@@ -46,7 +48,9 @@ from perchbench.vehicle import Vehicle
 
 @dataclass(frozen=True)
 class DesignTargets:
-    """Design targets (``--set design.KEY=VALUE``)."""
+    """Design targets: the ``[design]`` table of ``trackers/pd_geometric.toml`` (these defaults are that
+    table; a test keeps them equal), ``--set pd-geometric.design.KEY=VALUE`` on any run, or
+    ``--set design.KEY=VALUE`` with ``perchbench analyze --design``."""
 
     rate_phase_margin_deg: float = 30.0
     rate_gain_margin_db: float = 6.0
@@ -57,7 +61,7 @@ class DesignTargets:
     integral_zero_radps: float = 0.4
     position_zeta: float = 0.9
     position_separation: float = 3.0
-    position_phase_margin_deg: float = 30.0
+    position_phase_margin_deg: float = 20.0
     position_gain_margin_db: float = 3.0
     omega_min_radps: float = 1.0
     omega_max_radps: float = 150.0
@@ -222,3 +226,31 @@ def design_pd_geometric(base_config: dict[str, Any], vehicle: Vehicle, scenario:
              for k in ("k_x", "k_v", "k_R", "k_p", "k_i", "k_d")}
     return DesignResult(gains, w_a, w_yaw, w_p, margins, scenario.name)
 
+
+
+DESIGNED_KEYS = ("k_x", "k_v", "k_R", "k_p", "k_i")
+"""The ``pd-geometric`` parameters that ``gains = "design"`` derives (``k_d`` and the filter are kept)."""
+
+
+def designed_gains(config: dict[str, Any], vehicle: Vehicle) -> dict[str, list[float]]:
+    """The gains of ``gains = "design"`` in a ``pd-geometric`` config: :func:`design_pd_geometric` for the
+    config's ``[design]`` targets and ``design_scenario`` on ``vehicle`` (the vehicle the tracker is built
+    for). A pure function of those inputs, memoised per process, so a run's workers design once each
+    (~1-3 s) rather than once per task."""
+    from perchbench.scenario import load_scenario
+
+    targets = DesignTargets.from_overrides(config.get("design"))
+    k_d = tuple(float(v) for v in np.broadcast_to(np.asarray(config["k_d"], dtype=float), (3,)))
+    scenario = load_scenario(str(config["design_scenario"]))
+    gains = _designed(vehicle, scenario, targets, float(config["rate_hz"]), k_d,
+                      float(config["derivative_filter_hz"]))
+    return {k: list(v) for k, v in gains}
+
+
+@functools.lru_cache(maxsize=32)
+def _designed(vehicle: Vehicle, scenario: Scenario, targets: DesignTargets, rate_hz: float,
+              k_d: tuple[float, ...], derivative_filter_hz: float) -> tuple:
+    base = {"rate_hz": rate_hz, "k_d": list(k_d), "derivative_filter_hz": derivative_filter_hz,
+            **{k: [0.0] * 3 for k in DESIGNED_KEYS}}
+    result = design_pd_geometric(base, vehicle, scenario, targets)
+    return tuple((k, tuple(result.gains[k])) for k in DESIGNED_KEYS)

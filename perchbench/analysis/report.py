@@ -227,10 +227,10 @@ def print_design(vehicle: str, scenario: str | None, overrides: dict[str, dict] 
             raise UserInputError(f"--set scope '{scope}' is not used by analyze --design; allowed: "
                                  f"{', '.join(sorted(allowed))}")
     veh = load_vehicle(vehicle)
-    sc = load_scenario(scenario or "mismatch")
     cls = tracker_class("pd-geometric")
     base = cls(veh, Target.default(), overrides.get("pd-geometric")).config
-    targets = DesignTargets.from_overrides(overrides.get("design"))
+    sc = load_scenario(scenario or base["design_scenario"])
+    targets = DesignTargets.from_overrides({**base["design"], **(overrides.get("design") or {})})
     settings = AnalysisSettings.from_overrides(overrides.get("analysis"))
     result = design_pd_geometric(base, veh, sc, targets, settings)
     header = (f"pd-geometric gains derived by perchbench.analysis.design for vehicle '{veh.name}'\n"
