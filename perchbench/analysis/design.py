@@ -227,7 +227,6 @@ def design_pd_geometric(base_config: dict[str, Any], vehicle: Vehicle, scenario:
     return DesignResult(gains, w_a, w_yaw, w_p, margins, scenario.name)
 
 
-
 DESIGNED_KEYS = ("k_x", "k_v", "k_R", "k_p", "k_i")
 """The ``pd-geometric`` parameters that ``gains = "design"`` derives (``k_d`` and the filter are kept)."""
 

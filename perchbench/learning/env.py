@@ -365,15 +365,13 @@ class PerchEnv:
                 "episode_outcome": outcome[done].clone(), "episode_success": success[done].clone()}
         self.t = self.t + self.config.dt_s
         n_done = int(done.sum())
+        obs = final_obs.clone()  # the new states' observation, a copy so that info's does not alias it
         if n_done:
             x_new = x_new.clone()
             x_new[done] = self.sample_launch(n_done)
             self.t = torch.where(done, torch.zeros_like(self.t), self.t)
             self.ep_return = torch.where(done, torch.zeros_like(self.ep_return), self.ep_return)
-            obs = final_obs.clone()
-            obs[done] = observation(x_new[done], self.perch_point)
-        else:
-            obs = final_obs.clone()  # no episode ended: the same observation (a copy, so neither aliases)
+            obs[done] = observation(x_new[done], self.perch_point)  # finished vehicles start again
         self.state = x_new
         return obs, reward, done, info
 
