@@ -184,6 +184,42 @@ def test_checkpoint_round_trip_resumes_exactly(tmp_path):
     assert torch.equal(straight.env.state, resumed.env.state)
 
 
+def test_ppo_baseline_learns_and_resumes_exactly(tmp_path):
+    """algorithm = "ppo" (the baseline): the same loop, the clipped surrogate on GAE advantages; an
+    update moves the actor, and a checkpoint resumes it exactly like the paper's algorithm."""
+    env_cfg = EnvConfig()
+    ppo = dict(algorithm="ppo", buffer_segments=1, epochs=2)
+    straight = Trainer(env_cfg, _tiny_cfg(**ppo), seed=3, out=None, progress=False)
+    before = [p.detach().clone() for p in straight.actor.parameters()]
+    for _ in range(3):
+        row = straight.iterate()
+    assert math.isfinite(row["actor_loss"]) and math.isfinite(row["critic_loss"])
+    assert any(not torch.equal(a, b) for a, b in zip(before, straight.actor.parameters()))
+    first = Trainer(env_cfg, _tiny_cfg(**ppo), seed=3, out=tmp_path, progress=False)
+    first.iterate()
+    first.save_checkpoint()
+    resumed = Trainer.resume(tmp_path, progress=False)
+    assert resumed.cfg.algorithm == "ppo"
+    for _ in range(2):
+        resumed.iterate()
+    for a, b in zip(straight.actor.parameters(), resumed.actor.parameters()):
+        assert torch.equal(a, b)
+    assert "PPO" in resumed.metadata()["algorithm"]
+
+
+def test_training_config_rejects_unknown_algorithms_and_off_policy_ppo():
+    with pytest.raises(UserInputError, match="algorithm 'a2c' is not one of"):
+        TrainConfig.from_dict({"algorithm": "a2c"})
+    with pytest.raises(UserInputError, match="needs buffer_segments = 1"):
+        TrainConfig.from_dict({"algorithm": "ppo", "buffer_segments": 2})
+    from perchbench.learning.train import load_config
+    from pathlib import Path
+    import perchbench.learning.train as train_module
+    _, cfg, _ = load_config(Path(train_module.__file__).with_name("train_ppo.toml"))
+    assert cfg.algorithm == "ppo" and cfg.n_envs == 1024 and cfg.total_steps == TrainConfig.from_dict(
+        load_config(None)[2]["train"]).total_steps
+
+
 def test_resume_without_checkpoint_is_a_clear_error(tmp_path):
     with pytest.raises(UserInputError, match="no checkpoint.pt"):
         Trainer.resume(tmp_path)

@@ -85,3 +85,46 @@ def test_hinge_loss_and_gradient_zero_where_margin_met():
     loss.backward()
     assert loss.item() == 0.0
     assert torch.all(met.grad == 0)
+
+
+# ---------------------------------------------------------------- PPO baseline (perchbench.learning.ppo)
+def test_gae_hand_computed_and_its_limits():
+    from perchbench.learning.ppo import gae
+    r, v, boot, d, _ = _example()
+    # TD errors (1.4, 2.35, 3.3) as above; A_t = delta_t + gamma lambda A_{t+1}
+    adv, targets = gae(r, v, boot, d, GAMMA, lam=0.5)
+    a2 = 3.3
+    a1 = 2.35 + 0.45 * a2
+    a0 = 1.4 + 0.45 * a1
+    np.testing.assert_allclose(adv[:, 0].numpy(), [a0, a1, a2], atol=1e-12)
+    np.testing.assert_allclose(targets.numpy(), (adv + v).numpy(), atol=1e-12)
+    # lambda = 0: the TD errors; an episode end cuts the recursion
+    adv0, _ = gae(r, v, boot, d, GAMMA, lam=0.0)
+    np.testing.assert_allclose(adv0[:, 0].numpy(), [1.4, 2.35, 3.3], atol=1e-12)
+    adv_end, _ = gae(r, v, boot, torch.tensor([[0.0], [1.0], [0.0]], dtype=torch.float64), GAMMA, lam=1.0)
+    np.testing.assert_allclose(adv_end[1, 0].item(), 2.0 - 1.0, atol=1e-12)
+    # lambda = 1: the n-step return minus the baseline, on random data
+    g = torch.Generator().manual_seed(1)
+    t_len, b = 6, 4
+    rr = torch.randn(t_len, b, generator=g, dtype=torch.float64)
+    vv = torch.randn(t_len, b, generator=g, dtype=torch.float64)
+    bb = torch.randn(b, generator=g, dtype=torch.float64)
+    adv1, _ = gae(rr, vv, bb, torch.zeros(t_len, b, dtype=torch.float64), GAMMA, lam=1.0)
+    for t in range(t_len):
+        n_step = sum(GAMMA ** k * rr[t + k] for k in range(t_len - t)) + GAMMA ** (t_len - t) * bb
+        np.testing.assert_allclose(adv1[t].numpy(), (n_step - vv[t]).numpy(), atol=1e-12)
+
+
+def test_clipped_surrogate_value_and_gradient_zero_past_the_clip():
+    from perchbench.learning.ppo import clipped_surrogate_loss
+    adv = torch.tensor([1.0, -1.0, 1.0, -2.0])
+    # ratios 1.5 (A > 0, past 1 + 0.2: clipped), 0.5 (A < 0, past 1 - 0.2: clipped), 1.1, 1.0
+    log_ratio = torch.log(torch.tensor([1.5, 0.5, 1.1, 1.0])).requires_grad_(True)
+    loss = clipped_surrogate_loss(adv, log_ratio, clip=0.2)
+    expected = -(1.2 * 1.0 + 0.8 * -1.0 + 1.1 * 1.0 + 1.0 * -2.0) / 4
+    assert math.isclose(loss.item(), expected, rel_tol=1e-6)
+    loss.backward()
+    grad = log_ratio.grad.numpy()
+    assert grad[0] == 0.0 and grad[1] == 0.0
+    # d/dlog r of -(r A)/4 = -r A / 4
+    np.testing.assert_allclose(grad[2:], [-1.1 * 1.0 / 4, 2.0 / 4], rtol=1e-6)

@@ -11,6 +11,9 @@ One iteration:
    (hinge loss with margin ``margin``), both with the current pi and the stored mu
    (:mod:`perchbench.learning.vtrace`). Advantages are normalised per block (mean 0, SD 1) so one margin
    fits every stage of training. Adam, gradient norms clipped at ``max_grad_norm``.
+   With ``algorithm = "ppo"`` (the baseline, :mod:`perchbench.learning.ppo`) the block's actor loss is
+   PPO's clipped surrogate (``ppo_clip``) on GAE advantages (``trace_decay`` as lambda) computed once per
+   iteration before the update, and the critic regresses on ``A + V``; everything else is the same.
 3. Every ``eval_every`` iterations: the deterministic policy (mean action) on ``eval_n`` held-out
    launches of the ``paper`` set (seed ``eval_seed``) in the same environment; success rate and mean return.
 
@@ -40,11 +43,14 @@ from perchbench.launches import load_launch_set
 from perchbench.learning.env import EnvConfig, PerchEnv, action_from_thrust, OUTCOMES
 from perchbench.learning.networks import Actor, Critic
 from perchbench.learning.policy_file import save_policy
+from perchbench.learning.ppo import clipped_surrogate_loss, gae
 from perchbench.learning.vtrace import hinge_loss, paper_advantages, vtrace_targets
 from perchbench.tomlio import load_toml
 from perchbench.vehicle import load_vehicle
 
 DEFAULT_CONFIG = Path(__file__).with_name("train.toml")
+ALGORITHMS = {"vtrace-hinge": "actor-critic: V-trace critic, hinge-loss actor (perching paper, Sec. II-C)",
+              "ppo": "PPO baseline: clipped surrogate on GAE advantages (Schulman et al. 2017)"}
 LOG_COLUMNS = ("iteration", "env_steps", "wall_s", "steps_per_s", "train_return", "train_success",
                "train_episodes", "eval_success", "eval_return", "eval_contact_error_cm", "actor_loss",
                "critic_loss", "std")
@@ -55,6 +61,7 @@ class TrainConfig:
     """The ``[train]`` table of a training config."""
 
     vehicle: str = "default"
+    algorithm: str = "vtrace-hinge"
     n_envs: int = 1024
     rollout_len: int = 32
     buffer_segments: int = 2
@@ -65,6 +72,7 @@ class TrainConfig:
     c_bar: float = 1.0
     trace_decay: float = 0.95
     margin: float = 0.1
+    ppo_clip: float = 0.2
     lr_actor: float = 3e-4
     lr_critic: float = 1e-3
     max_grad_norm: float = 1.0
@@ -81,7 +89,13 @@ class TrainConfig:
     @classmethod
     def from_dict(cls, data: dict | None, where: str = "[train]") -> "TrainConfig":
         """Defaults updated by ``data``; unknown keys and wrong types name the key."""
-        return cls(**merge_config(asdict(cls()), data, where))
+        cfg = cls(**merge_config(asdict(cls()), data, where))
+        if cfg.algorithm not in ALGORITHMS:
+            raise UserInputError(f"{where}: algorithm '{cfg.algorithm}' is not one of {', '.join(ALGORITHMS)}")
+        if cfg.algorithm == "ppo" and cfg.buffer_segments != 1:
+            raise UserInputError(f"{where}: algorithm 'ppo' is on-policy and needs buffer_segments = 1, "
+                                 f"got {cfg.buffer_segments}")
+        return cfg
 
 
 def load_config(path: str | Path | None) -> tuple[EnvConfig, TrainConfig, dict]:
@@ -286,11 +300,20 @@ class Trainer:
                  "successes": torch.cat(successes) if successes else torch.zeros(0)}
         return seg, stats
 
+    @torch.no_grad()
+    def _gae(self, seg: dict) -> tuple[torch.Tensor, torch.Tensor]:
+        """PPO's advantages and value targets of a whole segment, with the critic before the update."""
+        t_len, n = seg["rew"].shape
+        values = self.critic(seg["obs"].reshape(t_len * n, -1)).reshape(t_len, n)
+        return gae(seg["rew"], values, self.critic(seg["last_obs"]), seg["done"], self.cfg.gamma, self.cfg.trace_decay)
+
     def learn(self) -> tuple[float, float]:
         cfg = self.cfg
+        ppo = cfg.algorithm == "ppo"
+        fixed = [self._gae(seg) for seg in self.buffer] if ppo else [None] * len(self.buffer)
         a_losses, c_losses = [], []
         for _ in range(cfg.epochs):
-            for seg in self.buffer:
+            for seg, adv_targets in zip(self.buffer, fixed):
                 n = seg["obs"].shape[1]
                 perm = torch.randperm(n)
                 for cols in perm.chunk(cfg.minibatches):
@@ -298,17 +321,23 @@ class Trainer:
                     t_len, b = obs.shape[0], obs.shape[1]
                     flat = obs.reshape(t_len * b, -1)
                     values = self.critic(flat).reshape(t_len, b)
-                    with torch.no_grad():
-                        bootstrap = self.critic(seg["last_obs"][cols])
                     logpi = self.actor.log_prob(flat, seg["z"][:, cols].reshape(t_len * b, -1)).reshape(t_len, b)
                     log_ratio = logpi - seg["logmu"][:, cols]
-                    log_rhos = log_ratio.detach()
-                    rew, done = seg["rew"][:, cols], seg["done"][:, cols]
-                    v_det = values.detach()
-                    targets = vtrace_targets(rew, v_det, bootstrap, done, log_rhos, cfg.gamma, cfg.rho_bar, cfg.c_bar)
-                    adv = paper_advantages(rew, v_det, bootstrap, done, log_rhos, cfg.gamma, cfg.c_bar, cfg.trace_decay)
+                    if ppo:
+                        adv, targets = adv_targets[0][:, cols], adv_targets[1][:, cols]
+                    else:
+                        with torch.no_grad():
+                            bootstrap = self.critic(seg["last_obs"][cols])
+                        log_rhos = log_ratio.detach()
+                        rew, done = seg["rew"][:, cols], seg["done"][:, cols]
+                        v_det = values.detach()
+                        targets = vtrace_targets(rew, v_det, bootstrap, done, log_rhos, cfg.gamma, cfg.rho_bar,
+                                                 cfg.c_bar)
+                        adv = paper_advantages(rew, v_det, bootstrap, done, log_rhos, cfg.gamma, cfg.c_bar,
+                                               cfg.trace_decay)
                     adv = (adv - adv.mean()) / (adv.std() + 1e-8)
-                    actor_loss = hinge_loss(adv, log_ratio, cfg.margin)
+                    actor_loss = (clipped_surrogate_loss(adv, log_ratio, cfg.ppo_clip) if ppo
+                                  else hinge_loss(adv, log_ratio, cfg.margin))
                     critic_loss = 0.5 * ((targets - values) ** 2).mean()
                     self.opt_actor.zero_grad()
                     actor_loss.backward()
@@ -357,7 +386,7 @@ class Trainer:
                    "best_eval_success": max((r["eval_success"] for r in last_eval), default=None)}
         meta = {"env": asdict(self.env_cfg), "train_config": asdict(self.cfg), "seed": self.seed,
                 "command": self.command, "vehicle": self.vehicle.to_dict(), "log_summary": summary,
-                "algorithm": "actor-critic: V-trace critic, hinge-loss actor (perching paper, Sec. II-C)",
+                "algorithm": ALGORITHMS[self.cfg.algorithm],
                 "torch": torch.__version__}
         meta.update(extra or {})
         return meta

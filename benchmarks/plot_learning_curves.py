@@ -1,0 +1,68 @@
+"""Learning curves of several `perchbench train` runs on one figure (e.g. the paper's algorithm against PPO).
+
+    python benchmarks/plot_learning_curves.py --run "V-trace + hinge=runs/rl-scratch" \
+        --run "PPO=runs/rl-ppo" --out docs/rl_vtrace_vs_ppo.png
+
+Each ``--run LABEL=DIR`` reads DIR/log.csv (split at the last "="). Panels: held-out success against vehicle-steps, the same
+against wall time, and the training episodes' mean return against vehicle-steps. Prints, per run, when
+held-out success first reached 95 % and its best and final values.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import math
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+
+
+def read_log(folder: Path) -> list[dict]:
+    with open(folder / "log.csv", newline="") as fh:
+        return [{k: float(v) if v not in ("", "nan") else math.nan for k, v in row.items()} for row in csv.DictReader(fh)]
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--run", action="append", required=True, metavar="LABEL=DIR")
+    ap.add_argument("--out", default="learning_curves.png")
+    args = ap.parse_args()
+    fig, ax = plt.subplots(1, 3, figsize=(14, 3.8))
+    for spec in args.run:
+        label, _, folder = spec.rpartition("=")  # the last "=": a label may contain one
+        log = read_log(Path(folder))
+        ev = [r for r in log if not math.isnan(r["eval_success"])]
+        steps = [r["env_steps"] / 1e6 for r in ev]
+        ax[0].plot(steps, [100 * r["eval_success"] for r in ev], "-", lw=1.2, label=label)
+        ax[1].plot([r["wall_s"] / 60 for r in ev], [100 * r["eval_success"] for r in ev], "-", lw=1.2, label=label)
+        ax[2].plot([r["env_steps"] / 1e6 for r in log], [r["train_return"] for r in log], lw=0.8, label=label)
+        first = next((r for r in ev if r["eval_success"] >= 0.95), None)
+        best = max(ev, key=lambda r: r["eval_success"]) if ev else None
+        print(f"{label}: first >= 95 % held-out: "
+              + (f"iteration {first['iteration']:.0f} ({first['env_steps'] / 1e6:.1f} M steps, {first['wall_s'] / 60:.1f} min)"
+                 if first else "never")
+              + (f"; best {100 * best['eval_success']:.1f} % at {best['env_steps'] / 1e6:.1f} M steps" if best else "")
+              + (f"; final {100 * ev[-1]['eval_success']:.1f} % ({ev[-1]['env_steps'] / 1e6:.1f} M steps, "
+                 f"{ev[-1]['wall_s'] / 60:.1f} min)" if ev else ""))
+    ax[0].set_xlabel("vehicle-steps (millions)")
+    ax[1].set_xlabel("training wall time (min)")
+    for a in ax[:2]:
+        a.set_ylabel("held-out perched (%)")
+        a.set_ylim(-2, 102)
+        a.axhline(95, color="grey", lw=0.6, ls="--")
+    ax[2].set_xlabel("vehicle-steps (millions)")
+    ax[2].set_ylabel("mean training episode return")
+    for a in ax:
+        a.grid(alpha=0.3)
+        a.legend()
+    fig.tight_layout()
+    fig.savefig(args.out, dpi=110)
+    print(f"figure: {args.out}")
+
+
+if __name__ == "__main__":
+    main()
