@@ -25,6 +25,8 @@ from __future__ import annotations
 
 import torch
 
+from perchbench.learning.vtrace import backward_recursion
+
 
 def gae(rewards, values, bootstrap, done, gamma: float, lam: float):
     """(advantages A_t, value targets A_t + V(s_t)), both (T, B); see the module docstring. No gradient."""
@@ -32,11 +34,7 @@ def gae(rewards, values, bootstrap, done, gamma: float, lam: float):
         not_done = 1.0 - done.to(values.dtype)
         next_values = torch.cat([values[1:], bootstrap[None]], dim=0)
         deltas = rewards + gamma * not_done * next_values - values
-        acc = torch.zeros_like(bootstrap)
-        adv = torch.empty_like(values)
-        for t in range(values.shape[0] - 1, -1, -1):
-            acc = deltas[t] + gamma * lam * not_done[t] * acc
-            adv[t] = acc
+        adv = backward_recursion(deltas, gamma * lam * not_done)
         return adv, adv + values
 
 

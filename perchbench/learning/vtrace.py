@@ -30,6 +30,17 @@ from __future__ import annotations
 import torch
 
 
+def backward_recursion(terms: torch.Tensor, factors: torch.Tensor) -> torch.Tensor:
+    """``y_t = terms_t + factors_t y_{t+1}`` for t = T-1 .. 0 with ``y_T = 0``; (T, B) in and out. The scan
+    behind V-trace, the paper's advantages and GAE (:mod:`perchbench.learning.ppo`)."""
+    acc = torch.zeros_like(terms[0])
+    out = torch.empty_like(terms)
+    for t in range(terms.shape[0] - 1, -1, -1):
+        acc = terms[t] + factors[t] * acc
+        out[t] = acc
+    return out
+
+
 def vtrace_targets(rewards, values, bootstrap, done, log_rhos, gamma: float, rho_bar: float = 1.0,
                    c_bar: float = 1.0) -> torch.Tensor:
     """V-trace value targets v_t (T, B); see the module docstring. No gradient flows."""
@@ -40,12 +51,7 @@ def vtrace_targets(rewards, values, bootstrap, done, log_rhos, gamma: float, rho
         not_done = 1.0 - done.to(values.dtype)
         next_values = torch.cat([values[1:], bootstrap[None]], dim=0)
         deltas = rho * (rewards + gamma * not_done * next_values - values)
-        acc = torch.zeros_like(bootstrap)
-        out = torch.empty_like(values)
-        for t in range(values.shape[0] - 1, -1, -1):
-            acc = deltas[t] + gamma * not_done[t] * c[t] * acc
-            out[t] = values[t] + acc
-        return out
+        return values + backward_recursion(deltas, gamma * not_done * c)
 
 
 def paper_advantages(rewards, values, bootstrap, done, log_rhos, gamma: float, c_bar: float = 1.0,
@@ -56,13 +62,8 @@ def paper_advantages(rewards, values, bootstrap, done, log_rhos, gamma: float, c
         not_done = 1.0 - done.to(values.dtype)
         next_values = torch.cat([values[1:], bootstrap[None]], dim=0)
         td = rewards + gamma * not_done * next_values - values
-        acc = torch.zeros_like(bootstrap)
-        out = torch.empty_like(values)
-        for t in range(values.shape[0] - 1, -1, -1):
-            c_next = c[t + 1] if t + 1 < values.shape[0] else torch.zeros_like(bootstrap)
-            acc = td[t] + trace_decay * not_done[t] * c_next * acc
-            out[t] = acc
-        return out
+        c_next = torch.cat([c[1:], torch.zeros_like(bootstrap)[None]], dim=0)  # (pi/mu)(a_{t+1}|s_{t+1}); 0 past T
+        return backward_recursion(td, trace_decay * not_done * c_next)
 
 
 def hinge_loss(advantages: torch.Tensor, log_ratio: torch.Tensor, margin: float) -> torch.Tensor:
