@@ -106,9 +106,11 @@ def build_parser() -> argparse.ArgumentParser:
     cmp_.add_argument("--scenarios", type=_csv_list, default=None, help="comma-separated (default nominal)")
     _common(cmp_)
 
-    swp = sub.add_parser("sweep", help="robustness sweep over plant parameters the planners do not know")
+    swp = sub.add_parser("sweep", help="robustness sweep over plant parameters the planners do not know, "
+                                       "or over planner / tracker settings")
     swp.add_argument("--param", action="append", default=[], metavar="NAME=START:STOP:COUNT", dest="params",
-                     help="a plant parameter and its values (repeat for a grid); names: "
+                     help="a plant parameter, or a planner / tracker setting SCOPE.KEY (e.g. "
+                          "minsnap.body_rate_max_radps=4:20:5), and its values (repeat for a grid); plant names: "
                           "see `perchbench list`")
     swp.add_argument("--planners", type=_csv_list, default=None, help="comma-separated (default: all)")
     swp.add_argument("--trackers", type=_csv_list, default=None,
@@ -182,7 +184,7 @@ def _given(args, planners, trackers, scenarios) -> dict:
             "overrides": _overrides(args.assignments) or None}
 
 
-def _run(args, planners, trackers, scenarios, extra_config=None) -> int:
+def _run(args, planners, trackers, scenarios, extra_config=None, point_overrides=None) -> int:
     from perchbench.harness import Harness, RunSpec, resume_spec
     from perchbench.results import read_results
     from reports.markdown import build_report
@@ -209,7 +211,7 @@ def _run(args, planners, trackers, scenarios, extra_config=None) -> int:
                        progress=not args.quiet, command=command, skip_incompatible=args.command != "run",
                        workers=workers, extra_config=extra_config or {}, batch_size=args.batch_size,
                        executor=args.executor, ray_address=args.ray_address,
-                       retime=args.retime or RUN_DEFAULTS["retime"])
+                       retime=args.retime or RUN_DEFAULTS["retime"], point_overrides=point_overrides or {})
     harness = Harness(spec)
     out = harness.run()
     build_report(out)
@@ -220,7 +222,7 @@ def _run(args, planners, trackers, scenarios, extra_config=None) -> int:
 
 
 def _sweep(args, planners, trackers) -> int:
-    from perchbench.sweep import parse_param, sweep_scenarios
+    from perchbench.sweep import parse_param, setting_overrides, sweep_scenarios
 
     if args.resume is not None:
         return _run(args, planners, trackers, None)
@@ -231,7 +233,9 @@ def _sweep(args, planners, trackers) -> int:
     base = load_scenario(args.scenario or "nominal")
     scenarios, points = sweep_scenarios(base, params)
     extra = {"sweep": {"base_scenario": base.name, "params": [p.to_dict() for p in params], "points": points}}
-    return _run(args, planners, trackers, scenarios, extra_config=extra)
+    settings = {p["scenario"]: setting_overrides(p["values"]) for p in points}
+    return _run(args, planners, trackers, scenarios, extra_config=extra,
+                point_overrides={k: v for k, v in settings.items() if v})
 
 
 def _analyze(args) -> int:

@@ -52,10 +52,10 @@ FIGURE_LAUNCHES = 4
 """The first launches of every combination are always flown with a trace (for the report figures)."""
 
 SPEC_KEYS = ("planners", "trackers", "scenarios", "n", "seed", "launches", "vehicle", "save_flights",
-             "overrides", "feasibility_margin", "retime")
+             "overrides", "feasibility_margin", "retime", "point_overrides")
 """The settings that define a run's results (stored in config.json, checked on resume)."""
 
-SPEC_DEFAULTS = {"retime": "none"}
+SPEC_DEFAULTS = {"retime": "none", "point_overrides": {}}
 """Values of settings that older config.json files do not store (their runs had them at this value)."""
 
 
@@ -65,6 +65,8 @@ class RunSpec:
 
     ``scenarios`` holds preset names, TOML paths or :class:`Scenario` objects (sweeps build those).
     ``retime``: ``none`` or ``toppra`` (every plan re-parameterised for the flown vehicle, perchbench.retime).
+    ``point_overrides``: per scenario name, planner / tracker settings that apply on that scenario only
+    (``{scenario: {scope: {key: value}}}``, on top of ``overrides``; sweeps over settings build these).
     """
 
     planners: list[str]
@@ -89,6 +91,22 @@ class RunSpec:
     resume: bool = False
     extra_config: dict = field(default_factory=dict)
     retime: str = "none"
+    point_overrides: dict[str, dict] = field(default_factory=dict)
+
+
+def merge_overrides(base: dict, extra: dict | None) -> dict:
+    """``base`` overrides ``{scope: {key: value}}`` with ``extra`` on top (nested tables merge)."""
+    out = {scope: dict(table) for scope, table in base.items()}
+    for scope, table in (extra or {}).items():
+        out[scope] = _merge_tables(out.get(scope, {}), table)
+    return out
+
+
+def _merge_tables(a: dict, b: dict) -> dict:
+    out = dict(a)
+    for key, value in b.items():
+        out[key] = _merge_tables(out[key], value) if isinstance(value, dict) and isinstance(out.get(key), dict) else value
+    return out
 
 
 @dataclass
@@ -119,6 +137,11 @@ class Task:
     save_flights: bool
     flights_dir: str
     retime: RetimeConfig | None = None
+    tracker_overrides: tuple[tuple[int, dict], ...] = ()  # (scenario index, overrides) where they differ
+
+    def overrides_for(self, scenario_index: int) -> dict:
+        """The overrides the trackers get on scenario ``scenario_index``."""
+        return dict(self.tracker_overrides).get(scenario_index, self.overrides)
 
 
 @dataclass
@@ -241,7 +264,7 @@ def run_task(task: Task, cache: _PlannerCache | None = None) -> TaskResult:
                  for r in plans if r.trajectory is None]
         if not ok:
             continue
-        tracker = tracker_class(t_name)(task.vehicle, task.target, task.overrides.get(t_name))
+        tracker = tracker_class(t_name)(task.vehicle, task.target, task.overrides_for(s_index).get(t_name))
         record = [i for i, r in enumerate(ok) if task.save_flights or r.launch.index < FIGURE_LAUNCHES]
         results = fly(tracker, scenario.plant_vehicle(task.vehicle), scenario, task.target,
                       [r.trajectory for r in ok], [r.launch for r in ok], task.sim_config, record=record,
@@ -292,6 +315,14 @@ class Harness:
                 raise UserInputError(
                     f"--set scope '{scope}' is not in this run; allowed: {', '.join(sorted(known))}"
                 )
+        components = set(spec.planners) | set(spec.trackers)
+        for point, table in spec.point_overrides.items():
+            if point not in names:
+                raise UserInputError(f"settings given for scenario '{point}', which is not in this run")
+            for scope in table:
+                if scope not in components:
+                    raise UserInputError(f"--param: '{scope}' is not a planner or tracker of this run; "
+                                         f"allowed: {', '.join(sorted(components))}")
         self.criteria = SuccessCriteria.from_overrides(spec.overrides.get("criteria"))
         sim_defaults = asdict(SimulationConfig())
         self.sim_config = SimulationConfig(**merge_config(sim_defaults, spec.overrides.get("simulation"),
@@ -304,6 +335,12 @@ class Harness:
         self.tracker_configs = {}
         for t_name, cls in self.tracker_classes.items():
             self.tracker_configs[t_name] = cls(self.vehicle, self.target, spec.overrides.get(t_name)).config
+        for point, table in spec.point_overrides.items():  # every swept value is accepted, before any work
+            merged = merge_overrides(spec.overrides, table)
+            for scope in table:
+                cls = self.planner_classes.get(scope) or self.tracker_classes[scope]
+                cls(self.vehicle, self.target, merged.get(scope))
+        for t_name, cls in self.tracker_classes.items():
             needed = getattr(cls, "requires_planner", None)
             if needed is not None and not spec.skip_incompatible:
                 bad = [p for p in spec.planners if p != needed]
@@ -380,19 +417,32 @@ class Harness:
         names = [s.name for s in self.scenarios]
         tasks = []
         for p_name in spec.planners:
-            combos = self.combos(p_name)
-            missing = [la for la in self.launches
-                       if any((p_name, t, names[s], la.index) not in done for t, s in combos)]
-            for start in range(0, len(missing), chunk):
-                part = missing[start:start + chunk]
-                need = tuple(c for c in combos
-                             if any((p_name, c[0], names[c[1]], la.index) not in done for la in part))
-                tasks.append(Task(
-                    planner=p_name, launches=tuple(part), combos=need, vehicle=self.vehicle, target=self.target,
-                    scenarios=tuple(self.scenarios), overrides=spec.overrides,
-                    sim_config=self.sim_config, criteria=self.criteria, seed=spec.seed,
-                    feasibility_margin=spec.feasibility_margin, save_flights=spec.save_flights,
-                    flights_dir=str(self.out / "flights"), retime=self.retime_config))
+            # scenarios whose settings give this planner the same configuration share its plans
+            groups: dict[str, list[int]] = {}
+            for i, name in enumerate(names):
+                own = spec.point_overrides.get(name, {}).get(p_name)
+                groups.setdefault(repr(sorted((own or {}).items())), []).append(i)
+            for indices in groups.values():
+                point = spec.point_overrides.get(names[indices[0]], {})
+                planner_overrides = merge_overrides(spec.overrides, {p_name: point[p_name]} if p_name in point else {})
+                tracker_overrides = tuple(
+                    (i, merge_overrides(spec.overrides, {k: v for k, v in spec.point_overrides[names[i]].items()
+                                                         if k != p_name}))
+                    for i in indices if names[i] in spec.point_overrides)
+                combos = [c for c in self.combos(p_name) if c[1] in indices]
+                missing = [la for la in self.launches
+                           if any((p_name, t, names[s], la.index) not in done for t, s in combos)]
+                for start in range(0, len(missing), chunk):
+                    part = missing[start:start + chunk]
+                    need = tuple(c for c in combos
+                                 if any((p_name, c[0], names[c[1]], la.index) not in done for la in part))
+                    tasks.append(Task(
+                        planner=p_name, launches=tuple(part), combos=need, vehicle=self.vehicle,
+                        target=self.target, scenarios=tuple(self.scenarios), overrides=planner_overrides,
+                        sim_config=self.sim_config, criteria=self.criteria, seed=spec.seed,
+                        feasibility_margin=spec.feasibility_margin, save_flights=spec.save_flights,
+                        flights_dir=str(self.out / "flights"), retime=self.retime_config,
+                        tracker_overrides=tracker_overrides))
         return tasks
 
     def expected_keys(self) -> list[tuple]:

@@ -219,10 +219,41 @@ def _policy_thrust(x, perch, w1, b1, w2, b2, w3, b3, lo, hi, out):
 
 
 @njit(cache=True)
+def limit_commands_one(x, u, dt, lo, hi, rate_max, accel_max, inertia, inertia_inv, alloc, alloc_inv):
+    """:func:`planners.rl.limit_commands` for one state x (22,): ``u`` (4,) changed in place."""
+    if math.isfinite(rate_max) or math.isfinite(accel_max):
+        wx, wy, wz = x[15], x[16], x[17]
+        w = np.array([wx, wy, wz])
+        jw = inertia @ w
+        gyro = np.array([wy * jw[2] - wz * jw[1], wz * jw[0] - wx * jw[2], wx * jw[1] - wy * jw[0]])
+        wrench = alloc @ u
+        acc = inertia_inv @ (wrench[0:3] - gyro)
+        norm = math.sqrt(acc[0] ** 2 + acc[1] ** 2 + acc[2] ** 2)
+        if norm > accel_max:
+            acc = acc * (accel_max / norm)
+        ahead = w + dt * acc
+        speed = math.sqrt(ahead[0] ** 2 + ahead[1] ** 2 + ahead[2] ** 2)
+        if speed > rate_max:
+            acc = (ahead * (rate_max / speed) - w) / dt
+            norm = math.sqrt(acc[0] ** 2 + acc[1] ** 2 + acc[2] ** 2)
+            if norm > accel_max:
+                acc = acc * (accel_max / norm)
+        tq = inertia @ acc + gyro
+        full = np.array([tq[0], tq[1], tq[2], wrench[3]])
+        v = alloc_inv @ full
+        for i in range(4):
+            u[i] = v[i]
+    for i in range(4):
+        u[i] = min(max(u[i], lo), hi)
+
+
+@njit(cache=True)
 def rollout_one(x0, perch, w1, b1, w2, b2, w3, b3, lo, hi, dt, rk4, n_steps, floor_z, box_x_min, box_yz_max,
-                max_rate, mass, inertia, inertia_inv, alloc, gravity, tau_m, states, commands):
+                max_rate, mass, inertia, inertia_inv, alloc, gravity, tau_m, states, commands, limits, alloc_inv):
     """Roll the policy out from x0 (22,) for at most ``n_steps``; fills ``states`` (n_steps+1, 22) and
-    ``commands`` (n_steps, 4). Returns (outcome code, index k of the last step taken, crossing fraction)."""
+    ``commands`` (n_steps, 4). ``limits`` = (command low, command high, body-rate bound, angular-acceleration
+    bound), applied by :func:`limit_commands_one` when ``limits[4] > 0``. Returns (outcome code, index k of
+    the last step taken, crossing fraction)."""
     for i in range(22):
         states[0, i] = x0[i]
     u = np.empty(4)
@@ -230,6 +261,9 @@ def rollout_one(x0, perch, w1, b1, w2, b2, w3, b3, lo, hi, dt, rk4, n_steps, flo
         x = states[k]
         xn = states[k + 1]
         _policy_thrust(x, perch, w1, b1, w2, b2, w3, b3, lo, hi, u)
+        if limits[4] > 0:
+            limit_commands_one(x, u, dt, limits[0], limits[1], limits[2], limits[3], inertia, inertia_inv, alloc,
+                               alloc_inv)
         for i in range(4):
             commands[k, i] = u[i]
         step_one(x, u, dt, rk4, mass, inertia, inertia_inv, alloc, gravity, tau_m, xn)
@@ -282,19 +316,41 @@ def _attitude_error(bx, by, bz):
     return math.acos(c)
 
 
+PLANT_COLUMNS = ("mass_scale", "inertia_scale", "motor_time_constant_s", "actuation_delay_s", "thrust_scale")
+"""Columns of the per-vehicle plant array of :func:`transition_kernel` (domain randomisation)."""
+
+
 @njit(cache=True, parallel=True)
 def transition_kernel(x_all, z_all, t_all, perch, params, model_inertia, model_inertia_inv, model_alloc,
-                      gravity, x_out, reward_out, outcome_out, success_out, u_buf, scratch):
+                      gravity, model_alloc_inv, plant, prev_applied, x_out, reward_out, outcome_out, success_out, u_buf,
+                      scratch, alloc_buf, mid_buf, applied_out):
     """``PerchEnv.transition`` for N vehicles: x_all (N, 22), z_all (N, 4), t_all (N,) in; next states
-    (N, 22), rewards (N,), outcome codes (N,) int64, success (N,) bool out; ``u_buf`` (N, 4) and
-    ``scratch`` (N, 5, 22) float64 work arrays. ``params`` (float64) packs the vehicle and ``EnvConfig``
-    numbers in the order of :func:`pack_params`. States are float64 (N, 22) arrays."""
+    (N, 22), rewards (N,), outcome codes (N,) int64, success (N,) bool out; ``u_buf`` (N, 4),
+    ``scratch`` (N, 5, 22), ``alloc_buf`` (N, 4, 4) and ``mid_buf`` (N, 22) float64 work arrays.
+    ``params`` (float64) packs the vehicle and ``EnvConfig`` numbers in the order of :func:`pack_params`.
+
+    ``plant`` (N, 5) is each vehicle's plant (``PLANT_COLUMNS``): mass and inertia scales of the model,
+    motor time constant, actuation delay d (0 <= d <= dt) and thrust scale. The thrust the plant gets is
+    ``thrust_scale * command``; over the step it receives ``prev_applied`` (N, 4) (what it got last
+    step; a row of NaN: this step's thrust) for the first d seconds and the new command after (two integration steps where d > 0);
+    ``applied_out`` (N, 4) is the new one. The inertia scale s enters through the torque rows of the
+    allocation: ``(s J)^-1 (tau - Omega x s J Omega) = J^-1 (tau / s - Omega x J Omega)``.
+
+    With action limits (``params[27:30]``: thrust margin, body-rate and angular-acceleration bounds, 0 =
+    none) the command is first held to them by :func:`limit_commands_one` on the nominal model (the
+    policy's action parameterisation; the planner's rollout applies the same)."""
     (mass, tau_m, lo, hi, hover, dt, rk4f, w1, w2, w3, contact_bonus, k_e, k_att, k_vn, k_vt, k_rate, v_star,
-     crash_penalty, k_progress, gamma_shaping, floor_z, box_x_min, box_yz_max, max_rate, max_time) = (
+     crash_penalty, k_progress, gamma_shaping, floor_z, box_x_min, box_yz_max, max_rate, max_time,
+     w_action_rate, w_body_rate, act_margin, act_rate, act_accel) = (
         params[0], params[1], params[2], params[3], params[4], params[5], params[6], params[7], params[8],
         params[9], params[10], params[11], params[12], params[13], params[14], params[15], params[16],
-        params[17], params[18], params[19], params[20], params[21], params[22], params[23], params[24])
+        params[17], params[18], params[19], params[20], params[21], params[22], params[23], params[24],
+        params[25], params[26], params[27], params[28], params[29])
     rk4 = rk4f > 0.5
+    limited = act_margin > 0 or act_rate > 0 or act_accel > 0
+    rate_bound = act_rate if act_rate > 0 else math.inf
+    accel_bound = act_accel if act_accel > 0 else math.inf
+    lo_m, hi_m = lo + act_margin * (hi - lo), hi - act_margin * (hi - lo)
     n = x_all.shape[0]
     wall = perch[0]
     for i in prange(n):
@@ -302,16 +358,44 @@ def transition_kernel(x_all, z_all, t_all, perch, params, model_inertia, model_i
         xn = x_out[i]
         u = u_buf[i]
         a2 = 0.0
+        du2 = 0.0
         for k in range(4):
             u[k] = lo + 0.5 * (math.tanh(z_all[i, k]) + 1.0) * (hi - lo)
+        if limited:
+            limit_commands_one(x, u, dt, lo_m, hi_m, rate_bound, accel_bound, model_inertia, model_inertia_inv,
+                               model_alloc, model_alloc_inv)
+        for k in range(4):
             a2 += ((u[k] - hover) / (hi - lo)) ** 2
-        step_one_ns(x, u, dt, rk4, mass, model_inertia, model_inertia_inv, model_alloc, gravity, tau_m, xn,
-                    scratch[i])
-        # the paper's running cost and the progress shaping
+        mass_i = mass * plant[i, 0]
+        alloc_i = alloc_buf[i]
+        for r in range(4):
+            for c in range(4):
+                alloc_i[r, c] = model_alloc[r, c] / plant[i, 1] if r < 3 else model_alloc[r, c]
+        tau_i = plant[i, 2]
+        delay_i = plant[i, 3]
+        held = prev_applied[i]
+        for k in range(4):
+            applied_out[i, k] = plant[i, 4] * u[k]
+        if math.isnan(held[0]):  # no previous thrust given: as if it were this step's
+            held = applied_out[i]
+        for k in range(4):
+            du2 += ((applied_out[i, k] - held[k]) / (hi - lo)) ** 2
+        if delay_i > 0:
+            mid = mid_buf[i]
+            step_one_ns(x, held, delay_i, rk4, mass_i, model_inertia, model_inertia_inv, alloc_i, gravity,
+                        tau_i, mid, scratch[i])
+            step_one_ns(mid, applied_out[i], dt - delay_i, rk4, mass_i, model_inertia, model_inertia_inv, alloc_i,
+                        gravity, tau_i, xn, scratch[i])
+        else:
+            step_one_ns(x, applied_out[i], dt, rk4, mass_i, model_inertia, model_inertia_inv, alloc_i, gravity,
+                        tau_i, xn, scratch[i])
+        # the paper's running cost, the smoothness terms and the progress shaping
         r0, r1, r2 = x[0] - perch[0], x[1] - perch[1], x[2] - perch[2]
         dist = math.sqrt(r0 * r0 + r1 * r1 + r2 * r2)
         d_x = max(-r0, 0.0)
         reward = -dt * (w1 * math.exp(-d_x) * _attitude_error(x[8], x[11], x[14]) + w2 * dist + w3 * math.sqrt(a2))
+        reward -= w_action_rate * math.sqrt(du2)
+        reward -= dt * w_body_rate * math.sqrt(xn[15] ** 2 + xn[16] ** 2 + xn[17] ** 2) / 10.0
         dist_new = math.sqrt((xn[0] - perch[0]) ** 2 + (xn[1] - perch[1]) ** 2 + (xn[2] - perch[2]) ** 2)
         reward += k_progress * (dist - gamma_shaping * dist_new)
         # contact, interpolated linearly to the wall: xc = x + s (xn - x)

@@ -9,6 +9,12 @@ Parameter names are the scalar fields of :class:`perchbench.scenario.Scenario` (
 plus ``wind_x_mps``, ``wind_y_mps``, ``wind_z_mps`` for the components of the constant wind. Wind and
 gusts act through the drag coefficient: sweep them on a base scenario that has one (``--scenario
 wind``), or sweep ``drag_coefficient_nspm`` too.
+
+A name ``SCOPE.KEY`` sweeps a numeric setting of a planner or tracker of the run instead
+(``collocation.weight_time=0.02:0.2:4``, ``pd-geometric.design.attitude_zeta=0.7:1.0:4``): the plant
+is the base scenario's, and at each point that component is built with ``KEY`` set to the value (the
+other components of the run keep their settings, as references). Plant and setting parameters mix in
+one grid. The harness checks that the scope is in the run and that the component accepts the value.
 """
 
 from __future__ import annotations
@@ -47,7 +53,8 @@ class SweepParam:
     values: tuple[float, ...]
 
     def to_dict(self) -> dict:
-        return {"name": self.name, "values": list(self.values), "label": SWEEP_PARAMS[self.name]}
+        label = SWEEP_PARAMS.get(self.name, f"{self.name} (setting)")
+        return {"name": self.name, "values": list(self.values), "label": label}
 
 
 def parse_param(text: str) -> SweepParam:
@@ -55,8 +62,9 @@ def parse_param(text: str) -> SweepParam:
     if "=" not in text:
         raise UserInputError(f"--param expects NAME=START:STOP:COUNT, got '{text}'")
     name, spec = (part.strip() for part in text.split("=", 1))
-    if name not in SWEEP_PARAMS:
-        raise UserInputError(f"--param: unknown parameter '{name}'; allowed: {', '.join(SWEEP_PARAMS)}")
+    if name not in SWEEP_PARAMS and not is_setting(name):
+        raise UserInputError(f"--param: unknown parameter '{name}'; allowed: {', '.join(SWEEP_PARAMS)}, "
+                             f"or SCOPE.KEY for a planner or tracker setting (e.g. minsnap.body_rate_max_radps)")
     parts = spec.split(":")
     if len(parts) != 3:
         raise UserInputError(f"--param {name}: expected START:STOP:COUNT, got '{spec}'")
@@ -73,7 +81,30 @@ def parse_param(text: str) -> SweepParam:
     return SweepParam(name, tuple(round(v, 12) for v in values))
 
 
+def is_setting(name: str) -> bool:
+    """True for a planner / tracker setting ``SCOPE.KEY`` (as opposed to a plant parameter)."""
+    scope, _, key = name.partition(".")
+    return bool(scope.strip()) and bool(key.strip()) and all(part.strip() for part in key.split("."))
+
+
+def setting_overrides(point: dict[str, float]) -> dict[str, dict]:
+    """The planner / tracker settings of a grid point as ``--set``-style overrides
+    ``{scope: {key: value}}`` (``SCOPE.TABLE.KEY`` nests)."""
+    out: dict[str, dict] = {}
+    for name, value in point.items():
+        if not is_setting(name):
+            continue
+        scope, *tables, leaf = name.split(".")
+        node = out.setdefault(scope, {})
+        for table in tables:
+            node = node.setdefault(table, {})
+        node[leaf] = value
+    return out
+
+
 def _check_value(name: str, value: float) -> None:
+    if is_setting(name):
+        return  # checked by the component (Harness)
     positive = {"mass_scale", "inertia_scale", "thrust_scale", "gust_time_constant_s"}
     if name in positive and value <= 0:
         raise UserInputError(f"--param {name}: values must be > 0, got {value:g}")
@@ -82,8 +113,8 @@ def _check_value(name: str, value: float) -> None:
 
 
 def apply_point(base: Scenario, point: dict[str, float]) -> Scenario:
-    """``base`` with the swept fields set, named after the point."""
-    values = {k: v for k, v in point.items() if k not in _WIND_AXIS}
+    """``base`` with the swept plant fields set, named after the whole point (settings included)."""
+    values = {k: v for k, v in point.items() if k not in _WIND_AXIS and not is_setting(k)}
     wind = list(base.wind_mps)
     for k, axis in _WIND_AXIS.items():
         if k in point:
@@ -93,7 +124,8 @@ def apply_point(base: Scenario, point: dict[str, float]) -> Scenario:
 
 
 def sweep_scenarios(base: Scenario, params: list[SweepParam]) -> tuple[list[Scenario], list[dict]]:
-    """One scenario per grid point, and the points ({"scenario": name, "values": {...}})."""
+    """One scenario per grid point, and the points ({"scenario": name, "values": {...}}); the settings
+    of a point are ``setting_overrides(point["values"])``."""
     names = [p.name for p in params]
     if len(set(names)) != len(names):
         raise UserInputError(f"--param: each parameter once, got {', '.join(names)}")

@@ -61,6 +61,14 @@ def _body_accel(vehicle: Vehicle, omega, torque):
     return ca.mtimes(j_inv, torque - ca.cross(omega, ca.mtimes(j, omega)))
 
 
+def angular_acceleration(vehicle: Vehicle, x, u):
+    """dOmega/dt = J^-1 (tau - Omega x J Omega) (3,) on the planner's state ``x`` with commands ``u``:
+    the torque of the motor states with motor lag, of the commands without."""
+    thrusts = x[13:17] if vehicle.motor_time_constant_s > 0 else u
+    torque, _ = _wrench(vehicle, thrusts)
+    return _body_accel(vehicle, x[10:13], torque)
+
+
 def flat_rhs(vehicle: Vehicle) -> ca.Function:
     """``f(x22, u4) -> dx22/dt``, the numpy ``perchbench.dynamics.derivative`` in CasADi (SX)."""
     x = ca.SX.sym("x", 22)

@@ -137,10 +137,20 @@ class CollocationPlanner(Planner):
             raise UserInputError(f"{where}: thrust_margin must be in [0, 0.5), got {c['thrust_margin']}")
         if not 0 <= float(c["body_rate_margin"]) < 1:
             raise UserInputError(f"{where}: body_rate_margin must be in [0, 1), got {c['body_rate_margin']}")
+        if not (math.isfinite(float(c["body_rate_max_radps"])) and float(c["body_rate_max_radps"]) > 0):
+            raise UserInputError(f"{where}: body_rate_max_radps must be a positive number, got {c['body_rate_max_radps']}")
+        if not (math.isfinite(float(c["angular_acceleration_max_radps2"]))
+                and float(c["angular_acceleration_max_radps2"]) >= 0):
+            raise UserInputError(f"{where}: angular_acceleration_max_radps2 must be >= 0 (rad/s^2; 0: no limit), "
+                                 f"got {c['angular_acceleration_max_radps2']}")
+        if not (math.isfinite(float(c["model_motor_time_constant_s"])) and float(c["model_motor_time_constant_s"]) >= 0):
+            raise UserInputError(f"{where}: model_motor_time_constant_s must be >= 0 (s), "
+                                 f"got {c['model_motor_time_constant_s']}")
         if c["hermite_simpson_form"] not in ("compressed", "separated"):
             raise UserInputError(f"{where}: hermite_simpson_form must be 'compressed' or 'separated'")
         if c["ipopt_mu_strategy"] not in ("monotone", "adaptive"):
             raise UserInputError(f"{where}: ipopt_mu_strategy must be 'monotone' or 'adaptive'")
+        self.model_vehicle = planning_model_vehicle(vehicle, float(c["model_motor_time_constant_s"]))
         self._ready = False
         self.last_solution: Solution | None = None
         self._previous: dict | None = None
@@ -149,7 +159,7 @@ class CollocationPlanner(Planner):
     def setup(self) -> None:
         """Build the NLP and the IPOPT solver once (launch state and target are NLP parameters)."""
         c = self.config
-        v = self.vehicle
+        v = self.model_vehicle
         self.method = str(c["method"])
         self.n = n = int(c["intervals"])
         self.nx = nx = casadi_model.state_size(v)
@@ -162,7 +172,8 @@ class CollocationPlanner(Planner):
         self.u_lo = v.thrust_min_n + float(c["thrust_margin"]) * span
         self.u_hi = v.thrust_max_n - float(c["thrust_margin"]) * span
         u_hover = v.hover_thrust_n / 4
-        rate_max = (1 - float(c["body_rate_margin"])) * v.body_rate_max_radps
+        rate_max = self.body_rate_limit_radps
+        accel_max = float(c["angular_acceleration_max_radps2"])
 
         # parameters: launch state, perch point, floor height
         p_x0 = ca.MX.sym("x0", nx)
@@ -193,6 +204,8 @@ class CollocationPlanner(Planner):
 
         ell = _Ell
         rate_sq = ca.Function("rate_sq", [xs], [ca.sumsqr(xs[10:13])])
+        accel_sq = ca.Function("accel_sq", [xs, us], [ca.sumsqr(casadi_model.angular_acceleration(v, xs, us)
+                                                                / max(accel_max, 1.0))])
 
         # decision variables
         w_parts, lbw, ubw = [], [], []
@@ -253,6 +266,7 @@ class CollocationPlanner(Planner):
             running = ca.mtimes(hvec, (lk[:, :-1] + 4 * lm + lk[:, 1:]).T) / 6
             path_x = ca.horzcat(xk[:, :-1], xm)  # every point but x0 (fixed) and the end knot
             u_end = uk[:, n]
+            accel_points = (ca.horzcat(x_all, xm), ca.horzcat(uk, um))  # every point, launch included
             # unpacking: names of the blocks in w
             self._blocks = ("T", "H", "Xk", "Uk", "Um") if compressed else ("T", "H", "Xk", "Xm", "Uk", "Um")
         else:
@@ -275,6 +289,7 @@ class CollocationPlanner(Planner):
             con(x_all[:, 1:] - sum(dvec[j] * pts[j] for j in range(d + 1)), 0, 0)
             path_x = ca.horzcat(xk[:, :-1], *xc)
             u_end = uk[:, n - 1]
+            accel_points = (ca.horzcat(x_all[:, :-1], *xc), ca.repmat(uk, 1, d + 1))  # with their interval's control
             self._blocks = ("T", "H", "Xk") + tuple(f"Xc{r}" for r in range(1, d + 1)) + ("U",)
         x_end = xk[:, n - 1]
         if self.method != "hermite-simpson" or c["hermite_simpson_form"] != "compressed":
@@ -294,6 +309,12 @@ class CollocationPlanner(Planner):
         self._offsets = offsets
         self._z_index = np.array(self._z_index, int)
         con(rate_sq.map(n_path + 1)(ca.horzcat(path_x, x_end)), -np.inf, rate_max ** 2)
+        # angular acceleration |dOmega/dt| <= alpha_max at every point (from the motor states with a motor
+        # model, else from the controls)
+        # (scaled by alpha_max; 0 leaves the constraint out)
+        if accel_max > 0:
+            x_acc, u_acc = accel_points
+            con(accel_sq.map(x_acc.shape[1])(x_acc, u_acc), -np.inf, 1.0)
 
         # heading: b_x . y = 0 at every point after launch (the paper's heading construction with yaw 0,
         # which the trackers' flatness reference assumes); else only the weight_heading cost
@@ -364,6 +385,13 @@ class CollocationPlanner(Planner):
         self._make_guess_planner()  # its setup (toppra import, OSQP build) belongs to the build time
 
     # ------------------------------------------------------------------ helpers
+    @property
+    def body_rate_limit_radps(self) -> float:
+        """The plan's body-rate bound (1 - body_rate_margin) min(body_rate_max_radps, vehicle's) (rad/s)."""
+        c = self.config
+        return (1 - float(c["body_rate_margin"])) * min(float(c["body_rate_max_radps"]),
+                                                        self.vehicle.body_rate_max_radps)
+
     def _unpack(self, w: np.ndarray) -> dict[str, np.ndarray]:
         """Decision vector -> named blocks (matrices (rows, cols) as in setup)."""
         out, i = {}, 0
@@ -390,7 +418,7 @@ class CollocationPlanner(Planner):
         x0 = np.concatenate([launch.position_m, launch.velocity_mps, to_quaternion(launch.rotation),
                              launch.body_rate_radps])
         if self.lag:
-            x0 = np.concatenate([x0, np.full(4, self.vehicle.hover_thrust_n / 4)])
+            x0 = np.concatenate([x0, np.full(4, self.model_vehicle.hover_thrust_n / 4)])
         return x0
 
     def point_times(self, duration: float) -> dict[str, np.ndarray]:
@@ -573,7 +601,7 @@ class CollocationPlanner(Planner):
             u = sol.control(t, side)
             u_dot, u_ddot = sol.control_derivatives(t, side)
             if self.lag:
-                tau = self.vehicle.motor_time_constant_s
+                tau = self.model_vehicle.motor_time_constant_s
                 m_dot = (u - x[:, 13:17]) / tau
                 m_ddot = (u_dot - m_dot) / tau
             else:
@@ -600,7 +628,7 @@ class CollocationPlanner(Planner):
         if sub == 1:
             ts, xs = sol.t_s, sol.states
         else:
-            v = self.vehicle
+            v = self.model_vehicle
             r = from_quaternion(knot_x[:-1, 6:10])
             motors = knot_x[:-1, 13:17] if self.lag else None
             state = State.make(knot_x[:-1, 0:3], knot_x[:-1, 3:6], r, knot_x[:-1, 10:13], motors)
@@ -621,6 +649,15 @@ class CollocationPlanner(Planner):
             xs = np.concatenate([knot_x] + inner_x)
         order = np.argsort(ts, kind="stable")
         return ts[order], xs[order]
+
+def planning_model_vehicle(vehicle: Vehicle, motor_time_constant_s: float) -> Vehicle:
+    """The vehicle the OCP is written for: ``vehicle`` itself, or with ``motor_time_constant_s > 0`` a
+    copy whose motors follow a first-order lag with that time constant (motor thrusts become states,
+    the decision variables their commands)."""
+    if motor_time_constant_s <= 0:
+        return vehicle
+    return vehicle.scaled(motor_time_constant_s=motor_time_constant_s)
+
 
 class CollocationTrajectory(KnotReferences, PiecewisePolynomialTrajectory):
     """A plan through points t_0 = 0 < ... < t_M = T whose derivatives are those of the model.

@@ -68,12 +68,89 @@ def policy_vehicle(policy: PolicyFile, path: Path):
     return vehicle if gravity is None else dataclasses.replace(vehicle, gravity_mps2=float(gravity))
 
 
+@dataclasses.dataclass(frozen=True)
+class PlanningLimits:
+    """The planning margins a rollout keeps (the ``rl`` settings of the same names; SI).
+
+    Attributes:
+        thrust_margin: each motor command stays in ``[T_min + m span, T_max - m span]`` (fraction of the span).
+        body_rate_max_radps: bound on |Omega| (inf: none).
+        angular_acceleration_max_radps2: bound on |dOmega/dt| (inf: none).
+    """
+
+    thrust_margin: float = 0.0
+    body_rate_max_radps: float = math.inf
+    angular_acceleration_max_radps2: float = math.inf
+
+    @property
+    def active(self) -> bool:
+        return (self.thrust_margin > 0 or math.isfinite(self.body_rate_max_radps)
+                or math.isfinite(self.angular_acceleration_max_radps2))
+
+    def as_tuple(self) -> tuple[float, float, float]:
+        return (float(self.thrust_margin), float(self.body_rate_max_radps), float(self.angular_acceleration_max_radps2))
+
+
+def trained_limits(env: dict) -> PlanningLimits:
+    """The action limits a policy was trained under (its ``env`` metadata; none for older policies)."""
+    rate = float(env.get("action_body_rate_max_radps", 0.0))
+    accel = float(env.get("action_angular_acceleration_max_radps2", 0.0))
+    return PlanningLimits(float(env.get("action_thrust_margin", 0.0)), rate if rate > 0 else math.inf,
+                          accel if accel > 0 else math.inf)
+
+
+def tighter(a: PlanningLimits, b: PlanningLimits) -> PlanningLimits:
+    """Each margin at the stricter of ``a`` and ``b``."""
+    return PlanningLimits(max(a.thrust_margin, b.thrust_margin), min(a.body_rate_max_radps, b.body_rate_max_radps),
+                          min(a.angular_acceleration_max_radps2, b.angular_acceleration_max_radps2))
+
+
+def limit_commands(vehicle, x: np.ndarray, u: np.ndarray, dt: float, limits: PlanningLimits) -> np.ndarray:
+    """The policy's motor commands ``u`` (N, 4) in states ``x`` (N, 22), changed as little as this
+    construction allows to keep the planning margins over the next step of length ``dt``.
+
+    With the wrench ``[tau; T] = A u`` and ``dOmega = J^-1 (tau - Omega x J Omega)``:
+
+    1. ``|dOmega| <= alpha_max`` (scaled down along itself);
+    2. ``|Omega + dt dOmega| <= Omega_max``: where the one-step prediction leaves the ball, dOmega is
+       replaced by the one that lands on its surface along the predicted direction, then 1. again;
+    3. ``u = A^-1 [J dOmega + Omega x J Omega; T]`` (the collective thrust is kept), clipped to the
+       thrust margin.
+
+    The clip of step 3 can undo a little of 1. and 2. when a motor saturates; with the margins off
+    (``limits.active`` false) this is the identity.
+    """
+    lo = vehicle.thrust_min_n + limits.thrust_margin * (vehicle.thrust_max_n - vehicle.thrust_min_n)
+    hi = vehicle.thrust_max_n - limits.thrust_margin * (vehicle.thrust_max_n - vehicle.thrust_min_n)
+    rate_max, accel_max = limits.body_rate_max_radps, limits.angular_acceleration_max_radps2
+    if math.isfinite(rate_max) or math.isfinite(accel_max):
+        wrench = u @ vehicle.allocation_matrix.T
+        omega = x[:, 15:18]
+        j = vehicle.inertia_kgm2
+        gyro = np.cross(omega, omega @ j.T)
+        accel = (wrench[:, 0:3] - gyro) @ vehicle.inverse_inertia_kgm2.T
+
+        def cap(a):
+            norm = np.linalg.norm(a, axis=1, keepdims=True)
+            return a * np.minimum(1.0, accel_max / np.maximum(norm, 1e-300))
+
+        accel = cap(accel)
+        ahead = omega + dt * accel
+        speed = np.linalg.norm(ahead, axis=1, keepdims=True)
+        over = speed > rate_max
+        accel = np.where(over, cap((ahead * (rate_max / np.maximum(speed, 1e-300)) - omega) / dt), accel)
+        wrench = np.concatenate([accel @ j.T + gyro, wrench[:, 3:4]], axis=1)
+        u = wrench @ vehicle.inverse_allocation_matrix.T
+    return np.clip(u, lo, hi)
+
+
 def rollout(policy: PolicyFile, vehicle, target, state0: np.ndarray, max_time_s: float, box: dict | None = None,
-            aim: np.ndarray | None = None):
+            aim: np.ndarray | None = None, limits: PlanningLimits = PlanningLimits()):
     """Deterministic rollout of ``policy`` from flat states (N, 22) in the nominal model.
 
     ``aim`` (3,) or (N, 3): the point the policy is told to perch at (default the target's perch
-    point); its x must be the wall's.
+    point); its x must be the wall's. ``limits``: the planning margins the commands are held to
+    (:func:`limit_commands`).
 
     Returns (states (K+1, N, 22), commands (K, N, 4), outcome (N,) str, crossing step (N,) int, fraction (N,)).
     Vehicles stop being integrated after their episode ended (their states are then frozen).
@@ -95,6 +172,8 @@ def rollout(policy: PolicyFile, vehicle, target, state0: np.ndarray, max_time_s:
     floor_z = target.floor_z_m
     for k in range(n_steps):
         u = thrust_from_action_np(net.mean_action(observation_np(x, perch)), lo, hi)
+        if limits.active:
+            u = limit_commands(vehicle, x, u, dt, limits)
         x_new = step(vehicle, State(x), u, dt, integ).array
         wall = perch[..., 0]
         crossed = active & (x[:, 0] < wall) & (x_new[:, 0] >= wall)
@@ -185,17 +264,27 @@ class RLPlanner(Planner):
     name = "rl"
     config_file = Path(__file__).with_name("rl.toml")
 
+    def __init__(self, vehicle, target, config=None):
+        super().__init__(vehicle, target, config)
+        self.planning_limits()  # bad margins are one-line errors before any work
+
     def setup(self) -> None:
         mode = str(self.config["rollout_vehicle"])
         if mode not in ("policy", "run"):
             raise UserInputError(f"planner 'rl': parameter 'rollout_vehicle' must be 'policy' or 'run', got {mode!r}")
         self.policy, self.policy_path = resolve_policy(str(self.config["policy"]), self.vehicle, warn=mode == "run")
         self.model_vehicle = policy_vehicle(self.policy, self.policy_path) if mode == "policy" else self.vehicle
+        other_vehicle = self.model_vehicle != self.vehicle
+        lag = float(self.config["model_motor_time_constant_s"])
+        if lag > 0:
+            self.model_vehicle = self.model_vehicle.scaled(motor_time_constant_s=lag)
+        self.limits = self.planning_limits()
         self._compiled = None
         if bool(self.config["compiled"]) and rl_rollout.AVAILABLE and len(self.policy.weights) == 3:
-            self._compiled = rl_rollout.CompiledRollout(self.policy.weights, self.model_vehicle, self.policy.env)
+            self._compiled = rl_rollout.CompiledRollout(self.policy.weights, self.model_vehicle, self.policy.env,
+                                                        self.limits)
             rl_rollout.warm_up(self._compiled)
-        if self.model_vehicle != self.vehicle:
+        if other_vehicle:
             warnings.warn(f"planner 'rl': the plans are the policy's rollouts on its own vehicle "
                           f"'{self.model_vehicle.name}', flown on '{self.vehicle.name}'; --retime toppra fits "
                           "them to the flown vehicle's thrust limits", UserWarning, stacklevel=2)
@@ -203,6 +292,28 @@ class RLPlanner(Planner):
     def _ensure(self) -> None:
         if not hasattr(self, "policy"):
             self.setup()
+
+    def planning_limits(self) -> PlanningLimits:
+        """The margins of ``rl.toml`` for the rollout vehicle (settings checked here, one-line errors), each
+    at least as strict as the action limits the policy was trained under (``trained_limits``)."""
+        c = self.config
+        where = "planner 'rl'"
+        margin = float(c["thrust_margin"])
+        if not 0 <= margin < 0.5:
+            raise UserInputError(f"{where}: thrust_margin must be in [0, 0.5), got {c['thrust_margin']}")
+        rate = float(c["body_rate_max_radps"])
+        if not (math.isfinite(rate) and rate > 0):
+            raise UserInputError(f"{where}: body_rate_max_radps must be a positive number, got {c['body_rate_max_radps']}")
+        accel = float(c["angular_acceleration_max_radps2"])
+        if not (math.isfinite(accel) and accel >= 0):
+            raise UserInputError(f"{where}: angular_acceleration_max_radps2 must be >= 0 (rad/s^2; 0: no limit), "
+                                 f"got {c['angular_acceleration_max_radps2']}")
+        lag = float(c["model_motor_time_constant_s"])
+        if not (math.isfinite(lag) and lag >= 0):
+            raise UserInputError(f"{where}: model_motor_time_constant_s must be >= 0 (s), got {c['model_motor_time_constant_s']}")
+        vehicle = getattr(self, "model_vehicle", self.vehicle)
+        limits = PlanningLimits(margin, min(rate, vehicle.body_rate_max_radps), accel if accel > 0 else math.inf)
+        return limits if not hasattr(self, "policy") else tighter(limits, trained_limits(self.policy.env))
 
     def _initial_state(self, launches: list[Launch]) -> np.ndarray:
         x0 = np.zeros((len(launches), 22))
@@ -225,7 +336,7 @@ class RLPlanner(Planner):
             return outcome, crossing[0], lambda: trajectory_from_rollout(
                 self.model_vehicle, dt, integ, states, commands, k_cross, frac, wall_x, crossing=crossing)[0]
         states, commands, outcome, k_cross, frac = rollout(self.policy, self.model_vehicle, self.target, x0[None],
-                                                           max_time, aim=aim)
+                                                           max_time, aim=aim, limits=self.limits)
         if outcome[0] != "contact":
             return str(outcome[0]), None, None
         k, f = int(k_cross[0]), float(frac[0])
@@ -274,7 +385,8 @@ class RLPlanner(Planner):
         dt, integ = float(self.policy.env["dt_s"]), self.policy.env["integrator"]
         for _ in range(1 + int(self.config["aim_corrections"])):
             states, commands, outcome, k_cross, frac = rollout(self.policy, self.model_vehicle, self.target, x0,
-                                                               float(self.config["max_time_s"]), aim=aims)
+                                                               float(self.config["max_time_s"]), aim=aims,
+                                                               limits=self.limits)
             improved = np.zeros(n, dtype=bool)
             for i in range(n):
                 if outcome[i] != "contact":

@@ -28,7 +28,7 @@ from perchbench.kernels import AVAILABLE, OUTCOME_CODES, crossing_one, model_arr
 class CompiledRollout:
     """A policy and a vehicle model packed for :func:`rollout_one` (arrays contiguous, float64)."""
 
-    def __init__(self, weights: list[tuple[np.ndarray, np.ndarray]], vehicle, env: dict):
+    def __init__(self, weights: list[tuple[np.ndarray, np.ndarray]], vehicle, env: dict, limits=None):
         if len(weights) != 3:
             raise ValueError(f"the compiled rollout needs a 3-layer policy, got {len(weights)} layers")
         (w1, b1), (w2, b2), (w3, b3) = [(np.ascontiguousarray(np.asarray(w, float).T), np.asarray(b, float))
@@ -40,6 +40,14 @@ class CompiledRollout:
         self.rk4 = env["integrator"] == "rk4"
         self.box = (float(env.get("box_x_min", -3.0)), float(env.get("box_yz_max", 1.6)),
                     float(env.get("max_body_rate_radps", 30.0)))
+        # planning margins (planners.rl.PlanningLimits): command range, |Omega| and |dOmega/dt| bounds, on/off
+        lo, hi = self.limits
+        if limits is not None and limits.active:
+            margin, rate, accel = limits.as_tuple()
+            self.margins = np.array([lo + margin * (hi - lo), hi - margin * (hi - lo), rate, accel, 1.0])
+        else:
+            self.margins = np.array([lo, hi, np.inf, np.inf, 0.0])
+        self.alloc_inv = np.ascontiguousarray(vehicle.inverse_allocation_matrix, dtype=float)
 
     def run(self, x0: np.ndarray, perch: np.ndarray, floor_z: float, max_time_s: float):
         """Rollout from x0 (22,). Returns (states (k+2, 22), commands (k+1, 4), outcome str, k, fraction)."""
@@ -48,7 +56,7 @@ class CompiledRollout:
         commands = np.empty((n_steps, 4))
         code, k, frac = rollout_one(np.ascontiguousarray(x0, dtype=float), np.asarray(perch, float), *self.weights,
                                     *self.limits, self.dt, self.rk4, n_steps, float(floor_z), *self.box, *self.model,
-                                    states, commands)
+                                    states, commands, self.margins, self.alloc_inv)
         return states[: k + 2], commands[: k + 1], OUTCOME_CODES[code], int(k), float(frac)
 
     def crossing(self, x_k: np.ndarray, u_k: np.ndarray, frac: float, wall_x: float):

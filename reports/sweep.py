@@ -20,12 +20,16 @@ import matplotlib.pyplot as plt  # noqa: E402
 from reports.tables import format_markdown_table, summarize  # noqa: E402
 
 SWEEP_COLUMNS = ("planner", "tracker", "point", "n", "perched", "success_rate", "contact_error_mean_cm",
-                 "contact_z_mean_cm", "pitch_mean_deg", "pitch_sd_deg")
+                 "contact_z_mean_cm", "pitch_mean_deg", "pitch_sd_deg", "time_to_contact_mean_s")
 
 
 def sweep_table(rows: list[dict], sweep: dict) -> list[dict]:
     """One row per (planner, tracker, grid point) with the swept values as extra columns."""
     by_scenario = {p["scenario"]: p["values"] for p in sweep["points"]}
+    contact_times: dict[tuple, list[float]] = {}
+    for r in rows:
+        if r.get("time_to_contact_s") not in ("", None):
+            contact_times.setdefault((r["planner"], r["tracker"], r["scenario"]), []).append(float(r["time_to_contact_s"]))
     out = []
     for s in summarize(rows):
         if s.scenario not in by_scenario:
@@ -35,6 +39,7 @@ def sweep_table(rows: list[dict], sweep: dict) -> list[dict]:
             "n": s.n, "perched": s.perched, "success_rate": s.perched / s.n,
             "contact_error_mean_cm": s.contact_error_mean_cm, "contact_z_mean_cm": s.contact_z_mean_cm,
             "pitch_mean_deg": s.pitch_mean_deg, "pitch_sd_deg": s.pitch_sd_deg,
+            "time_to_contact_mean_s": _mean(contact_times.get((s.planner, s.tracker, s.scenario), [])),
         })
     return out
 
@@ -89,19 +94,25 @@ def build_sweep_report(out_dir: Path, rows: list[dict], sweep: dict) -> Path:
         w.writeheader()
         w.writerows(table)
     figures = sweep_figures(out_dir, table, sweep)
-    md_rows = [["planner", "tracker", *names, "perched", "mean contact error (cm)", "mean z (cm)", "pitch (deg)"]]
+    md_rows = [["planner", "tracker", *names, "perched", "mean contact error (cm)", "mean z (cm)", "pitch (deg)",
+                "time to contact (s)"]]
     for r in table:
         md_rows.append([r["planner"], r["tracker"], *(f"{r[k]:g}" for k in names), f"{r['perched']}/{r['n']}",
                         _f(r["contact_error_mean_cm"]), _f(r["contact_z_mean_cm"]),
-                        f"{_f(r['pitch_mean_deg'])} ± {_f(r['pitch_sd_deg'])}"])
+                        f"{_f(r['pitch_mean_deg'])} ± {_f(r['pitch_sd_deg'])}", _f(r["time_to_contact_mean_s"])])
     lines = ["# perchbench sweep", "", f"Base scenario `{sweep.get('base_scenario', '?')}`; swept: "
              + ", ".join(f"`{p['name']}` ({p.get('label', '')}) = {', '.join(f'{v:g}' for v in p['values'])}"
                          for p in sweep["params"]), ""]
     lines += [f"![{f.stem}]({f.name})" for f in figures] + [""]
-    lines += [format_markdown_table(md_rows), "", "Contact statistics are over the perched flights.", ""]
+    lines += [format_markdown_table(md_rows), "", "Contact statistics are over the perched flights; time to contact "
+              "is the mean over every flight that reached the wall.", ""]
     path = out_dir / "sweep.md"
     path.write_text("\n".join(lines), encoding="utf-8")
     return path
+
+
+def _mean(values: list[float]) -> float:
+    return float(sum(values) / len(values)) if values else float("nan")
 
 
 def _f(x: float) -> str:

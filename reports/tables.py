@@ -48,6 +48,22 @@ class GroupSummary:
         return f"{self.planner} + {self.tracker} / {self.scenario}"
 
 
+def wilson_interval(successes: int, n: int, z: float = 1.96) -> tuple[float, float]:
+    """Wilson score interval (low, high) of a success rate ``successes / n`` (95 % for z = 1.96)::
+
+        (p + z^2 / 2n  -/+  z sqrt(p (1 - p) / n + z^2 / 4n^2)) / (1 + z^2 / n),   p = successes / n
+
+    Unlike the normal approximation it stays inside [0, 1] and is not empty at 0/n or n/n (1000/1000
+    gives [0.9962, 1]). ``n = 0`` gives (nan, nan)."""
+    if n <= 0:
+        return float("nan"), float("nan")
+    p = successes / n
+    denom = 1 + z * z / n
+    centre = p + z * z / (2 * n)
+    half = z * np.sqrt(p * (1 - p) / n + z * z / (4 * n * n))
+    return float(max(0.0, (centre - half) / denom)), float(min(1.0, (centre + half) / denom))
+
+
 def _mean_sd(x: np.ndarray) -> tuple[float, float]:
     if x.size == 0:
         return float("nan"), float("nan")

@@ -13,7 +13,7 @@ import pytest
 
 from perchbench.cli import main
 from perchbench.dynamics import State, derivative, step
-from perchbench.errors import PlanFailed
+from perchbench.errors import PlanFailed, UserInputError
 from perchbench.feasibility import check_feasibility
 from perchbench.launches import load_launch_set
 from perchbench.rotations import attitude_error_deg, from_quaternion
@@ -111,7 +111,8 @@ def test_constraints_met_at_the_solution(solved):
         # path: before the wall, above the floor, body rates and motor thrusts within the limits
         assert np.all(x[:-1, 0] <= target.point_m[0] + 1e-6)
         assert np.all(x[:, 2] >= target.floor_z_m + c["floor_clearance_m"] - 1e-6)
-        rate_max = (1 - c["body_rate_margin"]) * v.body_rate_max_radps
+        rate_max = (1 - c["body_rate_margin"]) * min(c["body_rate_max_radps"], v.body_rate_max_radps)
+        assert rate_max == planner.body_rate_limit_radps
         assert np.all(np.linalg.norm(x[:, 10:13], axis=1) <= rate_max + 1e-6)
         u = np.concatenate([sol.knot_controls, sol.mid_controls])
         assert np.all(u >= planner.u_lo - 1e-6) and np.all(u <= planner.u_hi + 1e-6)
@@ -186,6 +187,65 @@ def test_motor_lag_vehicle():
     final = _replay(planner, launch, sol)
     assert 100 * np.linalg.norm(final.position_m[0] - launch_set.target.point_m) <= 2.0
     assert attitude_error_deg(final.rotation[0]) <= 3.0
+
+
+def _angular_acceleration(vehicle, states, thrusts):
+    """dOmega/dt (K, 3) by the numpy model: J^-1 (tau - Omega x J Omega), tau from the motor thrusts."""
+    omega = states[:, 10:13]
+    torque = thrusts @ vehicle.allocation_matrix.T
+    j = vehicle.inertia_kgm2
+    return (torque[:, 0:3] - np.cross(omega, omega @ j.T)) @ vehicle.inverse_inertia_kgm2.T
+
+
+@pytest.mark.parametrize("lag_s", [0.0, 0.03], ids=["ideal-motors", "motor-model"])
+def test_planning_margins_hold_on_re_evaluation(lag_s):
+    """Body-rate cap, angular-acceleration limit and thrust margin hold at every collocation point to 1e-6,
+    re-evaluated with the numpy model; with model_motor_time_constant_s the OCP carries motor states that
+    start at hover and the solved commands replay to the perch on a plant with that lag."""
+    vehicle = load_vehicle("default")
+    launch_set = load_launch_set("paper")
+    limits = {"body_rate_max_radps": 8.0, "body_rate_margin": 0.0, "angular_acceleration_max_radps2": 80.0,
+              "thrust_margin": 0.2, "model_motor_time_constant_s": lag_s}
+    planner = CollocationPlanner(vehicle, launch_set.target, limits)
+    planner.setup()
+    span = vehicle.thrust_max_n - vehicle.thrust_min_n
+    for launch in launch_set.generate(2, seed=5):
+        planner.plan(launch)
+        sol = planner.last_solution
+        x = sol.states
+        assert x.shape[1] == (17 if lag_s else 13)
+        assert np.all(np.linalg.norm(x[1:, 10:13], axis=1) <= 8.0 + 1e-6)
+        controls = sol.control(sol.t_s, "right")
+        thrusts = x[:, 13:17] if lag_s else controls
+        accel = np.linalg.norm(_angular_acceleration(vehicle, x, thrusts), axis=1)
+        assert np.all(accel[1:] <= 80.0 * (1 + 1e-6)), accel.max()
+        u = np.concatenate([sol.knot_controls, sol.mid_controls])
+        assert np.all(u >= vehicle.thrust_min_n + 0.2 * span - 1e-6)
+        assert np.all(u <= vehicle.thrust_max_n - 0.2 * span + 1e-6)
+        if lag_s:
+            assert np.allclose(x[0, 13:17], vehicle.hover_thrust_n / 4)
+            assert planner.model_vehicle.motor_time_constant_s == lag_s
+            replay_planner = CollocationPlanner(planner.model_vehicle, launch_set.target)
+            final = _replay(replay_planner, launch, sol)
+            assert 100 * np.linalg.norm(final.position_m[0] - launch_set.target.point_m) <= 2.0
+            assert attitude_error_deg(final.rotation[0]) <= 3.0
+    # the unconstrained default reaches far beyond these limits on the same launches
+    free = CollocationPlanner(vehicle, launch_set.target, {"weight_time": 0.2})
+    free.plan(launch_set.generate(2, seed=5)[0])
+    sol = free.last_solution
+    accel = np.linalg.norm(_angular_acceleration(vehicle, sol.states, sol.control(sol.t_s, "right")), axis=1)
+    assert accel.max() > 100.0
+
+
+@pytest.mark.parametrize("key, value, needle", [
+    ("angular_acceleration_max_radps2", -1.0, "angular_acceleration_max_radps2 must be >= 0"),
+    ("body_rate_max_radps", 0.0, "body_rate_max_radps must be a positive number"),
+    ("model_motor_time_constant_s", -0.01, "model_motor_time_constant_s must be >= 0"),
+])
+def test_planning_margin_settings_are_checked(key, value, needle):
+    launch_set = load_launch_set("paper")
+    with pytest.raises(UserInputError, match=needle):
+        CollocationPlanner(load_vehicle("default"), launch_set.target, {key: value})
 
 
 def test_failure_gives_plan_failed_with_the_ipopt_status():

@@ -60,14 +60,19 @@ def test_rl_rollout_that_does_not_perch_is_plan_failed(tmp_path):
         planner.plan(ls.generate(1, 0)[0])
 
 
-def test_compiled_rollout_matches_the_numpy_rollout():
+MARGINS = {"thrust_margin": 0.05, "body_rate_max_radps": 15.0, "angular_acceleration_max_radps2": 300.0}
+
+
+@pytest.mark.parametrize("margins", [{}, MARGINS], ids=["as-trained", "planning-margins"])
+def test_compiled_rollout_matches_the_numpy_rollout(margins):
     """The numba kernel (planners/rl_rollout.py) and the numpy rollout on perchbench.dynamics give the same
-    plans to 1e-10, including failures (the planning-time target is measured by benchmarks/bench_rl.py)."""
+    plans to 1e-10, including failures, with and without planning margins (the planning-time target is
+    measured by benchmarks/bench_rl.py)."""
     from planners import rl_rollout
 
     assert rl_rollout.AVAILABLE
-    compiled, ls = _planner()
-    plain, _ = _planner(compiled=False)
+    compiled, ls = _planner(**margins)
+    plain, _ = _planner(compiled=False, **margins)
     compiled.setup()
     plain.setup()
     assert compiled._compiled is not None and plain._compiled is None
@@ -92,6 +97,101 @@ def test_compiled_rollout_matches_the_numpy_rollout():
     x0[0], x0[6:15] = -1.0, np.eye(3).reshape(9)
     _, _, outcome, k, _ = drop.run(x0, np.zeros(3), -1.5, 3.0)
     assert outcome == "floor" and abs((k + 1) * 0.01 - np.sqrt(2 * 1.5 / 9.81)) < 0.02
+
+
+def test_limit_commands_keeps_the_margins():
+    """limit_commands: the identity with the margins off; else the thrust margin exactly, the angular
+    acceleration bound where no motor saturates, and the one-step body-rate prediction on the bound; the
+    collective thrust is kept."""
+    from planners.rl import PlanningLimits, limit_commands
+
+    vehicle = load_vehicle("default")
+    rng = np.random.default_rng(4)
+    n = 400
+    x = np.zeros((n, 22))
+    x[:, 15:18] = rng.normal(scale=8.0, size=(n, 3))
+    u = rng.uniform(vehicle.thrust_min_n, vehicle.thrust_max_n, size=(n, 4))
+    assert np.array_equal(limit_commands(vehicle, x, u, 0.01, PlanningLimits()), u)
+    limits = PlanningLimits(thrust_margin=0.1, body_rate_max_radps=10.0, angular_acceleration_max_radps2=200.0)
+    v = limit_commands(vehicle, x, u, 0.01, limits)
+    span = vehicle.thrust_max_n - vehicle.thrust_min_n
+    assert v.min() >= vehicle.thrust_min_n + 0.1 * span - 1e-12 and v.max() <= vehicle.thrust_max_n - 0.1 * span + 1e-12
+    inside = np.all((v > vehicle.thrust_min_n + 0.1 * span + 1e-9) & (v < vehicle.thrust_max_n - 0.1 * span - 1e-9), axis=1)
+    assert inside.sum() > 50
+    omega = x[:, 15:18]
+    j = vehicle.inertia_kgm2
+    wrench = v @ vehicle.allocation_matrix.T
+    accel = (wrench[:, 0:3] - np.cross(omega, omega @ j.T)) @ vehicle.inverse_inertia_kgm2.T
+    assert np.all(np.linalg.norm(accel[inside], axis=1) <= 200.0 * (1 + 1e-9))
+    np.testing.assert_allclose(wrench[inside, 3], u[inside].sum(axis=1), rtol=1e-12)
+    ahead = np.linalg.norm(omega + 0.01 * accel, axis=1)
+    slow = np.linalg.norm(omega, axis=1) < 10.0 - 2.0  # the bound is reachable within the acceleration bound
+    assert np.all(ahead[inside & slow] <= 10.0 + 1e-9)
+
+
+def test_planning_margins_shape_the_rl_plan():
+    """With the margins the rollout's commands stay inside the thrust margin and its body rates under the
+    bound (to the one-step prediction's error); the settings are checked with one-line errors."""
+    planner, ls = _planner(thrust_margin=0.05, body_rate_max_radps=15.0)
+    planner.setup()
+    vehicle = planner.model_vehicle
+    span = vehicle.thrust_max_n - vehicle.thrust_min_n
+    planned = 0
+    for launch in ls.generate(6, 3):
+        try:
+            traj = planner.plan(launch)
+        except PlanFailed:
+            continue
+        planned += 1
+        assert np.max(np.linalg.norm(traj.knot_body_rate, axis=1)) <= 15.0 * 1.02
+        assert np.all(traj.knot_thrust >= 4 * (vehicle.thrust_min_n + 0.05 * span) - 1e-9)
+        assert np.all(traj.knot_thrust <= 4 * (vehicle.thrust_max_n - 0.05 * span) + 1e-9)
+    assert planned >= 3
+    for key, value, needle in (("thrust_margin", 0.6, "thrust_margin must be in"),
+                               ("body_rate_max_radps", 0.0, "body_rate_max_radps must be a positive"),
+                               ("angular_acceleration_max_radps2", -1.0, "angular_acceleration_max_radps2 must be"),
+                               ("model_motor_time_constant_s", -1.0, "model_motor_time_constant_s must be")):
+        with pytest.raises(UserInputError, match=needle):
+            _planner(**{key: value})
+
+
+def test_a_policy_trained_under_action_limits_plans_and_flies_under_them(tmp_path):
+    """The planner's margins are at least the trained ones; the policy tracker applies them too."""
+    pol = load_policy(SHIPPED_POLICY)
+    meta = {k: v for k, v in pol.metadata.items() if k not in ("format", "version", "obs_size", "act_size")}
+    meta["env"] = {**meta["env"], "action_thrust_margin": 0.1, "action_body_rate_max_radps": 9.0}
+    path = save_policy(tmp_path / "limited.npz", pol.weights, pol.log_std, meta)
+    planner, ls = _planner(policy=str(path), body_rate_max_radps=12.0, angular_acceleration_max_radps2=80.0)
+    planner.setup()
+    assert planner.limits.as_tuple() == (0.1, 9.0, 80.0)
+    from trackers.policy import PolicyTracker
+    tracker = PolicyTracker(planner.vehicle, ls.target, {"policy": str(path)})
+    tracker.reset([None], ls.generate(1, 0), 1.0)
+    from perchbench.dynamics import State
+    x = planner._initial_state(ls.generate(1, 0))
+    x[:, 15:18] = [0.0, 30.0, 0.0]  # far above the bound: the command must turn the rate back
+    u = tracker.command(0.0, State(x))
+    span = planner.vehicle.thrust_max_n - planner.vehicle.thrust_min_n
+    assert u.min() >= planner.vehicle.thrust_min_n + 0.1 * span - 1e-12
+    torque = (u @ planner.vehicle.allocation_matrix.T)[0, 1]
+    assert torque < 0
+
+
+def test_rollout_with_a_motor_model():
+    """model_motor_time_constant_s: the rollout's model vehicle has that lag, its motor states start at hover
+    and follow the commands with it."""
+    planner, ls = _planner(model_motor_time_constant_s=0.03)
+    planner.setup()
+    assert planner.model_vehicle.motor_time_constant_s == 0.03
+    x0 = planner._initial_state(ls.generate(1, 0))[0]
+    states, commands, outcome, k, _ = planner._compiled.run(x0, planner.target.point_m, planner.target.floor_z_m, 3.0)
+    assert np.allclose(states[0, 18:22], planner.model_vehicle.hover_thrust_n / 4)
+    # first-order lag under a held command, one RK4 step: the gap shrinks by the RK4 polynomial of
+    # exp(-h), h = dt / tau
+    h = 0.01 / 0.03
+    gap = commands[0] - states[0, 18:22]
+    kept = 1 - h + h ** 2 / 2 - h ** 3 / 6 + h ** 4 / 24
+    np.testing.assert_allclose(commands[0] - states[1, 18:22], gap * kept, rtol=1e-10, atol=1e-12)
 
 
 def test_aim_correction_shrinks_the_contact_miss():

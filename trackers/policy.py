@@ -9,7 +9,9 @@ vehicle. Note that the policy was trained at its own control period (``env.dt_s`
 
 The policy is told to perch at the plan's aim point (``use_plan_aim = true``): the point the ``rl``
 planner's re-aimed rollout was told (``aim_corrections`` in ``rl.toml``), so that both sides of the
-comparison use the same goal; ``false`` tells it the perch point itself.
+comparison use the same goal; ``false`` tells it the perch point itself. A policy trained under action
+limits (``action_*`` in its environment metadata) flies under the same limits
+(:func:`planners.rl.limit_commands` at this tracker's period): they are part of its action.
 """
 
 from __future__ import annotations
@@ -30,9 +32,10 @@ class PolicyTracker(Tracker):
     requires_planner = "rl"
 
     def reset(self, trajectories, launches, horizon_s: float) -> None:
-        from planners.rl import resolve_policy
+        from planners.rl import resolve_policy, trained_limits
         policy, _ = resolve_policy(str(self.config["policy"]), self.vehicle)
         self._net = policy.numpy_policy()
+        self._limits = trained_limits(policy.env)
         self._n = len(launches)
         perch = np.asarray(self.target.point_m, dtype=float)
         use_aim = bool(self.config["use_plan_aim"])
@@ -40,7 +43,11 @@ class PolicyTracker(Tracker):
                                for tr in trajectories]).reshape(-1, 3)
 
     def command(self, t_s: float, state: State) -> np.ndarray:
-        return self._net.thrust(state.array, self._aims, self.vehicle.thrust_min_n, self.vehicle.thrust_max_n)
+        u = self._net.thrust(state.array, self._aims, self.vehicle.thrust_min_n, self.vehicle.thrust_max_n)
+        if self._limits.active:
+            from planners.rl import limit_commands
+            u = limit_commands(self.vehicle, state.array, u, 1.0 / self.rate_hz, self._limits)
+        return u
 
     def stage(self) -> np.ndarray:
         return np.zeros(self._n, dtype=int)

@@ -48,6 +48,21 @@ Terminal terms (additions to the paper, each for a reason):
   ``max_time_s`` elapsed): ``-crash_penalty``. Otherwise ending an episode early by crashing would save
   running cost.
 
+Smoothness (additions, off by default; each makes the rollout a plan a lagged, imperfect vehicle can
+follow): ``-w_action_rate |u_k - u_(k-1)| / span`` per step, the change of the applied motor thrusts
+since the last step (= dt times the thrust rate, so the weight does not depend on the control rate to
+first order), against bang-bang commands a tracker cannot reproduce; ``-dt w_body_rate |Omega'| / 10``
+(rad/s, scaled like the observation) against pitch-ups faster than a lagged attitude loop follows.
+
+**Domain randomisation** (``domain_randomization = true``): every episode flies its own plant, drawn
+uniformly and seeded from the env's generator after the launch: mass scale, inertia scale, motor time
+constant, actuation delay (at most one control period: the plant receives the previous command for
+the first d seconds of the step, the new one after) and thrust scale (thrust = scale x command), each
+from its ``*_range`` ``[low, high]``. The policy observes only the state, never the sampled
+parameters; the motors start at that plant's hover thrust. Only the numba backend flies randomised
+plants; ``tests/test_domain_randomization.py`` checks it against ``perchbench.dynamics.step`` on the
+sampled vehicles to 1e-10.
+
 Episodes start from the launch distribution (wider than the ``paper`` set by default, so evaluation is
 not at the edge of what was trained) with the motors at hover thrust, and end at contact or crash;
 finished vehicles are reset at once (:meth:`PerchEnv.step` returns the observation of the new episode).
@@ -76,6 +91,19 @@ POLAR_ITERATIONS = {torch.float64: 3, torch.float32: 1}
 iteration reaches float32 rounding and three reach float64 rounding."""
 
 OUTCOMES = ("running", "contact", "floor", "box", "spin", "timeout")
+
+RANGE_LIMITS = {"mass_scale_range": lambda v: v > 0, "inertia_scale_range": lambda v: v > 0,
+                "motor_time_constant_range_s": lambda v: v >= 0, "actuation_delay_range_s": lambda v: v >= 0,
+                "thrust_scale_range": lambda v: v > 0}
+RANGE_RULES = {"mass_scale_range": "low > 0", "inertia_scale_range": "low > 0",
+               "motor_time_constant_range_s": "low >= 0", "actuation_delay_range_s": "low >= 0",
+               "thrust_scale_range": "low > 0"}
+MOTOR_LAG_MIN_STEPS = 0.5
+"""Sampled motor time constants below this many control periods fly as ideal motors (see sample_plant)."""
+
+PLANT_RANGES = ("mass_scale_range", "inertia_scale_range", "motor_time_constant_range_s",
+                "actuation_delay_range_s", "thrust_scale_range")
+"""EnvConfig ranges in the column order of the plant array (``perchbench.kernels.PLANT_COLUMNS``)."""
 
 
 @dataclass
@@ -112,11 +140,48 @@ class EnvConfig:
     crash_penalty: float = 20.0
     k_progress: float = 5.0
     gamma_shaping: float = 1.0
+    # smoothness (see the module docstring)
+    w_action_rate: float = 0.0
+    w_body_rate: float = 0.0
+    # action limits (planners.rl.limit_commands on the nominal model; 0 = none)
+    action_thrust_margin: float = 0.0
+    action_body_rate_max_radps: float = 0.0
+    action_angular_acceleration_max_radps2: float = 0.0
+    # domain randomisation: each episode's plant drawn uniformly from these ranges [low, high]
+    domain_randomization: bool = False
+    mass_scale_range: list = field(default_factory=lambda: [1.0, 1.0])
+    inertia_scale_range: list = field(default_factory=lambda: [1.0, 1.0])
+    motor_time_constant_range_s: list = field(default_factory=lambda: [0.0, 0.0])
+    actuation_delay_range_s: list = field(default_factory=lambda: [0.0, 0.0])
+    thrust_scale_range: list = field(default_factory=lambda: [1.0, 1.0])
 
     @classmethod
     def from_dict(cls, data: dict | None, where: str = "[env]") -> "EnvConfig":
-        """Defaults updated by ``data``; unknown keys and wrong types name the key."""
-        return cls(**merge_config(asdict(cls()), data, where))
+        """Defaults updated by ``data``; unknown keys, wrong types and bad ranges name the key."""
+        cfg = cls(**merge_config(asdict(cls()), data, where))
+        for key, low_ok in RANGE_LIMITS.items():
+            lo, hi = (float(v) for v in getattr(cfg, key))
+            if not (low_ok(lo) and lo <= hi):
+                raise UserInputError(f"{where}: {key} must be [low, high] with {RANGE_RULES[key]} and low <= high, "
+                                     f"got {getattr(cfg, key)}")
+        if float(cfg.actuation_delay_range_s[1]) > cfg.dt_s:
+            raise UserInputError(f"{where}: actuation_delay_range_s may reach at most one control period dt_s = "
+                                 f"{cfg.dt_s:g} s, got {cfg.actuation_delay_range_s}")
+        for key in ("w_action_rate", "w_body_rate", "action_body_rate_max_radps", "action_angular_acceleration_max_radps2"):
+            if getattr(cfg, key) < 0:
+                raise UserInputError(f"{where}: {key} must be >= 0, got {getattr(cfg, key)}")
+        if not 0 <= cfg.action_thrust_margin < 0.5:
+            raise UserInputError(f"{where}: action_thrust_margin must be in [0, 0.5), got {cfg.action_thrust_margin}")
+        return cfg
+
+    @property
+    def has_action_limits(self) -> bool:
+        return (self.action_thrust_margin > 0 or self.action_body_rate_max_radps > 0
+                or self.action_angular_acceleration_max_radps2 > 0)
+
+    @property
+    def shaped_for_smoothness(self) -> bool:
+        return self.w_action_rate > 0 or self.w_body_rate > 0
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -249,11 +314,50 @@ class PerchEnv:
         self.state = torch.zeros(self.n, 22, **kw)
         self.t = torch.zeros(self.n, **kw)
         self.ep_return = torch.zeros(self.n, **kw)
+        if (self.config.domain_randomization or self.config.has_action_limits) and backend != "numba":
+            raise UserInputError("domain_randomization and action limits need the numba environment backend "
+                                 "(numba on the CPU)")
+        self.plant = self.nominal_plant(self.n)
+        self.prev_applied = self.plant_hover(self.plant)
         self._kernel_params = env_kernel.pack_params(vehicle, self.config, self.hover_motor)
         self._kernel_model = tuple(np.ascontiguousarray(a, dtype=float) for a in (
-            vehicle.inertia_kgm2, vehicle.inverse_inertia_kgm2, vehicle.allocation_matrix, vehicle.gravity_vector))
+            vehicle.inertia_kgm2, vehicle.inverse_inertia_kgm2, vehicle.allocation_matrix, vehicle.gravity_vector,
+            vehicle.inverse_allocation_matrix))
         self._kernel_perch = np.asarray(self.config.perch_point, dtype=float)
         self._kernel_work: tuple | None = None
+
+    # -------------------------------------------------------------------- plants
+    def nominal_plant(self, k: int) -> torch.Tensor:
+        """(k, 5) plant rows of the nominal vehicle (``perchbench.kernels.PLANT_COLUMNS``), float64."""
+        row = torch.tensor([1.0, 1.0, float(self.vehicle.motor_time_constant_s), 0.0, 1.0], dtype=torch.float64)
+        return row.repeat(k, 1)
+
+    def sample_plant(self, k: int, generator: torch.Generator | None = None) -> torch.Tensor:
+        """(k, 5) plants drawn uniformly from the config's ranges (each episode's, with domain
+        randomisation), float64, from ``generator`` (default the env's). A motor time constant below
+        ``dt_s / 2`` is flown as ideal motors (0): an RK4 step of the lag is unstable for
+        ``dt / tau > 2.79``, and below ``dt / 2`` the motors settle within the step anyway."""
+        c = self.config
+        lo = torch.tensor([float(getattr(c, key)[0]) for key in PLANT_RANGES], dtype=torch.float64)
+        hi = torch.tensor([float(getattr(c, key)[1]) for key in PLANT_RANGES], dtype=torch.float64)
+        u = torch.rand(k, 5, generator=generator or self.generator, dtype=torch.float64)
+        plant = lo + (hi - lo) * u
+        plant[:, 2] = torch.where(plant[:, 2] < MOTOR_LAG_MIN_STEPS * c.dt_s, 0.0, plant[:, 2])
+        return plant
+
+    def plant_hover(self, plant: torch.Tensor) -> torch.Tensor:
+        """(k, 4) motor thrusts that hold each plant in hover (what it had before its launch), float64."""
+        return (self.hover_motor * plant[:, 0:1]).repeat(1, 4).to(torch.float64)
+
+    def start_episodes(self, k: int) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """``k`` new episodes: (launch states (k, 22), plants (k, 5), thrust held before launch (k, 4)).
+        The launch is drawn first, then (with domain randomisation) the plant; motors start at the plant's
+        hover thrust."""
+        x = self.sample_launch(k)
+        plant = self.sample_plant(k) if self.config.domain_randomization else self.nominal_plant(k)
+        hover = self.plant_hover(plant)
+        x[:, 18:22] = hover.to(x.dtype)
+        return x, plant, hover
 
     # -------------------------------------------------------------------- launches
     def sample_launch(self, k: int) -> torch.Tensor:
@@ -272,8 +376,14 @@ class PerchEnv:
         return x
 
     def reset(self, state: torch.Tensor | None = None) -> torch.Tensor:
-        """Start all N episodes (from ``state`` (N, 22) if given, else from the launch distribution)."""
-        self.state = self.sample_launch(self.n) if state is None else state.to(self.dtype).clone()
+        """Start all N episodes (from ``state`` (N, 22) if given, on the nominal plant, else from the launch
+        distribution, with domain randomisation on sampled plants)."""
+        if state is None:
+            self.state, self.plant, self.prev_applied = self.start_episodes(self.n)
+        else:
+            self.state = state.to(self.dtype).clone()
+            self.plant = self.nominal_plant(self.n)
+            self.prev_applied = self.plant_hover(self.plant)
         self.t = torch.zeros(self.n, dtype=self.dtype, device=self.device)
         self.ep_return = torch.zeros_like(self.t)
         return observation(self.state, self.perch_point)
@@ -282,36 +392,60 @@ class PerchEnv:
         return observation(self.state, self.perch_point)
 
     # -------------------------------------------------------------------- dynamics + reward
-    def transition(self, x: torch.Tensor, z: torch.Tensor, t: torch.Tensor):
-        """One step without resets: (next state, reward, outcome code, success) for states ``x``.
+    def transition(self, x: torch.Tensor, z: torch.Tensor, t: torch.Tensor, plant: torch.Tensor | None = None,
+                   prev_applied: torch.Tensor | None = None):
+        """One step without resets: (next state, reward, outcome code, success) for states ``x``; see
+        :meth:`transition_full` (``plant`` default nominal; ``prev_applied`` default the thrust this step
+        applies, i.e. no delayed command and no action-rate penalty)."""
+        return self.transition_full(x, z, t, plant, prev_applied)[:4]
+
+    def transition_full(self, x: torch.Tensor, z: torch.Tensor, t: torch.Tensor, plant: torch.Tensor | None = None,
+                        prev_applied: torch.Tensor | None = None):
+        """One step without resets on the plants ``plant`` (N, 5) that received ``prev_applied`` (N, 4)
+        last step: (next state, reward, outcome code, success, thrust applied (N, 4) float64).
 
         Runs :func:`perchbench.learning.env_kernel.transition_kernel` (``backend = "numba"``, the default
-        on the CPU) or :meth:`transition_torch`; the two agree to 1e-10 in float64 (a test)."""
+        on the CPU) or :meth:`transition_torch` (nominal plants only); the two agree to 1e-10 in float64 (a
+        test)."""
+        n = x.shape[0]
+        if plant is None:
+            plant = self.nominal_plant(n)
         if self.backend == "numba":
-            return self.transition_compiled(x, z, t)
-        return self.transition_torch(x, z, t)
+            return self.transition_compiled(x, z, t, plant, prev_applied)
+        return self.transition_torch(x, z, t, plant, prev_applied)
 
-    def transition_compiled(self, x: torch.Tensor, z: torch.Tensor, t: torch.Tensor):
+    def transition_compiled(self, x: torch.Tensor, z: torch.Tensor, t: torch.Tensor, plant: torch.Tensor,
+                            prev_applied: torch.Tensor | None):
         """:meth:`transition_torch` by the compiled kernel (float64 inside, results in the env's dtype)."""
         f64 = torch.float64
         xs = x.detach().to(f64).contiguous().numpy()
         zs = z.detach().to(f64).contiguous().numpy()
         ts = t.detach().to(f64).contiguous().numpy()
         n = xs.shape[0]
+        plant_np = np.ascontiguousarray(plant.detach().to(f64).numpy())
+        if prev_applied is None:  # NaN: the kernel holds this step's thrust (no delay effect, no rate penalty)
+            prev_np = np.full((n, 4), np.nan)
+        else:
+            prev_np = np.ascontiguousarray(prev_applied.detach().to(f64).numpy())
         if self._kernel_work is None or self._kernel_work[0].shape[0] != n:
-            self._kernel_work = (np.empty((n, 4)), np.empty((n, 5, 22)))
+            self._kernel_work = (np.empty((n, 4)), np.empty((n, 5, 22)), np.empty((n, 4, 4)), np.empty((n, 22)))
         x_new = np.empty_like(xs)
         reward = np.empty(n)
         outcome = np.empty(n, dtype=np.int64)
         success = np.empty(n, dtype=np.bool_)
+        applied = np.empty((n, 4))
         env_kernel.transition_kernel(xs, zs, ts, self._kernel_perch, self._kernel_params, *self._kernel_model,
-                                     x_new, reward, outcome, success, *self._kernel_work)
+                                     plant_np, prev_np, x_new, reward, outcome, success, *self._kernel_work, applied)
         return (torch.from_numpy(x_new).to(x.dtype), torch.from_numpy(reward).to(x.dtype), torch.from_numpy(outcome),
-                torch.from_numpy(success))
+                torch.from_numpy(success), torch.from_numpy(applied))
 
-    def transition_torch(self, x: torch.Tensor, z: torch.Tensor, t: torch.Tensor):
-        """One step without resets in torch ops (any device); see :meth:`transition`."""
+    def transition_torch(self, x: torch.Tensor, z: torch.Tensor, t: torch.Tensor, plant: torch.Tensor | None = None,
+                         prev_applied: torch.Tensor | None = None):
+        """One step without resets in torch ops (any device), nominal plants only; see :meth:`transition_full`."""
         c, m = self.config, self.model
+        if plant is not None and not torch.equal(plant.to(torch.float64), self.nominal_plant(x.shape[0])):
+            raise UserInputError("the torch environment backend flies the nominal plant only; "
+                                 "domain randomisation needs the numba backend")
         thrust = thrust_from_action(z, m.thrust_min, m.thrust_max)
         x_new = step_torch(m, x, thrust, c.dt_s, c.integrator)
         rel = x[:, 0:3] - self.perch_point
@@ -320,6 +454,9 @@ class PerchEnv:
         a_norm = torch.linalg.vector_norm((thrust - self.hover_motor) / (m.thrust_max - m.thrust_min), dim=1)
         reward = -c.dt_s * (c.w1 * torch.exp(-d_x) * att + c.w2 * torch.linalg.vector_norm(rel, dim=1)
                             + c.w3 * a_norm)
+        prev = thrust if prev_applied is None else prev_applied.to(thrust.dtype)
+        reward = reward - c.w_action_rate * torch.linalg.vector_norm((thrust - prev) / (m.thrust_max - m.thrust_min), dim=1)
+        reward = reward - c.dt_s * c.w_body_rate * torch.linalg.vector_norm(x_new[:, 15:18], dim=1) / 10.0
 
         dist_new = torch.linalg.vector_norm(x_new[:, 0:3] - self.perch_point, dim=1)
         reward = reward + c.k_progress * (torch.linalg.vector_norm(rel, dim=1) - c.gamma_shaping * dist_new)
@@ -352,11 +489,13 @@ class PerchEnv:
         reward = reward + torch.where(crossed, contact_r, torch.zeros_like(reward))
         reward = reward - c.crash_penalty * crash.to(reward.dtype)
         x_new = torch.where(finite[:, None], x_new, x)
-        return x_new, reward, outcome, success
+        return x_new, reward, outcome, success, thrust.detach().to(torch.float64)
 
     def step(self, z: torch.Tensor):
         """Advance every vehicle by one control step with pre-squash actions ``z`` (N, 4)."""
-        x_new, reward, outcome, success = self.transition(self.state, z, self.t)
+        x_new, reward, outcome, success, applied = self.transition_full(self.state, z, self.t, self.plant,
+                                                                        self.prev_applied)
+        self.prev_applied = applied
         done = outcome > 0
         self.ep_return = self.ep_return + reward
         final_obs = observation(x_new, self.perch_point)
@@ -368,7 +507,8 @@ class PerchEnv:
         obs = final_obs.clone()  # the new states' observation, a copy so that info's does not alias it
         if n_done:
             x_new = x_new.clone()
-            x_new[done] = self.sample_launch(n_done)
+            x_new[done], self.plant[done], self.prev_applied[done] = (
+                a.to(b.dtype) for a, b in zip(self.start_episodes(n_done), (x_new, self.plant, self.prev_applied)))
             self.t = torch.where(done, torch.zeros_like(self.t), self.t)
             self.ep_return = torch.where(done, torch.zeros_like(self.ep_return), self.ep_return)
             obs[done] = observation(x_new[done], self.perch_point)  # finished vehicles start again

@@ -31,7 +31,8 @@ def pack_params(vehicle, config, hover_motor: float) -> np.ndarray:
                      hover_motor, c.dt_s, 1.0 if c.integrator == "rk4" else 0.0, c.w1, c.w2, c.w3, c.contact_bonus,
                      c.k_e, c.k_att, c.k_vn, c.k_vt, c.k_rate, c.target_normal_speed_mps, c.crash_penalty,
                      c.k_progress, c.gamma_shaping, c.floor_z, c.box_x_min, c.box_yz_max, c.max_body_rate_radps,
-                     c.max_time_s], dtype=float)
+                     c.max_time_s, c.w_action_rate, c.w_body_rate, c.action_thrust_margin,
+                     c.action_body_rate_max_radps, c.action_angular_acceleration_max_radps2], dtype=float)
 
 
 __all__ = ["AVAILABLE", "transition_kernel", "pack_params"]

@@ -137,12 +137,26 @@ def eval_states(env_cfg: EnvConfig, vehicle, n: int, seed: int) -> torch.Tensor:
     return torch.tensor(x)
 
 
+def eval_plants(env_cfg: EnvConfig, vehicle, n: int, seed: int) -> torch.Tensor | None:
+    """The plants of the held-out launches with domain randomisation (drawn from the training ranges
+    with their own seed), else None (the nominal plant)."""
+    if not env_cfg.domain_randomization:
+        return None
+    env = PerchEnv(vehicle, 1, env_cfg)
+    return env.sample_plant(n, torch.Generator().manual_seed(int(seed) + 7919))
+
+
 @torch.no_grad()
-def evaluate(actor: Actor, vehicle, env_cfg: EnvConfig, states: torch.Tensor, dtype=torch.float32) -> dict:
-    """Fly the deterministic policy from ``states`` until every episode ended; summary numbers."""
+def evaluate(actor: Actor, vehicle, env_cfg: EnvConfig, states: torch.Tensor, dtype=torch.float32,
+             plant: torch.Tensor | None = None) -> dict:
+    """Fly the deterministic policy from ``states`` (on ``plant``, default nominal) until every episode
+    ended; summary numbers."""
     env = PerchEnv(vehicle, states.shape[0], env_cfg, dtype=dtype)
     x = states.to(dtype).clone()
     n = x.shape[0]
+    plant = env.nominal_plant(n) if plant is None else plant
+    prev = env.plant_hover(plant)
+    x[:, 18:22] = prev.to(dtype)
     t = torch.zeros(n, dtype=dtype)
     active = torch.ones(n, dtype=torch.bool)
     ret = torch.zeros(n, dtype=dtype)
@@ -153,7 +167,7 @@ def evaluate(actor: Actor, vehicle, env_cfg: EnvConfig, states: torch.Tensor, dt
     max_steps = int(math.ceil(env_cfg.max_time_s / env_cfg.dt_s)) + 1
     for _ in range(max_steps):
         z = actor(observation(x, env.perch_point).float()).to(dtype)
-        x_new, r, oc, ok = env.transition(x, z, t)
+        x_new, r, oc, ok, prev = env.transition_full(x, z, t, plant, prev)
         ret = ret + torch.where(active, r, torch.zeros_like(r))
         ended = active & (oc > 0)
         success |= ended & ok
@@ -207,6 +221,7 @@ class Trainer:
         self.log: list[dict] = []
         self.best_eval = -1.0
         self._eval_states = eval_states(env_cfg, self.vehicle, train_cfg.eval_n, train_cfg.eval_seed)
+        self._eval_plant = eval_plants(env_cfg, self.vehicle, train_cfg.eval_n, train_cfg.eval_seed)
 
     def _init_from(self, path: Path) -> None:
         """Start from the networks of another run's ``checkpoint.pt`` (a fine-tuning stage); the actor's
@@ -228,6 +243,7 @@ class Trainer:
             "actor": self.actor.state_dict(), "critic": self.critic.state_dict(),
             "opt_actor": self.opt_actor.state_dict(), "opt_critic": self.opt_critic.state_dict(),
             "env_state": self.env.state, "env_t": self.env.t, "env_return": self.env.ep_return,
+            "env_plant": self.env.plant, "env_prev_applied": self.env.prev_applied,
             "env_gen": self.env.generator.get_state(), "sample_gen": self.sample_gen.get_state(),
             "torch_rng": torch.get_rng_state(), "obs": self.obs, "buffer": self.buffer,
             "iteration": self.iteration, "env_steps": self.env_steps, "wall_s": self.wall_s, "log": self.log,
@@ -241,6 +257,8 @@ class Trainer:
         self.opt_actor.load_state_dict(ck["opt_actor"])
         self.opt_critic.load_state_dict(ck["opt_critic"])
         self.env.state, self.env.t, self.env.ep_return = ck["env_state"], ck["env_t"], ck["env_return"]
+        if "env_plant" in ck:
+            self.env.plant, self.env.prev_applied = ck["env_plant"], ck["env_prev_applied"]
         self.env.generator.set_state(ck["env_gen"])
         self.sample_gen.set_state(ck["sample_gen"])
         torch.set_rng_state(ck["torch_rng"])
@@ -365,7 +383,7 @@ class Trainer:
                "eval_return": float("nan"), "eval_contact_error_cm": float("nan"),
                "actor_loss": a_loss, "critic_loss": c_loss, "std": float(self.actor.std().detach().mean())}
         if self.iteration % self.cfg.eval_every == 0:
-            ev = evaluate(self.actor, self.vehicle, self.env_cfg, self._eval_states)
+            ev = evaluate(self.actor, self.vehicle, self.env_cfg, self._eval_states, plant=self._eval_plant)
             row.update(eval_success=ev["success"], eval_return=ev["return"], eval_contact_error_cm=ev["contact_error_cm"])
             if ev["success"] > self.best_eval and self.out is not None:
                 self.best_eval = ev["success"]
