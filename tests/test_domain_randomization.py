@@ -206,3 +206,22 @@ def test_action_limits_hold_the_command_before_the_plant():
     assert tighter(PlanningLimits(0.0, 20.0, np.inf), limits) == limits
     with pytest.raises(UserInputError, match="numba"):
         PerchEnv(vehicle, 4, cfg, backend="torch")
+
+
+def test_the_robust_training_config_covers_the_mismatch_preset():
+    """train_robust.toml loads, randomises, and its ranges contain every plant factor of `mismatch`."""
+    from pathlib import Path
+
+    import perchbench.learning.train as train_module
+    from perchbench.learning.train import load_config
+    from perchbench.scenario import load_scenario
+
+    env_cfg, _, _ = load_config(Path(train_module.__file__).with_name("train_robust.toml"))
+    assert env_cfg.domain_randomization and env_cfg.has_action_limits
+    mismatch = load_scenario("mismatch")
+    for key, value in (("mass_scale_range", mismatch.mass_scale), ("inertia_scale_range", mismatch.inertia_scale),
+                       ("motor_time_constant_range_s", mismatch.motor_time_constant_s),
+                       ("actuation_delay_range_s", mismatch.actuation_delay_s),
+                       ("thrust_scale_range", mismatch.thrust_scale)):
+        lo, hi = getattr(env_cfg, key)
+        assert lo <= value <= hi, key
