@@ -32,10 +32,11 @@ class PolicyTracker(Tracker):
     requires_planner = "rl"
 
     def reset(self, trajectories, launches, horizon_s: float) -> None:
-        from planners.rl import resolve_policy, trained_limits
+        from planners.rl import limit_commands, resolve_policy, trained_limits
         policy, _ = resolve_policy(str(self.config["policy"]), self.vehicle)
         self._net = policy.numpy_policy()
         self._limits = trained_limits(policy.env)
+        self._limit_commands = limit_commands
         self._n = len(launches)
         perch = np.asarray(self.target.point_m, dtype=float)
         use_aim = bool(self.config["use_plan_aim"])
@@ -45,8 +46,7 @@ class PolicyTracker(Tracker):
     def command(self, t_s: float, state: State) -> np.ndarray:
         u = self._net.thrust(state.array, self._aims, self.vehicle.thrust_min_n, self.vehicle.thrust_max_n)
         if self._limits.active:
-            from planners.rl import limit_commands
-            u = limit_commands(self.vehicle, state.array, u, 1.0 / self.rate_hz, self._limits)
+            u = self._limit_commands(self.vehicle, state.array, u, 1.0 / self.rate_hz, self._limits)
         return u
 
     def stage(self) -> np.ndarray:
