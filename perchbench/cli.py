@@ -1,8 +1,10 @@
 """The ``perchbench`` command line: ``run``, ``compare``, ``sweep``, ``report``, ``list``, ``train``.
 
 Bad input (unknown names, bad numbers, malformed or missing files, an existing output folder without
-``--force``) prints one line ``perchbench: error: ...`` naming the problem and what is allowed, and
-exits with status 2, without a traceback.
+``--force``, a torn or edited results folder given to ``--resume`` or ``report``) prints one line
+``perchbench: error: ...`` naming the problem and what is allowed, and exits with status 2, without a
+traceback. A fault during a run (a full disk, a worker that died) prints one line saying where the rows
+computed so far are and how to resume, and exits with status 1.
 """
 
 from __future__ import annotations
@@ -13,7 +15,7 @@ import sys
 from pathlib import Path
 
 from perchbench.config import parse_assignment
-from perchbench.errors import UserInputError
+from perchbench.errors import RunFault, UserInputError
 
 RETIME_METHODS = ("none", "toppra")
 """perchbench.retime.RETIME_METHODS, spelled out so that the CLI starts without importing numpy."""
@@ -252,6 +254,11 @@ def _analyze(args) -> int:
     print(f"analysis: {out / 'analysis.md'}")
     return 0
 
+def _one_line(err: BaseException) -> str:
+    """The message on one line (a file name or a TOML key may hold line breaks)."""
+    return " ".join(str(err).split())
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
@@ -289,8 +296,11 @@ def main(argv: list[str] | None = None) -> int:
             return _sweep(args, planners, trackers)
         return _run(args, planners, trackers, args.scenarios)
     except UserInputError as err:
-        sys.stderr.write(f"perchbench: error: {err}\n")
+        sys.stderr.write(f"perchbench: error: {_one_line(err)}\n")
         return 2
+    except RunFault as err:
+        sys.stderr.write(f"perchbench: error: {_one_line(err)}\n")
+        return 1
     except KeyboardInterrupt:
         sys.stderr.write("perchbench: interrupted; rows written so far are in results.csv\n")
         return 130

@@ -7,11 +7,55 @@ name the key and list what is allowed.
 from __future__ import annotations
 
 import copy
+import math
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from perchbench.errors import UserInputError
 from perchbench.tomlio import load_toml
+
+
+@dataclass(frozen=True)
+class Range:
+    """The allowed values of a numeric setting: ``low <= v <= high`` (``<`` where ``*_open``); None: unbounded.
+    A list setting is checked element by element."""
+
+    low: float | None = None
+    high: float | None = None
+    low_open: bool = False
+    high_open: bool = False
+
+    def contains(self, value: float) -> bool:
+        if not math.isfinite(value):
+            return False
+        if self.low is not None and (value <= self.low if self.low_open else value < self.low):
+            return False
+        return self.high is None or (value < self.high if self.high_open else value <= self.high)
+
+    def __str__(self) -> str:
+        low = "(-inf" if self.low is None else ("(" if self.low_open else "[") + f"{self.low:g}"
+        high = "inf)" if self.high is None else f"{self.high:g}" + (")" if self.high_open else "]")
+        return f"{low}, {high}"
+
+
+POSITIVE = Range(0.0, None, low_open=True)
+NON_NEGATIVE = Range(0.0)
+FRACTION = Range(0.0, 1.0, high_open=True)
+COUNT = Range(1, 10_000)
+
+
+def check_ranges(config: dict[str, Any], ranges: dict[str, Range], where: str) -> None:
+    """Raise :class:`UserInputError` for a setting outside its :class:`Range` (keys ``TABLE.KEY`` reach into tables)."""
+    for key, allowed in ranges.items():
+        node: Any = config
+        for part in key.split("."):
+            node = node.get(part) if isinstance(node, dict) else None
+        if node is None or isinstance(node, (bool, str)):
+            continue
+        for value in node if isinstance(node, list) else [node]:
+            if isinstance(value, (int, float)) and not isinstance(value, bool) and not allowed.contains(value):
+                raise UserInputError(f"{where}: parameter '{key}' must be in {allowed}, got {value!r:.40}")
 
 
 def load_defaults(path: Path) -> dict[str, Any]:
@@ -33,6 +77,8 @@ def merge_config(defaults: dict[str, Any], overrides: dict[str, Any] | None, whe
                 raise UserInputError(f"{where}: parameter '{key}' is a table")
             out[key] = merge_config(default, value, f"{where}.{key}")
             continue
+        if isinstance(value, dict):
+            raise UserInputError(f"{where}: parameter '{key}' is a value, not a table")
         out[key] = _coerce(default, value, f"{where}: parameter '{key}'")
     return out
 

@@ -14,17 +14,28 @@ fails at once). A planner that raises on a launch gives a ``plan_failed`` row wi
 depend on which other flights share its batch (noise and gusts are seeded per flight), so the results
 do not depend on the chunking either.
 
-Resuming (``resume=DIR``): the settings come from ``DIR/config.json``; rows already in
-``DIR/results.csv`` are kept (a torn last line from a killed run is dropped) and only the missing
-(planner, tracker, scenario, launch) rows are computed.
+Resuming (``resume=DIR``): the settings come from ``DIR/config.json``; every row already in
+``DIR/results.csv`` is checked (:func:`perchbench.results_schema.read_results`: types, ranges, the run's
+names, seed and launch states, a complete last line) and kept, and only the missing (planner, tracker,
+scenario, launch) rows are computed, plus those whose flight file should exist and does not. A file
+that fails the check is refused with its line number; nothing is dropped.
+
+Faults (a full disk, a lost permission, a worker process that dies, an error in a plug-in) end the run
+with :class:`~perchbench.errors.RunFault` after every row computed so far is committed; ``results.csv``
+is only ever replaced atomically (:func:`perchbench.results.write_atomic`). Worker processes exit when
+the main process dies, however it dies.
 """
 
 from __future__ import annotations
 
+import errno
 import math
+import os
 import platform
+import threading
 import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import asdict, dataclass, field
 from datetime import datetime, timezone
 from importlib.metadata import PackageNotFoundError, version
@@ -34,17 +45,17 @@ import numpy as np
 from tqdm import tqdm
 
 from perchbench.config import merge_config
-from perchbench.errors import PlanFailed, UserInputError
+from perchbench.errors import PlanFailed, RunFault, UserInputError
 from perchbench.feasibility import check_feasibility
-from perchbench.launches import Launch, Target, load_launch_set
+from perchbench.launches import MAX_LAUNCHES, Launch, Target, load_launch_set
 from perchbench.metrics import SuccessCriteria, flight_metrics
 from perchbench.registry import planner_class, tracker_class
 from perchbench.retime import RetimeConfig, check_method, retime_toppra
 from perchbench.retime import prepare as prepare_retime
-from perchbench.results import (RESULT_COLUMNS, ResultsWriter, flight_filename, read_results, write_flight,
-                                write_json)
-from perchbench.scenario import Scenario, load_scenario
-from perchbench.simulation import SimulationConfig, fly
+from perchbench.results import ResultsWriter, check_output_folder, flight_filename, write_flight, write_json
+from perchbench.results_schema import ResultsFileError, RowExpectations, read_config, read_results
+from perchbench.scenario import Scenario, load_scenario, scenario_from_dict
+from perchbench.simulation import FlightLog, SimulationConfig, fly
 from perchbench.trajectory import Trajectory
 from perchbench.vehicle import Vehicle, load_vehicle
 
@@ -135,7 +146,6 @@ class Task:
     seed: int
     feasibility_margin: float
     save_flights: bool
-    flights_dir: str
     retime: RetimeConfig | None = None
     tracker_overrides: tuple[tuple[int, dict], ...] = ()  # (scenario index, overrides) where they differ
 
@@ -146,8 +156,12 @@ class Task:
 
 @dataclass
 class TaskResult:
+    """The rows of a task and its recorded flights (file name, log); the main process writes both, so
+    workers need no access to the results folder (a remote Ray cluster has none)."""
+
     rows: list[dict]
     build_time_ms: float | None
+    flights: list[tuple[str, FlightLog]] = field(default_factory=list)
 
 
 def default_out_dir(spec: RunSpec) -> Path:
@@ -170,9 +184,9 @@ def _resolve_scenario(item) -> Scenario:
     if isinstance(item, Scenario):
         return item
     if isinstance(item, dict):
-        data = dict(item)
-        data["wind_mps"] = tuple(data.get("wind_mps", (0.0, 0.0, 0.0)))
-        return Scenario(**data)
+        return scenario_from_dict(item, "stored scenario")
+    if not isinstance(item, str):
+        raise UserInputError(f"a scenario is a preset name, a TOML file or a table, got {item!r:.40}")
     return load_scenario(item)
 
 
@@ -257,7 +271,7 @@ def run_task(task: Task, cache: _PlannerCache | None = None) -> TaskResult:
         prepare_retime()  # toppra's import is set-up, not retime time
     plans = plan_launches(planner, task.launches, task.vehicle, task.feasibility_margin, task.retime)
     ok = [r for r in plans if r.trajectory is not None]
-    rows = []
+    rows, flights = [], []
     for t_name, s_index in task.combos:
         scenario = task.scenarios[s_index]
         rows += [{**_base_row(task, t_name, scenario.name, r), "success": False, "reason": "plan_failed"}
@@ -273,9 +287,8 @@ def run_task(task: Task, cache: _PlannerCache | None = None) -> TaskResult:
             rows.append({**_base_row(task, t_name, scenario.name, rec),
                          **flight_metrics(res, task.target, task.criteria)})
             if res.log is not None:
-                write_flight(Path(task.flights_dir) / flight_filename(task.planner, t_name, scenario.name,
-                                                                      rec.launch.index), res.log)
-    return TaskResult(rows, build_ms)
+                flights.append((flight_filename(task.planner, t_name, scenario.name, rec.launch.index), res.log))
+    return TaskResult(rows, build_ms, flights)
 
 
 # ----------------------------------------------------------------------------------- the harness
@@ -284,8 +297,8 @@ class Harness:
 
     def __init__(self, spec: RunSpec):
         self.spec = spec
-        if spec.n < 1:
-            raise UserInputError(f"--n must be >= 1, got {spec.n}")
+        if not 1 <= spec.n <= MAX_LAUNCHES:
+            raise UserInputError(f"--n must be in [1, {MAX_LAUNCHES}], got {spec.n}")
         if spec.workers < 1:
             raise UserInputError(f"--workers must be >= 1, got {spec.workers}")
         if spec.executor not in EXECUTORS:
@@ -295,6 +308,10 @@ class Harness:
                 import ray  # noqa: F401
             except ImportError:
                 raise UserInputError("--executor ray needs Ray: pip install 'perchbench[ray]'") from None
+            if spec.ray_address:
+                check_ray_address(spec.ray_address)
+        elif spec.ray_address:
+            raise UserInputError("--ray-address needs --executor ray")
         if not spec.planners:
             raise UserInputError("no planner given")
         check_method(spec.retime)
@@ -350,8 +367,8 @@ class Harness:
         if spec.resume:
             if not (self.out / "results.csv").is_file():
                 raise UserInputError(f"nothing to resume in {self.out}: no results.csv")
-        elif self.out.exists() and any(self.out.iterdir()) and not spec.force:
-            raise UserInputError(f"output folder {self.out} exists; pass --force to overwrite it or choose another --out")
+        else:
+            check_output_folder(self.out, spec.force)
         self.launches = self.launch_set.generate(spec.n, spec.seed)
         self.build_time_ms: dict[str, float] = {}
 
@@ -441,7 +458,7 @@ class Harness:
                         target=self.target, scenarios=tuple(self.scenarios), overrides=planner_overrides,
                         sim_config=self.sim_config, criteria=self.criteria, seed=spec.seed,
                         feasibility_margin=spec.feasibility_margin, save_flights=spec.save_flights,
-                        flights_dir=str(self.out / "flights"), retime=self.retime_config,
+                        retime=self.retime_config,
                         tracker_overrides=tracker_overrides))
         return tasks
 
@@ -454,26 +471,52 @@ class Harness:
         return keys
 
     # ------------------------------------------------------------------ run
+    def expectations(self) -> RowExpectations:
+        """What every row of this run agrees with (checked on resume)."""
+        return RowExpectations(
+            planners=frozenset(self.spec.planners), trackers=frozenset(self.spec.trackers),
+            scenarios=frozenset(s.name for s in self.scenarios), seed=self.spec.seed, n=self.spec.n,
+            launch_states={la.index: (*la.position_m, *la.velocity_mps) for la in self.launches})
+
+    def _flight_expected(self, row: dict) -> bool:
+        return row["reason"] != "plan_failed" and (self.spec.save_flights or int(row["launch"]) < FIGURE_LAUNCHES)
+
+    def _prepare_out(self) -> None:
+        """Create the results folder; an OSError here is bad input (nothing has been computed)."""
+        try:
+            self.out.mkdir(parents=True, exist_ok=True)
+            (self.out / "flights").mkdir(exist_ok=True)
+            if not self.spec.resume:
+                for old in (self.out / "flights").glob("*.csv"):
+                    old.unlink()
+        except OSError as err:
+            raise UserInputError(f"cannot create the results folder {self.out}: {err.strerror or err}") from None
+
     def run(self) -> Path:
-        """Run everything that is missing; returns the results folder."""
+        """Run everything that is missing; returns the results folder.
+
+        Raises :class:`UserInputError` when a resumed folder's files fail their check (nothing is
+        changed then), and :class:`RunFault` on a fault during the run (every row computed before it
+        is in ``results.csv``)."""
         spec = self.spec
-        self.out.mkdir(parents=True, exist_ok=True)
-        flights_dir = self.out / "flights"
-        flights_dir.mkdir(exist_ok=True)
         results_path = self.out / "results.csv"
         if spec.resume:
-            existing = _read_complete_rows(results_path)
-            writer = ResultsWriter(results_path, rows=existing)
-            previous = _load_json(self.out / "config.json")
+            existing = read_results(results_path, self.expectations())
+            previous = read_config(self.out / "config.json")
             self.build_time_ms = {k: v.get("build_time_ms") for k, v in previous.get("planners", {}).items()
                                   if v.get("build_time_ms") is not None}
         else:
-            for old in flights_dir.glob("*.csv"):
-                old.unlink()
             existing = []
-            writer = ResultsWriter(results_path)
-        done = {_key(r) for r in existing}
-        write_json(self.out / "config.json", self.config_dict())
+        self._prepare_out()
+        flights_dir = self.out / "flights"
+        try:
+            writer = ResultsWriter(results_path, rows=existing)
+            write_json(self.out / "config.json", self.config_dict())
+        except OSError as err:
+            raise RunFault(f"cannot write to {self.out}: {err.strerror or err}; nothing was computed"
+                           + ("; results.csv is as it was" if spec.resume else "")) from None
+        done = {_key(r) for r in existing if not self._flight_expected(r)
+                or (flights_dir / flight_filename(r["planner"], r["tracker"], r["scenario"], int(r["launch"]))).is_file()}
         tasks = self.tasks(done)
         total = sum(len(t.launches) for t in tasks)
         bar = tqdm(total=total, desc="launches", disable=not spec.progress, leave=False)
@@ -482,31 +525,145 @@ class Harness:
         def collect(task: Task, result: TaskResult) -> None:
             nonlocal finished
             rows = [r for r in result.rows if _key(r) not in done]
-            done.update(_key(r) for r in rows)
             writer.append(rows)
+            done.update(_key(r) for r in rows)
             if result.build_time_ms is not None and task.planner not in self.build_time_ms:
                 self.build_time_ms[task.planner] = result.build_time_ms
                 write_json(self.out / "config.json", self.config_dict())
+            for name, log in result.flights:  # after the rows: a flight without its file is flown again on resume
+                try:
+                    write_flight(flights_dir / name, log)
+                except OSError as err:
+                    raise _WriteFault(f"cannot write flights/{name}: {err.strerror or err}") from None
             finished += 1
             bar.update(len(task.launches))
             bar.set_postfix_str(f"tasks {finished}/{len(tasks)}")
 
-        if spec.executor == "ray":
-            for task, result in _run_on_ray(tasks, spec):
-                collect(task, result)
-        elif spec.workers == 1 or len(tasks) <= 1:
-            cache = _PlannerCache()
-            for task in tasks:
-                collect(task, run_task(task, cache))
-        else:
-            with ProcessPoolExecutor(max_workers=spec.workers) as pool:
-                futures = {pool.submit(run_task, task): task for task in tasks}
-                for fut in as_completed(futures):
-                    collect(futures[fut], fut.result())
-        bar.close()
-        writer.rewrite_sorted(self.expected_keys())
-        write_json(self.out / "config.json", self.config_dict())
+        try:
+            if spec.executor == "ray":
+                for task, result in _run_on_ray(tasks, spec):
+                    collect(task, result)
+            elif spec.workers == 1 or len(tasks) <= 1:
+                cache = _PlannerCache()
+                for task in tasks:
+                    collect(task, _guarded(run_task, task, cache))
+            else:
+                with _worker_pool(spec.workers) as pool:
+                    futures = {pool.submit(run_task, task): task for task in tasks}
+                    for fut in as_completed(futures):
+                        task = futures[fut]
+                        try:
+                            result = fut.result()
+                        except BrokenProcessPool:
+                            raise _WorkerDied() from None
+                        except Exception as err:  # noqa: BLE001 - a plug-in's error, raised in a worker
+                            if os.environ.get("PERCHBENCH_DEBUG"):
+                                raise
+                            raise _TaskError(task, err) from err
+                        collect(task, result)
+            writer.rewrite_sorted(self.expected_keys())
+            write_json(self.out / "config.json", self.config_dict())
+        except (OSError, _WriteFault, _WorkerDied, _TaskError) as err:
+            raise RunFault(self._fault_message(err, len(writer))) from err
+        finally:
+            bar.close()
         return self.out
+
+    def _fault_message(self, err: BaseException, rows_safe: int) -> str:
+        if isinstance(err, OSError):
+            what = f"cannot write to {self.out}: {err.strerror or err}"
+            if err.errno in (errno.ENOSPC, errno.EDQUOT):
+                what += " (free some space)"
+        else:
+            what = str(err)
+        return (f"{what}; the {rows_safe} rows computed so far are safe in {self.out / 'results.csv'}; "
+                f"finish the run with: perchbench {self._command_name()} --resume {self.out}")
+
+    def _command_name(self) -> str:
+        words = self.spec.command.split()
+        return words[1] if len(words) > 1 and words[1] in ("run", "compare", "sweep") else "compare"
+
+
+class _WriteFault(Exception):
+    """A flight file could not be written (the rows of its task were kept)."""
+
+
+class _WorkerDied(Exception):
+    def __str__(self) -> str:
+        return "a worker process died (killed, or out of memory)"
+
+
+class _TaskError(Exception):
+    """A planner, tracker or other plug-in raised while running a task."""
+
+    def __init__(self, task: Task, err: BaseException):
+        super().__init__(task, err)
+        self.task, self.err = task, err
+
+    def __str__(self) -> str:
+        la = self.task.launches
+        message = " ".join(str(self.err).split())[:200]
+        return (f"planner '{self.task.planner}', launches {la[0].index}-{la[-1].index}: "
+                f"{type(self.err).__name__}: {message} (set PERCHBENCH_DEBUG=1 for the traceback)")
+
+
+def _guarded(fn, task: Task, *args):
+    """``fn(task, *args)``, its errors other than OSError wrapped as :class:`_TaskError` (unless
+    ``PERCHBENCH_DEBUG`` is set, for plug-in authors who want the traceback)."""
+    try:
+        return fn(task, *args)
+    except OSError:
+        raise
+    except Exception as err:  # noqa: BLE001
+        if os.environ.get("PERCHBENCH_DEBUG"):
+            raise
+        raise _TaskError(task, err) from err
+
+
+def _worker_init(parent_pid: int) -> None:
+    """Worker set-up: exit as soon as the main process is gone (SIGKILL included). On Linux the kernel
+    sends SIGKILL when the parent dies (``PR_SET_PDEATHSIG``); everywhere a watchdog thread polls the
+    parent id."""
+    try:
+        import ctypes
+        import signal
+
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(1, int(signal.SIGKILL), 0, 0, 0)  # PR_SET_PDEATHSIG = 1
+    except (OSError, AttributeError):
+        pass
+    if os.getppid() != parent_pid:  # the parent died before the line above took effect
+        os._exit(1)
+
+    def watch() -> None:
+        while True:
+            if os.getppid() != parent_pid:
+                os._exit(1)
+            time.sleep(0.5)
+
+    threading.Thread(target=watch, name="perchbench-parent-watch", daemon=True).start()
+
+
+class _worker_pool:
+    """A ProcessPoolExecutor whose workers die with the main process, and are killed (not waited for)
+    when the run stops early."""
+
+    def __init__(self, workers: int):
+        self.pool = ProcessPoolExecutor(max_workers=workers, initializer=_worker_init, initargs=(os.getpid(),))
+
+    def __enter__(self) -> ProcessPoolExecutor:
+        return self.pool
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        if exc_type is None:
+            self.pool.shutdown(wait=True)
+            return
+        processes = list(getattr(self.pool, "_processes", {}).values())  # no public handle on the workers
+        self.pool.shutdown(wait=False, cancel_futures=True)
+        for proc in processes:
+            proc.kill()
+        for proc in processes:
+            proc.join(timeout=5)
 
 
 EXECUTORS = ("local", "ray")
@@ -520,7 +677,11 @@ def _run_on_ray(tasks: list[Task], spec: RunSpec):
     started_here = not ray.is_initialized()
     if started_here:
         if spec.ray_address:
-            ray.init(address=spec.ray_address, log_to_driver=False)
+            try:
+                ray.init(address=spec.ray_address, log_to_driver=False)
+            except (ConnectionError, TimeoutError, RuntimeError, ValueError) as err:
+                raise UserInputError(f"--ray-address {spec.ray_address}: cannot connect "
+                                     f"({' '.join(str(err).split())[:160]})") from None
         else:
             ray.init(num_cpus=spec.workers, include_dashboard=False, log_to_driver=False)
     try:
@@ -529,48 +690,105 @@ def _run_on_ray(tasks: list[Task], spec: RunSpec):
         while pending:
             ready, _ = ray.wait(list(pending), num_returns=1)
             for ref in ready:
-                yield pending.pop(ref), ray.get(ref)
+                task = pending.pop(ref)
+                try:
+                    result = ray.get(ref)
+                except Exception as err:  # noqa: BLE001 - a task that raised, or a node that died
+                    raise _TaskError(task, err) from err
+                yield task, result
     finally:
         if started_here:
             ray.shutdown()
+
+
+RAY_CONNECT_TIMEOUT_S = 30.0
+"""How long connecting to ``--ray-address`` may take before the run is refused (Ray itself retries for
+minutes)."""
+
+_RAY_PROBE = "import sys, ray; ray.init(address=sys.argv[1], log_to_driver=False); ray.shutdown()"
+
+
+def check_ray_address(address: str, timeout_s: float = RAY_CONNECT_TIMEOUT_S) -> None:
+    """Refuse, within ``timeout_s``, a Ray address that cannot be joined: a malformed one, a ``ray://``
+    address without the Ray Client (``ray[client]``), a port that refuses the connection, or a cluster
+    that does not answer. The last is probed by joining it from a child process that is killed at the
+    timeout, so a hanging connection attempt never hangs the run."""
+    if address not in ("auto", "local"):
+        hostport = address[len("ray://"):] if address.startswith("ray://") else address
+        host, sep, port_text = hostport.rpartition(":")
+        if not sep or not host or not port_text.isdigit() or not 0 < int(port_text) < 65536:
+            raise UserInputError(f"--ray-address {address!r:.60}: expected HOST:PORT, ray://HOST:PORT or auto")
+        if address.startswith("ray://"):
+            try:
+                import grpc  # noqa: F401
+            except ImportError:
+                raise UserInputError("--ray-address ray://... needs the Ray Client: pip install 'perchbench[ray]'") from None
+        import socket
+        try:
+            with socket.create_connection((host.strip("[]"), int(port_text)), timeout=timeout_s):
+                pass
+        except OSError as err:
+            reason = "timed out" if isinstance(err, socket.timeout) else (err.strerror or str(err))
+            raise UserInputError(f"--ray-address {address}: cannot connect within {timeout_s:g} s ({reason})") from None
+    import subprocess
+    import sys
+    try:
+        probe = subprocess.run([sys.executable, "-c", _RAY_PROBE, address], capture_output=True, text=True,
+                               timeout=timeout_s)
+    except subprocess.TimeoutExpired:
+        raise UserInputError(f"--ray-address {address}: cannot connect within {timeout_s:g} s "
+                             "(no Ray cluster answered)") from None
+    if probe.returncode != 0:
+        lines = [line for line in probe.stderr.splitlines() if line.strip()]
+        raise UserInputError(f"--ray-address {address}: cannot connect ({(lines[-1] if lines else 'no output')[:160]})")
 
 
 def _key(row: dict) -> tuple:
     return (row["planner"], row["tracker"], row["scenario"], int(row["launch"]))
 
 
-def _load_json(path: Path) -> dict:
-    import json
-    try:
-        return json.loads(Path(path).read_text())
-    except (OSError, ValueError):
-        return {}
+SPEC_TYPES = {"planners": list, "trackers": list, "scenarios": list, "n": int, "seed": int, "launches": str,
+              "vehicle": str, "save_flights": bool, "overrides": dict, "feasibility_margin": (int, float),
+              "retime": str, "point_overrides": dict}
 
 
-def _read_complete_rows(path: Path) -> list[dict]:
-    """Rows of a results.csv, without a torn last line (a run killed mid-write). A column added since
-    the file was written (``retime_ms``) reads as empty."""
-    rows = read_results(path)
-    with open(path, newline="", encoding="utf-8") as fh:
-        header = fh.readline().strip().split(",")
-    needed = [c for c in RESULT_COLUMNS if c in header]
-    return [{**{c: "" for c in RESULT_COLUMNS if c not in header}, **r} for r in rows
-            if None not in r and all(r.get(c) is not None for c in needed) and r.get("reason")]
+def _check_spec(stored: dict, where: str) -> None:
+    missing = [k for k in SPEC_KEYS if k not in stored]
+    if missing:
+        raise ResultsFileError(f"{where}: spec lacks {', '.join(missing)}")
+    for key, kind in SPEC_TYPES.items():
+        value = stored[key]
+        if not isinstance(value, kind) or (isinstance(value, bool) and kind is not bool):
+            raise ResultsFileError(f"{where}: spec.{key} has the wrong type ({type(value).__name__})")
+    for key in ("planners", "trackers"):
+        if not stored[key] or not all(isinstance(v, str) for v in stored[key]):
+            raise ResultsFileError(f"{where}: spec.{key} must be a non-empty list of names")
+    if not stored["scenarios"] or not all(isinstance(v, (str, dict)) for v in stored["scenarios"]):
+        raise ResultsFileError(f"{where}: spec.scenarios must be a non-empty list of names or tables")
+    for key in ("overrides", "point_overrides"):
+        if not all(isinstance(v, dict) for v in stored[key].values()):
+            raise ResultsFileError(f"{where}: spec.{key} must map names to tables")
 
 
 def resume_spec(out: Path, given: dict) -> dict:
     """The run settings stored in ``out/config.json``; ``given`` (flags the user set) must agree."""
-    config = _load_json(Path(out) / "config.json")
+    where = str(Path(out) / "config.json")
+    if not Path(out).is_dir():
+        raise UserInputError(f"nothing to resume in {out}: folder not found")
+    if not (Path(out) / "config.json").is_file():
+        raise UserInputError(f"nothing to resume in {out}: no config.json")
+    config = read_config(Path(out) / "config.json")
     stored = config.get("spec")
     if not stored:
         raise UserInputError(f"cannot resume {out}: config.json has no run settings")
     stored = {**SPEC_DEFAULTS, **stored}
+    _check_spec(stored, where)
     for key, value in given.items():
         if value is None:
             continue
         if stored.get(key) != value:
             raise UserInputError(f"--resume {out}: {key} is {stored.get(key)!r} in that run, not {value!r}; "
                                  f"leave it out or give the same value")
-    return {**stored, "extra_config": {k: config[k] for k in ("sweep",) if k in config}}
+    return {**{k: stored[k] for k in SPEC_KEYS}, "extra_config": {k: config[k] for k in ("sweep",) if k in config}}
 
 

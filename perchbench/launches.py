@@ -30,10 +30,16 @@ import numpy as np
 
 from perchbench.errors import UserInputError
 from perchbench.rotations import axis_angle
-from perchbench.tomlio import get_float, get_vector, load_toml, reject_unknown
+from perchbench.tomlio import get_float, get_name, get_table, get_vector, load_toml, reject_unknown
 
 PRESET_DIR = Path(__file__).parent / "presets" / "launches"
 FLOOR_BELOW_PERCH_M = 1.5
+POSITION_RANGE_M = 100.0
+"""Launch box corners and the perch point lie within this distance of the origin per axis (m)."""
+SPEED_RANGE_MPS = 100.0
+"""Launch velocity bounds lie within this per axis (m/s)."""
+MAX_LAUNCHES = 10_000_000
+"""The most launches a set generates in one run (each is a few hundred bytes of state and results)."""
 
 
 @dataclass(frozen=True)
@@ -93,13 +99,16 @@ class LaunchSet:
             )
         if not 0.0 <= self.tilt_max_deg < 90.0:
             raise UserInputError(f"{where}: tilt_max_deg must be in [0, 90), got {self.tilt_max_deg}")
+        if self.target.floor_z_m >= self.target.point_m[2]:
+            raise UserInputError(f"{where}: the floor z = {self.target.floor_z_m:g} m must lie below the perch point "
+                                 f"z = {self.target.point_m[2]:g} m")
         if self.position_min_m[2] + self.target.point_m[2] <= self.target.floor_z_m:
             raise UserInputError(f"{where}: launches must start above the floor z = {self.target.floor_z_m}")
 
     def generate(self, n: int, seed: int) -> list[Launch]:
         """``n`` launches drawn with ``seed`` (see the module docstring for the draw order)."""
-        if n < 1:
-            raise UserInputError(f"number of launches must be >= 1, got {n}")
+        if not 1 <= n <= MAX_LAUNCHES:
+            raise UserInputError(f"number of launches must be in [1, {MAX_LAUNCHES}], got {n}")
         rng = np.random.Generator(np.random.PCG64(seed))
         pos = rng.uniform(self.position_min_m, self.position_max_m, size=(n, 3)) + self.target.point_m
         vel = rng.uniform(self.velocity_min_mps, self.velocity_max_mps, size=(n, 3))
@@ -137,22 +146,23 @@ def load_launch_set(name_or_path: str = "paper") -> LaunchSet:
     data = load_toml(path)
     where = f"launch file {path}"
     reject_unknown(data, {"launches", "target", "name"}, where)
-    if "launches" not in data:
-        raise UserInputError(f"{where}: missing table [launches]")
-    lt = data["launches"]
+    lt = get_table(data, "launches", where)
     reject_unknown(lt, {"position_min", "position_max", "velocity_min", "velocity_max", "tilt_max_deg"},
                    f"{where} [launches]")
-    tt = data.get("target", {})
+    tt = get_table(data, "target", where, required=False)
     reject_unknown(tt, {"point", "floor_z"}, f"{where} [target]")
-    point = np.array(get_vector(tt, "point", f"{where} [target]", default=[0.0, 0.0, 0.0]))
-    floor = get_float(tt, "floor_z", f"{where} [target]", default=point[2] - FLOOR_BELOW_PERCH_M)
+    w = f"{where} [target]"
+    point = np.array(get_vector(tt, "point", w, default=[0.0, 0.0, 0.0], magnitude_max=POSITION_RANGE_M))
+    floor = get_float(tt, "floor_z", w, default=point[2] - FLOOR_BELOW_PERCH_M)
     w = f"{where} [launches]"
+    box = {"magnitude_max": POSITION_RANGE_M}
+    speed = {"magnitude_max": SPEED_RANGE_MPS}
     return LaunchSet(
-        name=str(data.get("name", path.stem)),
-        position_min_m=np.array(get_vector(lt, "position_min", w)),
-        position_max_m=np.array(get_vector(lt, "position_max", w)),
-        velocity_min_mps=np.array(get_vector(lt, "velocity_min", w, default=[0, 0, 0])),
-        velocity_max_mps=np.array(get_vector(lt, "velocity_max", w, default=[0, 0, 0])),
+        name=get_name(data, "name", where, path.stem),
+        position_min_m=np.array(get_vector(lt, "position_min", w, **box)),
+        position_max_m=np.array(get_vector(lt, "position_max", w, **box)),
+        velocity_min_mps=np.array(get_vector(lt, "velocity_min", w, default=[0, 0, 0], **speed)),
+        velocity_max_mps=np.array(get_vector(lt, "velocity_max", w, default=[0, 0, 0], **speed)),
         tilt_max_deg=get_float(lt, "tilt_max_deg", w, default=0.0, minimum=0.0),
         target=Target(point, floor),
     )

@@ -14,6 +14,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from perchbench.config import merge_config
+from perchbench.errors import UserInputError
 from perchbench.launches import Target
 from perchbench.rotations import attitude_error_deg, pitch_deg
 from perchbench.simulation import FlightResult
@@ -28,6 +29,12 @@ class SuccessCriteria:
     contact_error_max_cm: float = 5.0
     pitch_error_max_deg: float = 10.0
     normal_speed_max_mps: float = 2.0
+
+    def __post_init__(self) -> None:
+        for key, high in (("contact_error_max_cm", 1e4), ("pitch_error_max_deg", 180.0), ("normal_speed_max_mps", 1e3)):
+            value = getattr(self, key)
+            if not (isinstance(value, (int, float)) and 0 < value <= high):
+                raise UserInputError(f"criteria: '{key}' must be a number in (0, {high:g}], got {value!r:.40}")
 
     @classmethod
     def from_overrides(cls, overrides: dict | None) -> "SuccessCriteria":

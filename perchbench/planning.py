@@ -16,7 +16,7 @@ from abc import ABC, abstractmethod
 from pathlib import Path
 from typing import Any, ClassVar
 
-from perchbench.config import load_defaults, merge_config
+from perchbench.config import Range, check_ranges, load_defaults, merge_config
 from perchbench.errors import PlanFailed  # noqa: F401  (re-exported for planner authors)
 from perchbench.launches import Launch, Target
 from perchbench.trajectory import Trajectory
@@ -29,6 +29,8 @@ class Planner(ABC):
     Class attributes:
         name: the registry name (``--planner NAME``).
         config_file: TOML of parameters and defaults (None: no parameters).
+        config_ranges: allowed values of numeric parameters (:class:`perchbench.config.Range`); a value
+            outside is a one-line input error before any work.
 
     The harness calls ``setup()`` once (timed as the build time), then ``plan(launch)`` per launch (timed
     as the planning time). ``plan`` returns a Trajectory or raises :class:`PlanFailed` with a detail.
@@ -36,12 +38,14 @@ class Planner(ABC):
 
     name: ClassVar[str] = ""
     config_file: ClassVar[Path | None] = None
+    config_ranges: ClassVar[dict[str, Range]] = {}
 
     def __init__(self, vehicle: Vehicle, target: Target, config: dict[str, Any] | None = None):
         self.vehicle = vehicle
         self.target = target
         defaults = load_defaults(self.config_file) if self.config_file else {}
         self.config = merge_config(defaults, config, f"planner '{self.name}'")
+        check_ranges(self.config, self.config_ranges, f"planner '{self.name}'")
 
     def setup(self) -> None:
         """One-off work (building a solver); measured apart from the planning time."""

@@ -1,11 +1,17 @@
 """The results folder: ``results.csv`` (one row per launch x planner x tracker x scenario),
-``config.json`` and ``flights/*.csv``. Rows are appended as each batch finishes, so a run that stops
-early keeps everything it computed.
+``config.json`` and ``flights/*.csv``.
+
+Every file is written whole to a temporary file in the same folder, flushed to disk and renamed over
+the old one (:func:`write_atomic`), so a reader, a kill or a full disk only ever meets the old file or
+the new one, never a torn one. ``results.csv`` is re-committed this way as each batch finishes, so a run
+that stops early keeps every row it computed. The readers that check the files are in
+:mod:`perchbench.results_schema`.
 """
 
 from __future__ import annotations
 
 import csv
+import io
 import json
 import math
 import os
@@ -13,15 +19,11 @@ from pathlib import Path
 
 import numpy as np
 
+from perchbench.errors import UserInputError
+from perchbench.results_schema import RESULT_COLUMNS, read_results  # noqa: F401  (the results-folder API)
 from perchbench.rotations import to_quaternion
 from perchbench.simulation import FlightLog
 
-RESULT_COLUMNS = (
-    "planner", "tracker", "scenario", "seed", "launch", "success", "reason", "detail", "plan_time_ms",
-    "retime_ms", "feasible", "time_to_contact_s", "contact_y_cm", "contact_z_cm", "contact_error_cm", "pitch_deg",
-    "attitude_error_deg", "normal_speed_mps", "tangential_speed_mps", "body_rate_radps", "tracking_rms_cm",
-    "x0", "y0", "z0", "vx0", "vy0", "vz0", "plan_duration_s",
-)
 TIMING_COLUMNS = ("plan_time_ms", "retime_ms")
 FLIGHT_COLUMNS = ("t", "x", "y", "z", "vx", "vy", "vz", "qw", "qx", "qy", "qz", "wx", "wy", "wz",
                   "T1", "T2", "T3", "T4", "ref_x", "ref_y", "ref_z")
@@ -37,58 +39,112 @@ def _format(value) -> str:
     return str(value)
 
 
+def write_atomic(path: Path, text: str) -> None:
+    """Replace ``path`` by a file holding ``text``: written to ``.NAME.tmp`` beside it, flushed and synced,
+    then renamed (``os.replace``, atomic on POSIX). On any error the old file is untouched and the
+    temporary one removed; the error propagates."""
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.tmp")
+    try:
+        with tmp.open("w", encoding="utf-8", newline="") as fh:
+            fh.write(text)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            tmp.unlink()
+        except OSError:
+            pass
+        raise
+    try:  # the rename itself reaches the disk with the folder's entry
+        fd = os.open(path.parent, os.O_RDONLY)
+        try:
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+    except OSError:
+        pass
+
+
+def check_output_folder(out: Path, force: bool) -> None:
+    """Refuse a results folder that cannot be used, before anything is created: a file, an existing
+    non-empty folder (without ``force``), a name too long for the file system, or a place where no
+    folder can be made."""
+    out = Path(out)
+    for part in out.parts:
+        if len(os.fsencode(part)) > 255:
+            raise UserInputError(f"--out: the name {part[:40]!r}... is longer than 255 bytes")
+    if len(os.fsencode(str(out.absolute()))) > 3800:
+        raise UserInputError("--out: the path is too long")
+    if out.exists() and not out.is_dir():
+        raise UserInputError(f"--out {out} is a file; allowed: a new folder, an empty one, or an existing one with --force")
+    if out.is_dir():
+        if any(out.iterdir()) and not force:
+            raise UserInputError(f"output folder {out} exists; pass --force to overwrite it or choose another --out")
+        parent = out
+    else:
+        parent = out.absolute().parent
+        while not parent.exists():
+            parent = parent.parent
+        if not parent.is_dir():
+            raise UserInputError(f"--out {out}: {parent} is a file, not a folder")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise UserInputError(f"--out {out}: no permission to write in {parent}")
+
+
+def _csv_line(cells: list[str]) -> str:
+    buf = io.StringIO()
+    csv.writer(buf, lineterminator="\n").writerow(cells)
+    return buf.getvalue()
+
+
 class ResultsWriter:
-    """Appends rows to ``results.csv`` as they come (the file is complete after every append), and
-    finally rewrites it in a canonical row order.
+    """Keeps the rows of ``results.csv`` and commits the whole file atomically (:func:`write_atomic`)
+    after every :meth:`append`; :meth:`rewrite_sorted` commits it in the canonical row order.
 
     Args:
-        path: the CSV; created with the header (and ``rows``, already-known rows, e.g. on resume).
+        path: the CSV; committed at once with the header and ``rows`` (already-known rows, e.g. on resume,
+            as read by :func:`perchbench.results_schema.read_results`).
     """
 
     def __init__(self, path: Path, rows: list[dict] | None = None):
         self.path = Path(path)
-        self._cells: dict[tuple, list[str]] = {}
-        with self.path.open("w", newline="", encoding="utf-8") as fh:
-            csv.writer(fh).writerow(RESULT_COLUMNS)
-        if rows:
-            self.append(rows)
+        self._lines: dict[tuple, str] = {}
+        self._header = _csv_line(list(RESULT_COLUMNS))
+        self.append(rows or [])
 
     @staticmethod
     def key(row: dict) -> tuple:
         return (str(row["planner"]), str(row["tracker"]), str(row["scenario"]), int(row["launch"]))
 
+    def __len__(self) -> int:
+        return len(self._lines)
+
     def append(self, rows: list[dict]) -> None:
-        cells = [[_format(row.get(c)) for c in RESULT_COLUMNS] for row in rows]
-        with self.path.open("a", newline="", encoding="utf-8") as fh:
-            w = csv.writer(fh)
-            for row, line in zip(rows, cells):
-                w.writerow(line)
-                self._cells[self.key(row)] = line
-            fh.flush()
-            os.fsync(fh.fileno())
+        """Add (or replace, by key) ``rows`` and commit the file; on an error the file on disk keeps the
+        rows of the previous commit, and so does this writer."""
+        before = dict(self._lines)
+        for row in rows:
+            self._lines[self.key(row)] = _csv_line([_format(row.get(c)) for c in RESULT_COLUMNS])
+        try:
+            self._commit(list(self._lines))
+        except BaseException:
+            self._lines = before
+            raise
 
     def rewrite_sorted(self, order: list[tuple]) -> None:
-        """Rewrite the file with rows in ``order`` (keys (planner, tracker, scenario, launch)), then any
-        others; atomically (a temporary file renamed over the old one)."""
+        """Commit the file with rows in ``order`` (keys (planner, tracker, scenario, launch)), then any others."""
         rank = {k: i for i, k in enumerate(order)}
-        keys = sorted(self._cells, key=lambda k: (rank.get(k, len(rank)), k))
-        tmp = self.path.with_suffix(".csv.tmp")
-        with tmp.open("w", newline="", encoding="utf-8") as fh:
-            w = csv.writer(fh)
-            w.writerow(RESULT_COLUMNS)
-            for k in keys:
-                w.writerow(self._cells[k])
-        os.replace(tmp, self.path)
+        self._commit(sorted(self._lines, key=lambda k: (rank.get(k, len(rank)), k)))
 
-
-def read_results(path: Path) -> list[dict]:
-    """Rows of a ``results.csv`` as dicts of strings (empty string = no value)."""
-    with Path(path).open(newline="", encoding="utf-8") as fh:
-        return list(csv.DictReader(fh))
+    def _commit(self, keys: list[tuple]) -> None:
+        write_atomic(self.path, self._header + "".join(self._lines[k] for k in keys))
 
 
 def write_json(path: Path, data: dict) -> None:
-    Path(path).write_text(json.dumps(data, indent=2, default=_json_default) + "\n", encoding="utf-8")
+    """``data`` as indented JSON, written atomically."""
+    write_atomic(path, json.dumps(data, indent=2, default=_json_default, allow_nan=False) + "\n")
 
 
 def _json_default(obj):
@@ -111,9 +167,10 @@ def write_flight(path: Path, log: FlightLog) -> None:
     s = log.state
     quat = to_quaternion(s[:, 6:15].reshape(-1, 3, 3))
     data = np.hstack([log.t_s[:, None], s[:, 0:6], quat, s[:, 15:18], log.thrust_n, log.ref_position_m])
-    with Path(path).open("w", encoding="utf-8") as fh:
-        fh.write(",".join(FLIGHT_COLUMNS) + "\n")
-        np.savetxt(fh, data, delimiter=",", fmt="%.9g")
+    buf = io.StringIO()
+    buf.write(",".join(FLIGHT_COLUMNS) + "\n")
+    np.savetxt(buf, data, delimiter=",", fmt="%.9g")
+    write_atomic(path, buf.getvalue())
 
 
 def read_flight(path: Path) -> dict[str, np.ndarray]:

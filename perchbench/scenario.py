@@ -24,6 +24,7 @@ on which other flights share its batch or worker.
 
 from __future__ import annotations
 
+import math
 import zlib
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -31,7 +32,8 @@ from pathlib import Path
 import numpy as np
 
 from perchbench.errors import UserInputError
-from perchbench.tomlio import get_float, get_vector, load_toml, reject_unknown
+from perchbench.tomlio import (check_name, get_float, get_name, get_string, get_table, get_vector, load_toml,
+                               reject_unknown)
 from perchbench.vehicle import Vehicle
 
 PRESET_DIR = Path(__file__).parent / "presets" / "scenarios"
@@ -43,6 +45,15 @@ _NUMBER_FIELDS = {
 }
 _POSITIVE = {"mass_scale", "inertia_scale", "thrust_scale", "gust_time_constant_s"}
 _FIELDS = set(_NUMBER_FIELDS) | {"name", "description", "motor_time_constant_s", "wind_mps"}
+RANGES = {
+    "mass_scale": 100.0, "inertia_scale": 100.0, "thrust_scale": 100.0, "motor_time_constant_s": 10.0,
+    "actuation_delay_s": 1.0, "position_noise_m": 100.0, "velocity_noise_mps": 100.0, "attitude_noise_rad": 10.0,
+    "body_rate_noise_radps": 100.0, "gust_sd_mps": 100.0, "gust_time_constant_s": 1000.0,
+    "drag_coefficient_nspm": 1000.0,
+}
+"""Upper bound of every number field (the lower bound is 0, exclusive for ``_POSITIVE``); wind components
+lie in [-WIND_RANGE_MPS, WIND_RANGE_MPS]. Guards against typos, not design limits."""
+WIND_RANGE_MPS = 100.0
 
 
 @dataclass(frozen=True)
@@ -64,6 +75,26 @@ class Scenario:
     gust_sd_mps: float = 0.0
     gust_time_constant_s: float = 0.5
     drag_coefficient_nspm: float = 0.0
+
+    def __post_init__(self) -> None:
+        where = f"scenario '{self.name}'"
+        check_name(self.name, "scenario name")
+        if not isinstance(self.description, str):
+            raise UserInputError(f"{where}: description must be a string")
+        for key, high in RANGES.items():
+            value = getattr(self, key)
+            if key == "motor_time_constant_s" and value is None:
+                continue
+            low_ok = (value > 0) if key in _POSITIVE else (value >= 0)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) \
+                    or not low_ok or value > high:
+                low = "(0" if key in _POSITIVE else "[0"
+                raise UserInputError(f"{where}: field '{key}' must be a number in {low}, {high:g}], got {value!r:.40}")
+        wind = self.wind_mps
+        if len(wind) != 3 or not all(isinstance(w, (int, float)) and not isinstance(w, bool) and math.isfinite(w)
+                                     and abs(w) <= WIND_RANGE_MPS for w in wind):
+            raise UserInputError(f"{where}: field 'wind_mps' must be 3 numbers in [-{WIND_RANGE_MPS:g}, "
+                                 f"{WIND_RANGE_MPS:g}] m/s, got {wind!r:.60}")
 
     def plant_vehicle(self, nominal: Vehicle) -> Vehicle:
         """The vehicle the plant integrates under this scenario."""
@@ -113,17 +144,24 @@ def load_scenario(name_or_path: str = "nominal") -> Scenario:
             f"unknown scenario '{name_or_path}'; allowed: {', '.join(scenario_presets())} or a .toml file"
         )
     data = load_toml(path)
-    table = data.get("scenario", data)
     where = f"scenario file {path}"
+    table = get_table(data, "scenario", where) if "scenario" in data else data
+    return scenario_from_dict(table, where, default_name=path.stem)
+
+
+def scenario_from_dict(table: dict, where: str, default_name: str | None = None) -> Scenario:
+    """A :class:`Scenario` from a TOML table or a stored ``Scenario.to_dict()``, with errors naming the field."""
     reject_unknown(table, _FIELDS, where)
     values = {}
     for key, default in _NUMBER_FIELDS.items():
         values[key] = get_float(table, key, where, default=default,
                                 **({"exclusive_minimum": 0.0} if key in _POSITIVE else {"minimum": 0.0}))
     tau = table.get("motor_time_constant_s")
+    if "name" not in table and default_name is None:
+        raise UserInputError(f"{where}: missing field 'name'")
     return Scenario(
-        name=str(table.get("name", path.stem)),
-        description=str(table.get("description", "")),
+        name=get_name(table, "name", where, default_name),
+        description=get_string(table, "description", where),
         motor_time_constant_s=None if tau is None else get_float(table, "motor_time_constant_s", where, minimum=0.0),
         wind_mps=tuple(get_vector(table, "wind_mps", where, default=[0.0, 0.0, 0.0])),
         **values,

@@ -26,13 +26,19 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from perchbench.contact import interpolate_crossing
-from perchbench.dynamics import State, step
+from perchbench.dynamics import Integrator, State, step
+from perchbench.errors import UserInputError
 from perchbench.launches import Launch, Target
 from perchbench.rotations import expm_so3
 from perchbench.scenario import Scenario
 from perchbench.tracking import Tracker
 from perchbench.trajectory import Trajectory
 from perchbench.vehicle import Vehicle
+
+
+INTEGRATORS = tuple(i.value for i in Integrator)
+MAX_PLANT_STEPS = 1e6
+"""The most plant steps one flight may take (``max_time_s / plant_dt_s``)."""
 
 
 @dataclass(frozen=True)
@@ -45,6 +51,19 @@ class SimulationConfig:
     max_time_s: float = 10.0
     diverge_distance_m: float = 10.0
     diverge_body_rate_radps: float = 100.0
+
+    def __post_init__(self) -> None:
+        if self.integrator not in INTEGRATORS:
+            raise UserInputError(f"simulation: 'integrator' must be one of {', '.join(INTEGRATORS)}, got {self.integrator!r:.40}")
+        ranges = {"plant_dt_s": (1e-6, 0.1), "timeout_after_plan_s": (0.0, 1e3), "max_time_s": (1e-3, 1e3),
+                  "diverge_distance_m": (1e-3, 1e6), "diverge_body_rate_radps": (1e-3, 1e6)}
+        for key, (low, high) in ranges.items():
+            value = getattr(self, key)
+            if not (isinstance(value, (int, float)) and low <= value <= high):
+                raise UserInputError(f"simulation: '{key}' must be a number in [{low:g}, {high:g}], got {value!r:.40}")
+        if self.max_time_s / self.plant_dt_s > MAX_PLANT_STEPS:
+            raise UserInputError(f"simulation: max_time_s / plant_dt_s = {self.max_time_s / self.plant_dt_s:.3g} plant "
+                                 f"steps per flight; at most {MAX_PLANT_STEPS:g} are allowed")
 
 
 @dataclass

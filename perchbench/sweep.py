@@ -20,6 +20,7 @@ one grid. The harness checks that the scope is in the run and that the component
 from __future__ import annotations
 
 import itertools
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -45,6 +46,10 @@ SWEEP_PARAMS = {
     "wind_z_mps": "constant wind along z (m/s)",
 }
 _WIND_AXIS = {"wind_x_mps": 0, "wind_y_mps": 1, "wind_z_mps": 2}
+MAX_COUNT = 1000
+"""The most values one ``--param`` takes."""
+MAX_POINTS = 10_000
+"""The most grid points of one sweep (each is a scenario flown by every planner x tracker)."""
 
 
 @dataclass(frozen=True)
@@ -73,8 +78,8 @@ def parse_param(text: str) -> SweepParam:
         count = int(parts[2])
     except ValueError:
         raise UserInputError(f"--param {name}: START and STOP must be numbers and COUNT a whole number, got '{spec}'") from None
-    if count < 1 or not np.isfinite(start) or not np.isfinite(stop):
-        raise UserInputError(f"--param {name}: COUNT must be >= 1 and START, STOP finite, got '{spec}'")
+    if not 1 <= count <= MAX_COUNT or not np.isfinite(start) or not np.isfinite(stop):
+        raise UserInputError(f"--param {name}: COUNT must be in [1, {MAX_COUNT}] and START, STOP finite, got '{spec}'")
     values = tuple(float(v) for v in np.linspace(start, stop, count)) if count > 1 else (start,)
     for v in values:
         _check_value(name, v)
@@ -105,11 +110,10 @@ def setting_overrides(point: dict[str, float]) -> dict[str, dict]:
 def _check_value(name: str, value: float) -> None:
     if is_setting(name):
         return  # checked by the component (Harness)
-    positive = {"mass_scale", "inertia_scale", "thrust_scale", "gust_time_constant_s"}
-    if name in positive and value <= 0:
-        raise UserInputError(f"--param {name}: values must be > 0, got {value:g}")
-    if name not in positive and name not in _WIND_AXIS and value < 0:
-        raise UserInputError(f"--param {name}: values must be >= 0, got {value:g}")
+    try:
+        apply_point(Scenario(name="check"), {name: value})
+    except UserInputError as err:
+        raise UserInputError(f"--param {name}: value {value:g} is not allowed ({str(err).split(': ', 1)[-1]})") from None
 
 
 def apply_point(base: Scenario, point: dict[str, float]) -> Scenario:
@@ -129,6 +133,9 @@ def sweep_scenarios(base: Scenario, params: list[SweepParam]) -> tuple[list[Scen
     names = [p.name for p in params]
     if len(set(names)) != len(names):
         raise UserInputError(f"--param: each parameter once, got {', '.join(names)}")
+    size = math.prod(len(p.values) for p in params)
+    if size > MAX_POINTS:
+        raise UserInputError(f"--param: the grid has {size} points; at most {MAX_POINTS} are allowed")
     scenarios, points = [], []
     for combo in itertools.product(*(p.values for p in params)):
         point = dict(zip(names, combo))

@@ -17,11 +17,15 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from perchbench.config import load_defaults, merge_config
+from perchbench.config import Range, check_ranges, load_defaults, merge_config
 from perchbench.dynamics import State
 from perchbench.launches import Launch, Target
 from perchbench.trajectory import Trajectory
 from perchbench.vehicle import Vehicle
+
+
+RATE_RANGE = Range(0.0, 1e5, low_open=True)
+"""Control rates a tracker may have (Hz); the simulator calls it at most once per plant step."""
 
 
 class Tracker(ABC):
@@ -30,6 +34,8 @@ class Tracker(ABC):
     Class attributes:
         name: registry name (``--tracker NAME``).
         config_file: TOML of parameters and defaults.
+        config_ranges: allowed values of numeric parameters (:class:`perchbench.config.Range`), on top of
+            ``rate_hz`` in :data:`RATE_RANGE`; a value outside is a one-line input error before any work.
         requires_planner: if set, the only planner this tracker can be paired with (e.g. ``policy``
             needs ``rl``).
     """
@@ -37,12 +43,14 @@ class Tracker(ABC):
     name: ClassVar[str] = ""
     config_file: ClassVar[Path | None] = None
     requires_planner: ClassVar[str | None] = None
+    config_ranges: ClassVar[dict[str, Range]] = {}
 
     def __init__(self, vehicle: Vehicle, target: Target, config: dict[str, Any] | None = None):
         self.vehicle = vehicle
         self.target = target
         defaults = load_defaults(self.config_file) if self.config_file else {"rate_hz": 500.0}
         self.config = merge_config(defaults, config, f"tracker '{self.name}'")
+        check_ranges(self.config, {"rate_hz": RATE_RANGE, **self.config_ranges}, f"tracker '{self.name}'")
 
     @property
     def rate_hz(self) -> float:

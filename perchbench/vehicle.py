@@ -39,12 +39,15 @@ from pathlib import Path
 import numpy as np
 
 from perchbench.errors import UserInputError
-from perchbench.tomlio import get_float, load_toml, reject_unknown
+from perchbench.tomlio import get_float, get_name, get_table, load_toml, reject_unknown
 
 GRAVITY_MPS2 = 9.81
 """Magnitude of gravity (m/s^2); the world gravity vector is ``(0, 0, -GRAVITY_MPS2)``."""
 
 PRESET_DIR = Path(__file__).parent / "presets" / "vehicles"
+
+PHYSICAL_MIN, PHYSICAL_MAX = 1e-6, 1e6
+"""Range of every positive vehicle parameter in SI units (a guard against typos, not a design limit)."""
 
 
 @dataclass(frozen=True)
@@ -149,10 +152,13 @@ def _validate(v: Vehicle) -> None:
     where = f"vehicle '{v.name}'"
     for key in ("mass_kg", "arm_length_m", "torque_coefficient_m", "thrust_max_n", "body_rate_max_radps"):
         value = getattr(v, key)
-        if not np.isfinite(value) or value <= 0:
-            raise UserInputError(f"{where}: field '{key}' must be a positive number, got {value}")
-    if not np.isfinite(v.thrust_min_n) or v.thrust_min_n < 0:
+        if not np.isfinite(value) or not PHYSICAL_MIN <= value <= PHYSICAL_MAX:
+            raise UserInputError(f"{where}: field '{key}' must be a positive number in "
+                                 f"[{PHYSICAL_MIN:g}, {PHYSICAL_MAX:g}], got {value}")
+    if not np.isfinite(v.thrust_min_n) or not 0 <= v.thrust_min_n <= PHYSICAL_MAX:
         raise UserInputError(f"{where}: field 'thrust_min_n' must be >= 0, got {v.thrust_min_n}")
+    if not np.isfinite(v.gravity_mps2) or not PHYSICAL_MIN <= v.gravity_mps2 <= PHYSICAL_MAX:
+        raise UserInputError(f"{where}: gravity must be a positive number, got {v.gravity_mps2}")
     if v.thrust_min_n >= v.thrust_max_n:
         raise UserInputError(
             f"{where}: field 'thrust_min_n' ({v.thrust_min_n}) must be below 'thrust_max_n' ({v.thrust_max_n})"
@@ -164,8 +170,10 @@ def _validate(v: Vehicle) -> None:
     j = v.inertia_kgm2
     if j.shape != (3, 3) or not np.all(np.isfinite(j)):
         raise UserInputError(f"{where}: field 'inertia_kgm2' must be 3 numbers (diagonal) or a 3x3 matrix")
-    if not np.allclose(j, j.T) or np.any(np.linalg.eigvalsh(0.5 * (j + j.T)) <= 0):
-        raise UserInputError(f"{where}: field 'inertia_kgm2' must be symmetric positive definite")
+    if not np.allclose(j, j.T) or np.any(np.linalg.eigvalsh(0.5 * (j + j.T)) < PHYSICAL_MIN ** 2) \
+            or np.any(np.abs(j) > PHYSICAL_MAX):
+        raise UserInputError(f"{where}: field 'inertia_kgm2' must be symmetric positive definite "
+                             f"(eigenvalues >= {PHYSICAL_MIN ** 2:g}, entries <= {PHYSICAL_MAX:g})")
     if 4 * v.thrust_max_n <= v.mass_kg * v.gravity_mps2:
         raise UserInputError(
             f"{where} cannot hover: 4 x thrust_max_n = {4 * v.thrust_max_n:g} N <= weight "
@@ -197,8 +205,10 @@ def vehicle_from_dict(data: dict, where: str) -> Vehicle:
     if arr.shape not in ((3,), (3, 3)):
         raise UserInputError(f"{where}: field 'inertia_kgm2' must be 3 numbers or a 3x3 matrix")
     name = data.get("name", where)
+    if not isinstance(name, str):
+        raise UserInputError(f"{where}: field 'name' must be a string, got {name!r:.40}")
     return Vehicle(
-        name=str(name),
+        name=name,
         mass_kg=get_float(data, "mass_kg", where),
         inertia_kgm2=arr,
         arm_length_m=get_float(data, "arm_length_m", where),
@@ -225,7 +235,7 @@ def load_vehicle(name_or_path: str = "default") -> Vehicle:
             f"unknown vehicle '{name_or_path}'; allowed: {', '.join(vehicle_presets())} or a .toml file"
         )
     data = load_toml(path)
-    table = data.get("vehicle", data)
-    table = dict(table)
-    table.setdefault("name", path.stem)
-    return vehicle_from_dict(table, f"vehicle file {path}")
+    where = f"vehicle file {path}"
+    table = dict(get_table(data, "vehicle", where) if "vehicle" in data else data)
+    table["name"] = get_name(table, "name", where, path.stem)
+    return vehicle_from_dict(table, where)

@@ -31,6 +31,7 @@ from typing import Any, ClassVar
 import casadi as ca
 import numpy as np
 
+from perchbench.config import FRACTION, NON_NEGATIVE, POSITIVE, Range
 from perchbench.dynamics import State, step
 from perchbench.errors import UserInputError
 from perchbench.flatness import flat_state
@@ -116,6 +117,17 @@ class CollocationPlanner(Planner):
 
     name: ClassVar[str] = "collocation"
     config_file: ClassVar[Path | None] = Path(__file__).with_name("collocation.toml")
+    config_ranges = {
+        "normal_speed_min_mps": NON_NEGATIVE, "normal_speed_max_mps": POSITIVE, "tangential_speed_max_mps": NON_NEGATIVE,
+        "terminal_body_rate_max_radps": NON_NEGATIVE, "terminal_thrust_min_n": NON_NEGATIVE,
+        "floor_clearance_m": NON_NEGATIVE, "weight_effort": NON_NEGATIVE, "weight_time": NON_NEGATIVE,
+        "weight_body_rate": NON_NEGATIVE, "weight_heading": NON_NEGATIVE, "intervals": Range(2, 2000),
+        "trajectory_points_per_interval": Range(1, 100), "guess_segments": Range(1, 50),
+        "guess_normal_speed_mps": POSITIVE, "guess_feasibility_margin": FRACTION, "guess_duration_scale": POSITIVE,
+        "ipopt_max_iter": Range(1, 1_000_000), "ipopt_tol": POSITIVE, "ipopt_constr_viol_tol": POSITIVE,
+        "ipopt_compl_inf_tol": POSITIVE, "ipopt_acceptable_tol": POSITIVE, "ipopt_acceptable_iter": Range(0, 1_000_000),
+        "ipopt_mu_init": POSITIVE, "ipopt_print_level": Range(0, 12), "solution_tolerance": POSITIVE,
+    }
     extra_ipopt_options: ClassVar[dict] = {}
     """Further IPOPT options (experiments, e.g. ``{"print_timing_statistics": "yes"}``)."""
 

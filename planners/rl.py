@@ -30,6 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
+from perchbench.config import POSITIVE, Range
 from perchbench.dynamics import State, step
 from perchbench.errors import UserInputError
 from perchbench.launches import Launch
@@ -263,15 +264,23 @@ class RLPlanner(Planner):
 
     name = "rl"
     config_file = Path(__file__).with_name("rl.toml")
+    config_ranges = {"aim_corrections": Range(0, 100), "max_time_s": Range(1e-3, 1e3), "contact_error_max_cm": POSITIVE,
+                     "pitch_error_max_deg": Range(0.0, 180.0, low_open=True), "normal_speed_max_mps": POSITIVE}
 
     def __init__(self, vehicle, target, config=None):
         super().__init__(vehicle, target, config)
+        self._rollout_mode()
+        resolve_policy(str(self.config["policy"]), vehicle, warn=False)  # a bad file fails before any work
         self.planning_limits()  # bad margins are one-line errors before any work
 
-    def setup(self) -> None:
+    def _rollout_mode(self) -> str:
         mode = str(self.config["rollout_vehicle"])
         if mode not in ("policy", "run"):
             raise UserInputError(f"planner 'rl': parameter 'rollout_vehicle' must be 'policy' or 'run', got {mode!r}")
+        return mode
+
+    def setup(self) -> None:
+        mode = self._rollout_mode()
         self.policy, self.policy_path = resolve_policy(str(self.config["policy"]), self.vehicle, warn=mode == "run")
         self.model_vehicle = policy_vehicle(self.policy, self.policy_path) if mode == "policy" else self.vehicle
         other_vehicle = self.model_vehicle != self.vehicle

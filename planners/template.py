@@ -21,6 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
+from perchbench.config import POSITIVE, Range
 from perchbench.launches import Launch
 from perchbench.planning import PlanFailed, Planner
 from perchbench.trajectory import PiecewisePolynomialTrajectory, hermite_matrix
@@ -40,6 +41,7 @@ class QuinticPlanner(Planner):
 
     name = "quintic"
     config_file = Path(__file__).with_name("template.toml")
+    config_ranges = {"duration_s": Range(1e-3, 1e3), "normal_speed_mps": POSITIVE, "horizontal_decel_mps2": POSITIVE}
 
     def plan(self, launch: Launch) -> PiecewisePolynomialTrajectory:
         duration = float(self.config["duration_s"])

@@ -1,16 +1,16 @@
 """``summary.md``: the paper's Table I per planner x tracker x scenario, success counts, planning
 times, and the figures, rebuilt from a results folder alone (``results.csv``, ``config.json``,
-``flights/``)."""
+``flights/``). Both files are read through :mod:`perchbench.results_schema`: a torn, edited or
+wrongly-typed file is refused with its line, not reported."""
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
 
 from perchbench.errors import UserInputError
-from perchbench.results import read_results
+from perchbench.results_schema import read_config, read_results
 from reports.figures import make_figures
 from reports.tables import format_markdown_table, summarize, summary_table
 
@@ -27,8 +27,7 @@ def build_report(out_dir: str | Path) -> Path:
     if not results.is_file():
         raise UserInputError(f"not a results folder (no results.csv): {out_dir}")
     rows = read_results(results)
-    config_path = out_dir / "config.json"
-    config = json.loads(config_path.read_text()) if config_path.is_file() else {}
+    config = read_config(out_dir / "config.json", required=False)
     point = np.array(config.get("launch_set", {}).get("target", {}).get("point", [0.0, 0.0, 0.0]))
     summaries = summarize(rows)
     figures = make_figures(out_dir, rows, point)

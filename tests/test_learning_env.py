@@ -247,14 +247,24 @@ def test_policy_file_round_trip_and_errors(tmp_path):
     with pytest.raises(UserInputError, match="not found"):
         load_policy(tmp_path / "missing.npz")
     # mismatched: wrong input size, wrong output size, wrong format marker
+    meta = {"env": pol.env, "vehicle": pol.metadata["vehicle"]}
     w = [(np.zeros((32, 17)), np.zeros(32)), (np.zeros((4, 32)), np.zeros(4))]
-    save_policy(tmp_path / "in.npz", w, np.zeros(4), {"env": {}, "vehicle": {}})
+    save_policy(tmp_path / "in.npz", w, np.zeros(4), meta)
     with pytest.raises(UserInputError, match="layer 0"):
         load_policy(tmp_path / "in.npz")
     w = [(np.zeros((32, 18)), np.zeros(32)), (np.zeros((3, 32)), np.zeros(3))]
-    save_policy(tmp_path / "out.npz", w, np.zeros(4), {"env": {}, "vehicle": {}})
+    save_policy(tmp_path / "out.npz", w, np.zeros(4), meta)
     with pytest.raises(UserInputError, match="4 motor actions"):
         load_policy(tmp_path / "out.npz")
+    # metadata that lacks what the rollout needs: the control period, the integrator, a valid vehicle
+    w = [(np.zeros((32, 18)), np.zeros(32)), (np.zeros((4, 32)), np.zeros(4))]
+    for env, vehicle, needle in (({k: v for k, v in pol.env.items() if k != "dt_s"}, meta["vehicle"], "env.dt_s"),
+                                 ({**pol.env, "integrator": "leapfrog"}, meta["vehicle"], "env.integrator"),
+                                 (pol.env, {k: v for k, v in meta["vehicle"].items() if k != "mass_kg"}, "mass_kg"),
+                                 (pol.env, {}, "metadata vehicle: missing field")):
+        save_policy(tmp_path / "meta.npz", w, np.zeros(4), {"env": env, "vehicle": vehicle})
+        with pytest.raises(UserInputError, match=needle):
+            load_policy(tmp_path / "meta.npz")
     arrays = dict(np.load(path))
     arrays["metadata"] = np.array(json.dumps({"format": "something-else"}))
     np.savez(tmp_path / "fmt.npz", **arrays)

@@ -1,5 +1,6 @@
 """Execution: worker processes give the same results as a serial run, and a run killed with SIGKILL
-and resumed ends with the same results.csv (timing columns aside): no row lost, none twice."""
+and resumed ends with the same results.csv (timing columns aside): no row lost, none twice; a torn
+file is refused, not trimmed."""
 
 from __future__ import annotations
 
@@ -15,7 +16,7 @@ from pathlib import Path
 import pytest
 
 from perchbench.cli import main
-from perchbench.results import TIMING_COLUMNS
+from perchbench.results import TIMING_COLUMNS, read_results
 
 ARGS = ["compare", "--planners", "minsnap", "--trackers", "pd-geometric", "--scenarios", "nominal,noise",
         "--n", "6", "--seed", "3", "--quiet"]
@@ -40,7 +41,7 @@ def test_workers_give_the_serial_results(reference, tmp_path):
     assert json.loads((out / "config.json").read_text())["workers"] == 2
 
 
-def test_sigkill_then_resume_gives_the_same_file(reference, tmp_path):
+def test_sigkill_then_resume_gives_the_same_file(reference, tmp_path, capsys):
     out = tmp_path / "killed"
     cmd = [sys.executable, "-m", "perchbench.cli", *ARGS, "--out", str(out), "--workers", "1", "--batch-size", "2"]
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
@@ -56,9 +57,15 @@ def test_sigkill_then_resume_gives_the_same_file(reference, tmp_path):
     proc.wait()
     partial = _rows(results)
     assert 0 < len(partial) < 12, "the run must have been killed half way"
-    # a torn line, as a kill during a write would leave
+    read_results(results)  # commits are atomic: what a kill leaves passes the strict reader
+    # a torn line, as an outside copy cut short would leave, is refused with its line, not dropped
+    intact = results.read_bytes()
     with results.open("a") as fh:
         fh.write("minsnap,pd-geometric,noise,3,5,Tru")
+    assert main(["compare", "--resume", str(out), "--quiet", "--workers", "1", "--batch-size", "2"]) == 2
+    assert f"line {len(partial) + 2}: incomplete last line" in capsys.readouterr().err
+    assert results.read_bytes() == intact + b"minsnap,pd-geometric,noise,3,5,Tru"
+    results.write_bytes(intact)
     assert main(["compare", "--resume", str(out), "--quiet", "--workers", "1", "--batch-size", "2"]) == 0
     assert _rows(results) == _rows(reference / "results.csv")
 

@@ -25,9 +25,10 @@ def test_parse_param_values():
     ("minsnap.=1:2:3", "unknown parameter 'minsnap.'"),
     ("mass_scale=1:2", "START:STOP:COUNT"),
     ("mass_scale=a:2:3", "must be numbers"),
-    ("mass_scale=1:2:0", "COUNT must be >= 1"),
-    ("mass_scale=0:1:3", "must be > 0"),
-    ("actuation_delay_s=-0.1:0.1:3", "must be >= 0"),
+    ("mass_scale=1:2:0", r"COUNT must be in \[1, 1000\]"),
+    ("mass_scale=1:2:1001", r"COUNT must be in \[1, 1000\]"),
+    ("mass_scale=0:1:3", r"must be a number in \(0, 100\]"),
+    ("actuation_delay_s=-0.1:0.1:3", r"must be a number in \[0, 1\]"),
 ])
 def test_parse_param_errors(text, needle):
     with pytest.raises(UserInputError, match=needle):

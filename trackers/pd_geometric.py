@@ -73,6 +73,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
+from perchbench.config import NON_NEGATIVE, POSITIVE
 from perchbench.allocation import motor_thrusts
 from perchbench.dynamics import State
 from perchbench.errors import UserInputError
@@ -172,6 +173,16 @@ class PDGeometricTracker(StagedReferenceTracker):
 
     name: ClassVar[str] = "pd-geometric"
     config_file: ClassVar[Path | None] = Path(__file__).with_name("pd_geometric.toml")
+    config_ranges = {
+        **{k: NON_NEGATIVE for k in ("k_x", "k_v", "k_R", "k_p", "k_i", "k_d", "integrator_limit_rad", "epsilon_m",
+                                     "derivative_filter_hz")},
+        **{f"design.{k}": NON_NEGATIVE for k in ("rate_phase_margin_deg", "rate_gain_margin_db",
+                                                 "attitude_phase_margin_deg", "attitude_gain_margin_db",
+                                                 "position_phase_margin_deg", "position_gain_margin_db")},
+        **{f"design.{k}": POSITIVE for k in ("attitude_zeta", "yaw_ratio", "position_zeta", "position_separation",
+                                             "omega_min_radps", "omega_max_radps")},
+        "design.integral_zero_radps": NON_NEGATIVE,
+    }
 
     def __init__(self, vehicle: Vehicle, target: Target, config: dict[str, Any] | None = None):
         super().__init__(vehicle, target, config)

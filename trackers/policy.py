@@ -31,6 +31,11 @@ class PolicyTracker(Tracker):
     config_file = Path(__file__).with_name("policy.toml")
     requires_planner = "rl"
 
+    def __init__(self, vehicle, target, config=None):
+        super().__init__(vehicle, target, config)
+        from planners.rl import resolve_policy
+        resolve_policy(str(self.config["policy"]), vehicle, warn=False)  # a bad file fails before any work
+
     def reset(self, trajectories, launches, horizon_s: float) -> None:
         from planners.rl import limit_commands, resolve_policy, trained_limits
         policy, _ = resolve_policy(str(self.config["policy"]), self.vehicle)

@@ -44,6 +44,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
+from perchbench.config import NON_NEGATIVE, POSITIVE
 from perchbench.allocation import motor_thrusts
 from perchbench.dynamics import State
 from perchbench.launches import Target
@@ -64,6 +65,8 @@ class SE3Tracker(StagedReferenceTracker):
 
     name: ClassVar[str] = "se3"
     config_file: ClassVar[Path | None] = Path(__file__).with_name("se3.toml")
+    config_ranges = {**{k: NON_NEGATIVE for k in ("k_x", "k_v", "k_R", "k_Omega", "epsilon_m")},
+                     "reference_mass_kg": POSITIVE, "reference_inertia_kgm2": POSITIVE}
 
     def __init__(self, vehicle: Vehicle, target: Target, config: dict[str, Any] | None = None):
         super().__init__(vehicle, target, config)

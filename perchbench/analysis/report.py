@@ -21,6 +21,7 @@ import numpy as np
 from perchbench.analysis.loops import AnalysisSettings, Loop, LoopContext, tracker_loops
 from perchbench.analysis.margins import LoopMargins, loop_margins
 from perchbench.errors import UserInputError
+from perchbench.results import check_output_folder
 from perchbench.launches import Target
 from perchbench.registry import tracker_class
 from perchbench.scenario import load_scenario
@@ -116,9 +117,11 @@ def analyze(tracker: str, vehicle: str = "default", scenario: str = "nominal", o
         stamp = datetime.now(timezone.utc).strftime("%Y%m%dT%H%M%SZ")
         out = Path("runs") / f"{stamp}-analyze-{tracker}"
     out = Path(out)
-    if out.exists() and any(out.iterdir()) and not force:
-        raise UserInputError(f"output folder {out} exists; pass --force to overwrite it or choose another --out")
-    out.mkdir(parents=True, exist_ok=True)
+    check_output_folder(out, force)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise UserInputError(f"cannot create the output folder {out}: {err.strerror or err}") from None
 
     omega = settings.omega
     margins = {lp.label: loop_margins(lp.open_loop, omega) for lp in loops if lp.open_loop is not None}

@@ -24,7 +24,7 @@ import numpy as np
 
 from perchbench.errors import UserInputError
 from perchbench.learning.numpy_policy import OBS_SIZE, NumpyPolicy
-from perchbench.vehicle import Vehicle
+from perchbench.vehicle import Vehicle, vehicle_from_dict
 
 FORMAT = "perchbench-policy"
 VERSION = 1
@@ -72,7 +72,7 @@ def load_policy(path: str | Path) -> PolicyFile:
     try:
         with np.load(path, allow_pickle=False) as data:
             arrays = {k: data[k] for k in data.files}
-    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as err:
+    except (OSError, ValueError, EOFError, KeyError, zipfile.BadZipFile) as err:
         raise UserInputError(f"{where} is not a readable .npz policy ({type(err).__name__}: {err})") from None
     if "metadata" not in arrays:
         raise UserInputError(f"{where}: no 'metadata' entry; not a perchbench policy")
@@ -88,6 +88,15 @@ def load_policy(path: str | Path) -> PolicyFile:
     for key in ("env", "vehicle"):
         if not isinstance(meta.get(key), dict):
             raise UserInputError(f"{where}: metadata lacks the '{key}' table")
+    env = meta["env"]
+    dt = env.get("dt_s")
+    if isinstance(dt, bool) or not isinstance(dt, (int, float)) or not 0 < dt <= 0.1:
+        raise UserInputError(f"{where}: metadata env.dt_s must be a control period in (0, 0.1] s, got {dt!r:.40}")
+    if env.get("integrator") not in ("euler", "rk4"):
+        raise UserInputError(f"{where}: metadata env.integrator must be 'euler' or 'rk4', got {env.get('integrator')!r:.40}")
+    trained = dict(meta["vehicle"])
+    trained.pop("gravity_mps2", None)
+    vehicle_from_dict(trained, f"{where}: metadata vehicle")
     if meta.get("obs_size") != OBS_SIZE or meta.get("act_size") != ACT_SIZE:
         raise UserInputError(f"{where}: observation/action sizes {meta.get('obs_size')}/{meta.get('act_size')} "
                              f"do not match this perchbench ({OBS_SIZE}/{ACT_SIZE})")

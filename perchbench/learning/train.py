@@ -45,7 +45,8 @@ from perchbench.learning.networks import Actor, Critic
 from perchbench.learning.policy_file import save_policy
 from perchbench.learning.ppo import clipped_surrogate_loss, gae
 from perchbench.learning.vtrace import hinge_loss, paper_advantages, vtrace_targets
-from perchbench.tomlio import load_toml
+from perchbench.results import check_output_folder
+from perchbench.tomlio import get_table, load_toml
 from perchbench.vehicle import load_vehicle
 
 DEFAULT_CONFIG = Path(__file__).with_name("train.toml")
@@ -105,8 +106,9 @@ def load_config(path: str | Path | None) -> tuple[EnvConfig, TrainConfig, dict]:
     unknown = sorted(set(data) - {"env", "train"})
     if unknown:
         raise UserInputError(f"training config {path}: unknown table(s) {', '.join(unknown)}; allowed: env, train")
-    return (EnvConfig.from_dict(data.get("env"), f"{path} [env]"),
-            TrainConfig.from_dict(data.get("train"), f"{path} [train]"), data)
+    where = f"training config {path}"
+    return (EnvConfig.from_dict(get_table(data, "env", where, required=False), f"{path} [env]"),
+            TrainConfig.from_dict(get_table(data, "train", where, required=False), f"{path} [train]"), data)
 
 
 def _toml_value(v) -> str:
@@ -504,6 +506,7 @@ def main(config: str | None, seed: int, steps: int | None, out: Path | None, res
         if out is None:
             from datetime import datetime, timezone
             out = Path("runs") / f"{datetime.now(timezone.utc).strftime('%Y%m%dT%H%M%SZ')}-train"
+        check_output_folder(out, force=True)  # a file, a name too long, no permission: before any work
         if (out / "checkpoint.pt").exists():
             raise UserInputError(f"{out} already holds a training run; continue it with --resume {out} or choose another --out")
         trainer = Trainer(env_cfg, train_cfg, seed, out, command, progress)
