@@ -21,7 +21,7 @@ import tempfile
 import time
 from pathlib import Path
 
-TIMING_COLUMNS = {"plan_time_ms", "retime_ms"}
+TIMING_COLUMNS = {"plan_time_ms", "plan_cpu_ms", "retime_ms"}
 
 
 def rows_without_timing(path: Path) -> list[tuple]:

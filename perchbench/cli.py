@@ -1,4 +1,5 @@
-"""The ``perchbench`` command line: ``run``, ``compare``, ``sweep``, ``report``, ``list``, ``train``.
+"""The ``perchbench`` command line: ``run``, ``compare``, ``sweep``, ``report``, ``list``, ``analyze``,
+``animate``, ``train``.
 
 Bad input (unknown names, bad numbers, malformed or missing files, an existing output folder without
 ``--force``, a torn or edited results folder given to ``--resume`` or ``report``) prints one line
@@ -12,6 +13,7 @@ from __future__ import annotations
 import argparse
 import os
 import sys
+import warnings
 from pathlib import Path
 
 from perchbench.config import parse_assignment
@@ -91,24 +93,56 @@ def _common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--quiet", action="store_true", help="no progress bars")
 
 
-def build_parser() -> argparse.ArgumentParser:
-    parser = _Parser(prog="perchbench", description="Benchmark perching planners and trackers.")
-    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+EXAMPLES = {
+    "run": "perchbench run --planner minsnap --n 50 --seed 0\n"
+           "  perchbench run --planner rl --tracker se3 --scenario mismatch --set se3.epsilon_m=0.03",
+    "compare": "perchbench compare --planners minsnap,collocation,rl --trackers pd-geometric,se3 "
+               "--scenarios nominal,mismatch --n 200\n  perchbench compare --resume runs/<folder>",
+    "sweep": "perchbench sweep --planners minsnap --param motor_time_constant_s=0:0.05:6\n"
+             "  perchbench sweep --scenario mismatch --planners collocation --param collocation.weight_time=0.05:0.2:4",
+    "report": "perchbench report runs/<folder>",
+    "list": "perchbench list",
+    "analyze": "perchbench analyze --tracker pd-geometric --scenario mismatch\n"
+               "  perchbench analyze --tracker pd-geometric --design --vehicle crazyflie",
+    "train": "perchbench train --seed 0 --out runs/train0\n  perchbench train --resume runs/train0",
+    "animate": "perchbench animate runs/<folder> --launch 0\n"
+               "  perchbench animate runs/<folder> --launch 2 --planner rl --tracker se3 --scenario mismatch",
+}
 
-    run = sub.add_parser("run", help="fly one planner over a seeded launch set")
+
+def _version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+    try:
+        return version("perchbench")
+    except PackageNotFoundError:  # pragma: no cover - running from a source tree that is not installed
+        return "unknown"
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="perchbench", description="Benchmark perching planners and trackers.",
+                     epilog="example: " + EXAMPLES["compare"].split("\n")[0] + "\nhelp on a command: perchbench COMMAND -h",
+                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--version", action="version", version=f"perchbench {_version()}")
+    sub = parser.add_subparsers(dest="command", parser_class=_Parser)
+
+    def command(name: str, **kwargs) -> argparse.ArgumentParser:
+        return sub.add_parser(name, epilog="examples:\n  " + EXAMPLES[name],
+                              formatter_class=argparse.RawDescriptionHelpFormatter, **kwargs)
+
+    run = command("run", help="fly one planner over a seeded launch set")
     run.add_argument("--planner", default=None, help="planner name (see `perchbench list`); required")
     run.add_argument("--tracker", default=None, help="tracker name (default pd-geometric)")
     run.add_argument("--scenario", default=None, help="scenario: a preset (nominal, mismatch, ...) or a TOML file")
     _common(run)
 
-    cmp_ = sub.add_parser("compare", help="every planner x tracker x scenario on the same launches")
+    cmp_ = command("compare", help="every planner x tracker x scenario on the same launches")
     cmp_.add_argument("--planners", type=_csv_list, default=None, help="comma-separated (default: all)")
     cmp_.add_argument("--trackers", type=_csv_list, default=None,
                       help="comma-separated (default: every tracker that needs no specific planner)")
     cmp_.add_argument("--scenarios", type=_csv_list, default=None, help="comma-separated (default nominal)")
     _common(cmp_)
 
-    swp = sub.add_parser("sweep", help="robustness sweep over plant parameters the planners do not know, "
+    swp = command("sweep", help="robustness sweep over plant parameters the planners do not know, "
                                        "or over planner / tracker settings")
     swp.add_argument("--param", action="append", default=[], metavar="NAME=START:STOP:COUNT", dest="params",
                      help="a plant parameter, or a planner / tracker setting SCOPE.KEY (e.g. "
@@ -120,12 +154,22 @@ def build_parser() -> argparse.ArgumentParser:
     swp.add_argument("--scenario", default=None, help="the scenario the sweep varies (default nominal)")
     _common(swp)
 
-    rep = sub.add_parser("report", help="rebuild summary.md and the figures of a results folder")
+    rep = command("report", help="rebuild summary.md and the figures of a results folder")
     rep.add_argument("dir", type=Path)
 
-    sub.add_parser("list", help="registered planners and trackers, presets")
+    command("list", help="registered planners and trackers, presets, sweepable parameters")
 
-    ana = sub.add_parser("analyze", help="margins and Bode plots of a tracker's linearised loops (python-control)")
+    anim = command("animate", help="a GIF of one traced flight of a results folder (launches 0-3, or all "
+                                   "with --save-flights)")
+    anim.add_argument("dir", type=Path)
+    anim.add_argument("--launch", type=_seed, default=0, metavar="K", help="launch index (default 0)")
+    anim.add_argument("--planner", default=None, help="planner of the flight (default: the first traced)")
+    anim.add_argument("--tracker", default=None, help="tracker of the flight (default: the first traced)")
+    anim.add_argument("--scenario", default=None, help="scenario of the flight (default: the first traced)")
+    anim.add_argument("--out", type=Path, default=None, metavar="FILE",
+                      help="GIF to write (default DIR/animation-<planner>-<tracker>-<scenario>-<launch>.gif)")
+
+    ana = command("analyze", help="margins and Bode plots of a tracker's linearised loops (python-control)")
     ana.add_argument("--tracker", required=True, help="tracker name (pd-geometric, se3)")
     ana.add_argument("--vehicle", default="default", metavar="PRESET|FILE",
                      help="vehicle preset (default, crazyflie) or a TOML file (default: default)")
@@ -140,7 +184,7 @@ def build_parser() -> argparse.ArgumentParser:
                      help="override a tracker parameter, or 'analysis.KEY' (pade_order, zoh) / 'design.KEY' "
                           "(design targets); repeatable")
 
-    tr = sub.add_parser("train", help="train the RL perching policy (needs the 'train' extra: torch)")
+    tr = command("train", help="train the RL perching policy (needs the 'train' extra: torch)")
     tr.add_argument("--config", default=None, metavar="FILE",
                     help="training config TOML with [env] and [train] tables (default: the committed one)")
     tr.add_argument("--seed", type=_seed, default=0, help="training seed (default 0)")
@@ -215,6 +259,8 @@ def _run(args, planners, trackers, scenarios, extra_config=None, point_overrides
                        executor=args.executor, ray_address=args.ray_address,
                        retime=args.retime or RUN_DEFAULTS["retime"], point_overrides=point_overrides or {})
     harness = Harness(spec)
+    for note in harness.notes:
+        sys.stderr.write(f"perchbench: note: {note}\n")
     out = harness.run()
     build_report(out)
     rows = read_results(out / "results.csv")
@@ -251,8 +297,35 @@ def _analyze(args) -> int:
     from perchbench.analysis.report import analyze
     out = analyze(args.tracker, args.vehicle, args.scenario or "nominal", args.out, args.force,
                   _overrides(args.assignments), command)
-    print(f"analysis: {out / 'analysis.md'}")
+    print(_margins_text(out / "analysis.md"))
+    print(f"\nanalysis: {out / 'analysis.md'}")
     return 0
+
+
+def _animate(args) -> int:
+    if not args.dir.is_dir():
+        raise UserInputError(f"results folder not found: {args.dir}")
+    from perchbench.results_schema import read_config
+    from reports.animation import animate, find_flight
+    flight = find_flight(args.dir, args.launch, args.planner, args.tracker, args.scenario)
+    out = args.out or args.dir / f"animation-{flight.stem}.gif"
+    if out.suffix.lower() != ".gif":
+        raise UserInputError(f"--out {out}: expected a .gif file")
+    point = (read_config(args.dir / "config.json", required=False).get("launch_set", {})
+             .get("target", {}).get("point", [0.0, 0.0, 0.0]))
+    print(f"animation: {animate(flight, out, point=tuple(point))}")
+    return 0
+
+
+def _margins_text(analysis_md: Path) -> str:
+    """The margins table of ``analysis.md`` as a terminal table (the main columns)."""
+    from reports.tables import format_text_table
+    text = analysis_md.read_text(encoding="utf-8")
+    section = text.split("## Margins", 1)[-1].split("\n## ", 1)[0]
+    rows = [[c.strip().replace("**", "") for c in line.strip().strip("|").split("|")]
+            for line in section.splitlines() if line.startswith("|") and not line.startswith("|---")]
+    keep = [0, 1, 2, 4, 5, 6, 7, 12]  # point, loop, axis, w_c, GM, PM, disk alpha, closed loop
+    return format_text_table([[r[i] for i in keep] for r in rows]) if rows else "(no loops)"
 
 def _one_line(err: BaseException) -> str:
     """The message on one line (a file name or a TOML key may hold line breaks)."""
@@ -262,6 +335,31 @@ def _one_line(err: BaseException) -> str:
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    if args.command is None:
+        parser.print_help()
+        return 0
+    if args.command in ("run", "compare", "sweep"):
+        from perchbench.timing import limit_threads_in_environment
+        limit_threads_in_environment(1)  # before numpy, scipy, numba, CasADi load: fair planning timings
+    with warnings.catch_warnings():
+        warnings.showwarning = _WarningPrinter()
+        return _main(parser, args)
+
+
+class _WarningPrinter:
+    """Shows each warning as one line ``perchbench: warning: ...``, once per run (no file paths)."""
+
+    def __init__(self):
+        self.seen: set[str] = set()
+
+    def __call__(self, message, category, filename, lineno, file=None, line=None) -> None:
+        text = _one_line(message)
+        if text not in self.seen:
+            self.seen.add(text)
+            sys.stderr.write(f"perchbench: warning: {text}\n")
+
+
+def _main(parser: argparse.ArgumentParser, args) -> int:
     try:
         if args.command == "list":
             from perchbench.launches import launch_set_presets
@@ -273,6 +371,10 @@ def main(argv: list[str] | None = None) -> int:
             print("scenarios:  " + ", ".join(scenario_presets()))
             print("vehicles:   " + ", ".join(vehicle_presets()))
             print("launch sets: " + ", ".join(launch_set_presets()))
+            from perchbench.sweep import SWEEP_PARAMS
+            print("sweep --param (plant): " + ", ".join(SWEEP_PARAMS))
+            print("sweep --param (settings): SCOPE.KEY, any numeric setting of a planner or tracker of the run "
+                  "(e.g. collocation.weight_time, pd-geometric.design.attitude_zeta)")
             return 0
         if args.command == "report":
             from reports.markdown import build_report
@@ -282,6 +384,8 @@ def main(argv: list[str] | None = None) -> int:
             return 0
         if args.command == "analyze":
             return _analyze(args)
+        if args.command == "animate":
+            return _animate(args)
         if args.command == "train":
             return _train(args)
         if args.command == "run":

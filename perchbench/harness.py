@@ -34,6 +34,7 @@ import os
 import platform
 import threading
 import time
+import warnings
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import asdict, dataclass, field
@@ -56,6 +57,7 @@ from perchbench.results import ResultsWriter, check_output_folder, flight_filena
 from perchbench.results_schema import ResultsFileError, RowExpectations, read_config, read_results
 from perchbench.scenario import Scenario, load_scenario, scenario_from_dict
 from perchbench.simulation import FlightLog, SimulationConfig, fly
+from perchbench.timing import THREAD_VARIABLES, limit_threads, load_average, machine_info, thread_limits
 from perchbench.trajectory import Trajectory
 from perchbench.vehicle import Vehicle, load_vehicle
 
@@ -76,6 +78,8 @@ class RunSpec:
 
     ``scenarios`` holds preset names, TOML paths or :class:`Scenario` objects (sweeps build those).
     ``retime``: ``none`` or ``toppra`` (every plan re-parameterised for the flown vehicle, perchbench.retime).
+    ``threads_per_worker``: the BLAS / OpenMP / numba threads of each worker, for planning timings that do
+    not depend on ``workers`` (:mod:`perchbench.timing`).
     ``point_overrides``: per scenario name, planner / tracker settings that apply on that scenario only
     (``{scenario: {scope: {key: value}}}``, on top of ``overrides``; sweeps over settings build these).
     """
@@ -103,6 +107,7 @@ class RunSpec:
     extra_config: dict = field(default_factory=dict)
     retime: str = "none"
     point_overrides: dict[str, dict] = field(default_factory=dict)
+    threads_per_worker: int = 1
 
 
 def merge_overrides(base: dict, extra: dict | None) -> dict:
@@ -128,6 +133,7 @@ class PlanRecord:
     detail: str
     feasible: bool | None
     retime_ms: float | None = None
+    plan_cpu_ms: float | None = None
 
 
 @dataclass(frozen=True)
@@ -162,6 +168,7 @@ class TaskResult:
     rows: list[dict]
     build_time_ms: float | None
     flights: list[tuple[str, FlightLog]] = field(default_factory=list)
+    warnings: list[str] = field(default_factory=list)
 
 
 def default_out_dir(spec: RunSpec) -> Path:
@@ -213,25 +220,29 @@ _PROCESS_CACHE = _PlannerCache()  # one per process: what lets a worker set a pl
 
 def plan_launches(planner, launches, vehicle: Vehicle, margin: float,
                   retime: RetimeConfig | None = None) -> list[PlanRecord]:
-    """Plan each launch, timing the planner call alone; failures become records without a plan. With
+    """Plan each launch, timing the planner call alone (wall and process CPU time); failures become
+    records without a plan. With
     ``retime``, each plan is then re-parameterised for ``vehicle`` (:func:`perchbench.retime.retime_toppra`,
     timed apart as ``retime_ms``) and the feasibility check is of the retimed plan."""
     records = []
     for launch in launches:
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         try:
             traj = planner.plan(launch)
             elapsed = 1e3 * (time.perf_counter() - t0)
+            cpu_ms = 1e3 * (time.process_time() - c0)
             if not isinstance(traj, Trajectory):
                 raise PlanFailed(f"planner returned {type(traj).__name__}, not a Trajectory")
             if not np.isfinite(traj.duration) or traj.duration <= 0:
                 raise PlanFailed(f"plan duration {traj.duration} s is not positive")
         except PlanFailed as err:
-            records.append(PlanRecord(launch, None, 1e3 * (time.perf_counter() - t0), str(err), None))
+            records.append(PlanRecord(launch, None, 1e3 * (time.perf_counter() - t0), str(err), None,
+                                      plan_cpu_ms=1e3 * (time.process_time() - c0)))
             continue
         except Exception as err:  # a broken plug-in must not end the run
             records.append(PlanRecord(launch, None, 1e3 * (time.perf_counter() - t0),
-                                      f"planner error: {type(err).__name__}: {err}", None))
+                                      f"planner error: {type(err).__name__}: {err}", None,
+                                      plan_cpu_ms=1e3 * (time.process_time() - c0)))
             continue
         retime_ms = None
         if retime is not None:
@@ -239,16 +250,17 @@ def plan_launches(planner, launches, vehicle: Vehicle, margin: float,
             try:
                 traj = retime_toppra(traj, vehicle, retime)
             except PlanFailed as err:
-                records.append(PlanRecord(launch, None, elapsed, str(err), None, 1e3 * (time.perf_counter() - t1)))
+                records.append(PlanRecord(launch, None, elapsed, str(err), None, 1e3 * (time.perf_counter() - t1),
+                                          cpu_ms))
                 continue
             except Exception as err:  # noqa: BLE001 - a numerical failure must not end the run
                 records.append(PlanRecord(launch, None, elapsed, f"retime error: {type(err).__name__}: {err}", None,
-                                          1e3 * (time.perf_counter() - t1)))
+                                          1e3 * (time.perf_counter() - t1), cpu_ms))
                 continue
             retime_ms = 1e3 * (time.perf_counter() - t1)
         report = check_feasibility(traj, vehicle, margin)
         records.append(PlanRecord(launch, traj, elapsed, "" if report.feasible else report.detail,
-                                  report.feasible, retime_ms))
+                                  report.feasible, retime_ms, cpu_ms))
     return records
 
 
@@ -256,7 +268,8 @@ def _base_row(task: Task, tracker: str, scenario: str, rec: PlanRecord) -> dict:
     la = rec.launch
     return {
         "planner": task.planner, "tracker": tracker, "scenario": scenario, "seed": task.seed,
-        "launch": la.index, "detail": rec.detail, "plan_time_ms": rec.plan_time_ms, "retime_ms": rec.retime_ms,
+        "launch": la.index, "detail": rec.detail, "plan_time_ms": rec.plan_time_ms,
+        "plan_cpu_ms": rec.plan_cpu_ms, "retime_ms": rec.retime_ms,
         "feasible": rec.feasible,
         "x0": la.position_m[0], "y0": la.position_m[1], "z0": la.position_m[2],
         "vx0": la.velocity_mps[0], "vy0": la.velocity_mps[1], "vz0": la.velocity_mps[2],
@@ -265,7 +278,16 @@ def _base_row(task: Task, tracker: str, scenario: str, rec: PlanRecord) -> dict:
 
 
 def run_task(task: Task, cache: _PlannerCache | None = None) -> TaskResult:
-    """Plan and fly one task; returns its rows (in any order)."""
+    """Plan and fly one task; returns its rows (in any order), its recorded flights and the warnings it
+    raised (the main process shows each once per run, wherever the task ran)."""
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        result = _run_task(task, cache)
+    result.warnings = list(dict.fromkeys(f"{w.category.__name__}: {w.message}" for w in caught))
+    return result
+
+
+def _run_task(task: Task, cache: _PlannerCache | None) -> TaskResult:
     planner, build_ms = (cache or _PROCESS_CACHE).get(task)
     if task.retime is not None:
         prepare_retime()  # toppra's import is set-up, not retime time
@@ -347,8 +369,10 @@ class Harness:
         self.retime_config = (RetimeConfig.from_overrides(spec.overrides.get("retime"))
                               if spec.retime == "toppra" else None)
         # construct every component now so bad parameters fail before any work
-        self.planner_configs = {name: cls(self.vehicle, self.target, spec.overrides.get(name)).config
-                                for name, cls in self.planner_classes.items()}
+        planners = {name: cls(self.vehicle, self.target, spec.overrides.get(name))
+                    for name, cls in self.planner_classes.items()}
+        self.planner_configs = {name: planner.config for name, planner in planners.items()}
+        compiling = any(planner.needs_compiling() for planner in planners.values())
         self.tracker_configs = {}
         for t_name, cls in self.tracker_classes.items():
             self.tracker_configs[t_name] = cls(self.vehicle, self.target, spec.overrides.get(t_name)).config
@@ -357,12 +381,19 @@ class Harness:
             for scope in table:
                 cls = self.planner_classes.get(scope) or self.tracker_classes[scope]
                 cls(self.vehicle, self.target, merged.get(scope))
-        for t_name, cls in self.tracker_classes.items():
-            needed = getattr(cls, "requires_planner", None)
-            if needed is not None and not spec.skip_incompatible:
-                bad = [p for p in spec.planners if p != needed]
-                if bad:
-                    raise UserInputError(f"tracker '{t_name}' only works with --planner {needed}, not {', '.join(bad)}")
+        self.notes: list[str] = ["compiling kernels (first run only)..."] if compiling else []
+        """One-line notes for the user (kernels to compile, pairs skipped); the CLI prints them."""
+        incompatible = [(p, t, getattr(cls, "requires_planner")) for t, cls in self.tracker_classes.items()
+                        for p in spec.planners if getattr(cls, "requires_planner", None) not in (None, p)]
+        if incompatible and not spec.skip_incompatible:
+            t_name, needed = incompatible[0][1], incompatible[0][2]
+            bad = [p for p, t, _ in incompatible if t == t_name]
+            raise UserInputError(f"tracker '{t_name}' only works with --planner {needed}, not {', '.join(bad)}")
+        if incompatible:
+            pairs = ", ".join(f"{p} x {t} ({t} flies only with {needed})" for p, t, needed in incompatible)
+            if len(incompatible) == len(spec.planners) * len(spec.trackers):
+                raise UserInputError(f"no planner x tracker pair of this run can fly: {pairs}")
+            self.notes.append(f"skipping {pairs}")
         self.out = Path(spec.out) if spec.out else default_out_dir(spec)
         if spec.resume:
             if not (self.out / "results.csv").is_file():
@@ -371,6 +402,10 @@ class Harness:
             check_output_folder(self.out, spec.force)
         self.launches = self.launch_set.generate(spec.n, spec.seed)
         self.build_time_ms: dict[str, float] = {}
+        if not 1 <= spec.threads_per_worker <= 1024:
+            raise UserInputError(f"threads per worker must be in [1, 1024], got {spec.threads_per_worker}")
+        self.timing = {**machine_info(spec.workers, spec.threads_per_worker),
+                       "thread_environment": {k: os.environ.get(k) for k in THREAD_VARIABLES}}
 
     # ------------------------------------------------------------------ config
     def spec_dict(self) -> dict:
@@ -412,6 +447,7 @@ class Harness:
             "feasibility_margin": spec.feasibility_margin,
             "save_flights": spec.save_flights,
             "workers": spec.workers,
+            "timing": self.timing,
             "executor": spec.executor,
             "spec": self.spec_dict(),
             **spec.extra_config,
@@ -524,6 +560,9 @@ class Harness:
 
         def collect(task: Task, result: TaskResult) -> None:
             nonlocal finished
+            for message in result.warnings:
+                category, _, text = message.partition(": ")
+                warnings.warn(text, _WARNING_CATEGORIES.get(category, UserWarning), stacklevel=1)
             rows = [r for r in result.rows if _key(r) not in done]
             writer.append(rows)
             done.update(_key(r) for r in rows)
@@ -545,10 +584,11 @@ class Harness:
                     collect(task, result)
             elif spec.workers == 1 or len(tasks) <= 1:
                 cache = _PlannerCache()
-                for task in tasks:
-                    collect(task, _guarded(run_task, task, cache))
+                with thread_limits(spec.threads_per_worker):
+                    for task in tasks:
+                        collect(task, _guarded(run_task, task, cache))
             else:
-                with _worker_pool(spec.workers) as pool:
+                with _worker_pool(spec.workers, spec.threads_per_worker) as pool:
                     futures = {pool.submit(run_task, task): task for task in tasks}
                     for fut in as_completed(futures):
                         task = futures[fut]
@@ -562,6 +602,7 @@ class Harness:
                             raise _TaskError(task, err) from err
                         collect(task, result)
             writer.rewrite_sorted(self.expected_keys())
+            self.timing["load_average_1min_end"] = load_average()
             write_json(self.out / "config.json", self.config_dict())
         except (OSError, _WriteFault, _WorkerDied, _TaskError) as err:
             raise RunFault(self._fault_message(err, len(writer))) from err
@@ -582,6 +623,9 @@ class Harness:
     def _command_name(self) -> str:
         words = self.spec.command.split()
         return words[1] if len(words) > 1 and words[1] in ("run", "compare", "sweep") else "compare"
+
+
+_WARNING_CATEGORIES = {c.__name__: c for c in (UserWarning, RuntimeWarning, DeprecationWarning, FutureWarning)}
 
 
 class _WriteFault(Exception):
@@ -620,10 +664,11 @@ def _guarded(fn, task: Task, *args):
         raise _TaskError(task, err) from err
 
 
-def _worker_init(parent_pid: int) -> None:
-    """Worker set-up: exit as soon as the main process is gone (SIGKILL included). On Linux the kernel
-    sends SIGKILL when the parent dies (``PR_SET_PDEATHSIG``); everywhere a watchdog thread polls the
-    parent id."""
+def _worker_init(parent_pid: int, threads: int) -> None:
+    """Worker set-up: ``threads`` threads for BLAS / OpenMP / numba (:func:`perchbench.timing.limit_threads`),
+    and exit as soon as the main process is gone (SIGKILL included). On Linux the kernel sends SIGKILL
+    when the parent dies (``PR_SET_PDEATHSIG``); everywhere a watchdog thread polls the parent id."""
+    limit_threads(threads)
     try:
         import ctypes
         import signal
@@ -648,8 +693,9 @@ class _worker_pool:
     """A ProcessPoolExecutor whose workers die with the main process, and are killed (not waited for)
     when the run stops early."""
 
-    def __init__(self, workers: int):
-        self.pool = ProcessPoolExecutor(max_workers=workers, initializer=_worker_init, initargs=(os.getpid(),))
+    def __init__(self, workers: int, threads: int):
+        self.pool = ProcessPoolExecutor(max_workers=workers, initializer=_worker_init,
+                                        initargs=(os.getpid(), threads))
 
     def __enter__(self) -> ProcessPoolExecutor:
         return self.pool

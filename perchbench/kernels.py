@@ -48,6 +48,17 @@ else:
     from numba import prange
 
 
+def cache_is_warm(name: str) -> bool:
+    """True when the on-disk cache of kernel ``name`` exists (numba then loads it instead of compiling,
+    which takes seconds on a first run). Looks where numba puts it: ``__pycache__`` beside this file,
+    else ``NUMBA_CACHE_DIR``."""
+    import os
+    from pathlib import Path
+    places = [Path(__file__).parent / "__pycache__"]
+    if os.environ.get("NUMBA_CACHE_DIR"):
+        places.append(Path(os.environ["NUMBA_CACHE_DIR"]))
+    return not AVAILABLE or any(any(place.rglob(f"kernels.{name}-*.nbi")) for place in places if place.is_dir())
+
 
 def model_arrays(vehicle) -> tuple:
     """(mass, J, J^-1, allocation A, gravity vector, motor time constant) of a Vehicle, contiguous float64."""

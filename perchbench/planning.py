@@ -47,6 +47,11 @@ class Planner(ABC):
         self.config = merge_config(defaults, config, f"planner '{self.name}'")
         check_ranges(self.config, self.config_ranges, f"planner '{self.name}'")
 
+    def needs_compiling(self) -> bool:
+        """True when ``setup`` will compile code that is not cached yet (the harness then prints a
+        one-line notice, since the first run sits still for a while). Default: False."""
+        return False
+
     def setup(self) -> None:
         """One-off work (building a solver); measured apart from the planning time."""
 

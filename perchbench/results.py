@@ -24,9 +24,9 @@ from perchbench.results_schema import RESULT_COLUMNS, read_results  # noqa: F401
 from perchbench.rotations import to_quaternion
 from perchbench.simulation import FlightLog
 
-TIMING_COLUMNS = ("plan_time_ms", "retime_ms")
+TIMING_COLUMNS = ("plan_time_ms", "plan_cpu_ms", "retime_ms")
 FLIGHT_COLUMNS = ("t", "x", "y", "z", "vx", "vy", "vz", "qw", "qx", "qy", "qz", "wx", "wy", "wz",
-                  "T1", "T2", "T3", "T4", "ref_x", "ref_y", "ref_z")
+                  "T1", "T2", "T3", "T4", "ref_x", "ref_y", "ref_z", "cmd1", "cmd2", "cmd3", "cmd4")
 
 
 def _format(value) -> str:
@@ -161,15 +161,23 @@ def flight_filename(planner: str, tracker: str, scenario: str, launch: int) -> s
     return f"{planner}-{tracker}-{scenario}-{launch}.csv"
 
 
-def write_flight(path: Path, log: FlightLog) -> None:
-    """Plant state at every plant step (columns ``FLIGHT_COLUMNS``): thrusts applied over the next
-    step (N), body rates in the body frame (rad/s), quaternion (w, x, y, z), reference position (m)."""
+def flight_table(log: FlightLog) -> np.ndarray:
+    """(K, len(FLIGHT_COLUMNS)) array of a flight log: position (m), velocity (m/s), quaternion
+    (w, x, y, z), body rates in the body frame (rad/s), ``T1..T4`` the thrusts the motors produce at
+    ``t`` (N; the motor state, which lags the command on a plant with motor lag), reference position
+    (m), and ``cmd1..cmd4`` the thrusts commanded to the motors over the step that starts at ``t`` (N,
+    after the actuation delay, clipping and the thrust error)."""
     s = log.state
     quat = to_quaternion(s[:, 6:15].reshape(-1, 3, 3))
-    data = np.hstack([log.t_s[:, None], s[:, 0:6], quat, s[:, 15:18], log.thrust_n, log.ref_position_m])
+    produced = log.thrust_n if log.produced_thrust_n is None else log.produced_thrust_n
+    return np.hstack([log.t_s[:, None], s[:, 0:6], quat, s[:, 15:18], produced, log.ref_position_m, log.thrust_n])
+
+
+def write_flight(path: Path, log: FlightLog) -> None:
+    """:func:`flight_table` as CSV with 17 significant digits, so that every float64 reads back exactly."""
     buf = io.StringIO()
     buf.write(",".join(FLIGHT_COLUMNS) + "\n")
-    np.savetxt(buf, data, delimiter=",", fmt="%.9g")
+    np.savetxt(buf, flight_table(log), delimiter=",", fmt="%.17g")
     write_atomic(path, buf.getvalue())
 
 

@@ -25,16 +25,16 @@ from perchbench.tomlio import read_utf8
 
 RESULT_COLUMNS = (
     "planner", "tracker", "scenario", "seed", "launch", "success", "reason", "detail", "plan_time_ms",
-    "retime_ms", "feasible", "time_to_contact_s", "contact_y_cm", "contact_z_cm", "contact_error_cm", "pitch_deg",
+    "plan_cpu_ms", "retime_ms", "feasible", "time_to_contact_s", "contact_y_cm", "contact_z_cm", "contact_error_cm", "pitch_deg",
     "attitude_error_deg", "normal_speed_mps", "tangential_speed_mps", "body_rate_radps", "tracking_rms_cm",
     "x0", "y0", "z0", "vx0", "vy0", "vz0", "plan_duration_s",
 )
-LATER_COLUMNS = ("retime_ms",)
+LATER_COLUMNS = ("retime_ms", "plan_cpu_ms")
 """Columns a file written by an earlier perchbench may lack (they read as empty)."""
 
 NAME_COLUMNS = ("planner", "tracker", "scenario")
 REQUIRED_NUMBERS = ("plan_time_ms", "x0", "y0", "z0", "vx0", "vy0", "vz0")
-NON_NEGATIVE_NUMBERS = ("plan_time_ms", "retime_ms", "time_to_contact_s", "contact_error_cm", "attitude_error_deg",
+NON_NEGATIVE_NUMBERS = ("plan_time_ms", "plan_cpu_ms", "retime_ms", "time_to_contact_s", "contact_error_cm", "attitude_error_deg",
                         "tangential_speed_mps", "body_rate_radps", "tracking_rms_cm", "plan_duration_s")
 OPTIONAL_NUMBERS = tuple(c for c in RESULT_COLUMNS if c not in NAME_COLUMNS + REQUIRED_NUMBERS
                          + ("seed", "launch", "success", "reason", "detail", "feasible"))
@@ -108,8 +108,8 @@ def read_results(path: Path, expect: RowExpectations | None = None) -> list[dict
 
 
 def _check_header(path: Path, header: list[str]) -> list[str]:
-    allowed = [list(RESULT_COLUMNS), [c for c in RESULT_COLUMNS if c not in LATER_COLUMNS]]
-    if header not in allowed:
+    in_order = [c for c in RESULT_COLUMNS if c in header] == header
+    if not in_order or not set(RESULT_COLUMNS) - set(header) <= set(LATER_COLUMNS):
         missing = [c for c in RESULT_COLUMNS if c not in header]
         extra = [c for c in header if c not in RESULT_COLUMNS]
         what = (f"missing {', '.join(missing[:5])}" if missing else "") + (
@@ -184,6 +184,28 @@ def _check_expected(path: Path, line: int, row: dict, expect: RowExpectations) -
                 raise _bad(path, line, c, row[c], f"{want:.9g}, launch {launch} of this run's launch set")
 
 
+def to_frame(rows: list[dict]):
+    """Rows of :func:`read_results` as a ``pandas.DataFrame`` with typed columns: names as strings,
+    ``seed``/``launch`` int64, ``success`` bool, ``feasible`` pandas ``boolean`` (missing: ``<NA>``),
+    every other number float64 (missing: NaN). Columns in :data:`RESULT_COLUMNS` order."""
+    import pandas as pd
+
+    frame = pd.DataFrame(rows, columns=list(RESULT_COLUMNS))
+    for c in ("seed", "launch"):
+        frame[c] = frame[c].astype("int64")
+    frame["success"] = frame["success"] == "True"
+    frame["feasible"] = frame["feasible"].map({"True": True, "False": False, "": None}).astype("boolean")
+    for c in REQUIRED_NUMBERS + OPTIONAL_NUMBERS:
+        frame[c] = pd.to_numeric(frame[c].replace("", None), errors="raise").astype("float64")
+    return frame
+
+
+def load(out_dir: str | Path):
+    """``out_dir/results.csv`` as a typed ``pandas.DataFrame`` (:func:`to_frame`), checked row by row
+    (:func:`read_results`: a torn or edited file raises :class:`ResultsFileError`)."""
+    return to_frame(read_results(Path(out_dir) / "results.csv"))
+
+
 # ----------------------------------------------------------------------------------- config.json
 def read_config(path: Path, *, required: bool = True) -> dict:
     """``config.json`` as a dict, its report fields type-checked (:data:`CONFIG_SHAPE`); ``{}`` when it is
@@ -216,6 +238,8 @@ CONFIG_SHAPE: dict[str, Any] = {
     "sweep": {"base_scenario": str, "params": [{"name": str, "values": [NUMBER], "label": str}],
               "points": [{"scenario": str, "values": {"*": NUMBER}}]},
     "spec": dict,
+    "timing": {"workers": int, "threads_per_worker": int, "cpu_model": str, "cpu_count": (int, type(None)),
+               "load_average_1min": (int, float, type(None)), "load_average_1min_end": (int, float, type(None))},
 }
 """The fields ``report`` and ``--resume`` read, with their types (a dict: a nested object whose ``"*"``
 key applies to every member; a one-element list: a list of that). Absent fields are allowed."""

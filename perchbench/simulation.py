@@ -72,7 +72,9 @@ class FlightLog:
 
     Attributes:
         t_s: (K,); state: (K, 22) in the layout of ``perchbench.dynamics.STATE_LAYOUT``;
-        thrust_n: (K, 4) thrusts applied over the step that starts at t_s; ref_position_m: (K, 3);
+        thrust_n: (K, 4) thrusts commanded to the motors over the step that starts at t_s (after the
+        actuation delay, clipping and the thrust error); produced_thrust_n: (K, 4) thrusts the motors
+        produce at t_s (the motor state; the command itself with ideal motors); ref_position_m: (K, 3);
         stage: (K,) tracker stage (2 path following, 3 perch attitude; 0 when the tracker has none).
     """
 
@@ -81,6 +83,7 @@ class FlightLog:
     thrust_n: np.ndarray
     ref_position_m: np.ndarray
     stage: np.ndarray
+    produced_thrust_n: np.ndarray | None = None
 
 
 @dataclass
@@ -269,6 +272,8 @@ def fly(tracker: Tracker, plant_vehicle: Vehicle, scenario: Scenario, target: Ta
     for i in record:
         lg = logs[i]
         k_len = len(lg["t"])
-        results[i].log = FlightLog(np.array(lg["t"]), np.array(lg["x"]), np.array(lg["u"]),
-                                   ref_log[i][:k_len], np.array(lg["stage"]))
+        x_log, u_log = np.array(lg["x"]), np.array(lg["u"])
+        produced = x_log[:, 18:22] if plant_vehicle.motor_time_constant_s > 0 else u_log
+        results[i].log = FlightLog(np.array(lg["t"]), x_log, u_log, ref_log[i][:k_len], np.array(lg["stage"]),
+                                   produced)
     return results  # type: ignore[return-value]

@@ -273,6 +273,10 @@ class RLPlanner(Planner):
         resolve_policy(str(self.config["policy"]), vehicle, warn=False)  # a bad file fails before any work
         self.planning_limits()  # bad margins are one-line errors before any work
 
+    def needs_compiling(self) -> bool:
+        from perchbench.kernels import cache_is_warm
+        return bool(self.config["compiled"]) and rl_rollout.AVAILABLE and not cache_is_warm("rollout_one")
+
     def _rollout_mode(self) -> str:
         mode = str(self.config["rollout_vehicle"])
         if mode not in ("policy", "run"):

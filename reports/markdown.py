@@ -12,12 +12,17 @@ import numpy as np
 from perchbench.errors import UserInputError
 from perchbench.results_schema import read_config, read_results
 from reports.figures import make_figures
-from reports.tables import format_markdown_table, summarize, summary_table
+from reports.tables import format_markdown_table, percent_interval, summarize, summary_table
 
 PAPER_TABLE = (
     "| | mean | SD |\n|---|---|---|\n| y | -0.47 cm | 0.2 cm |\n| z | -1.74 cm | 0.21 cm |\n"
     "| pitch | 88.83° | 0.62° |"
 )
+
+
+def _with_unit(x: float, unit: str) -> str:
+    """``x`` with two decimals and its unit, or "-" for a statistic of no flights."""
+    return "-" if x != x else f"{x:.2f}{unit}"
 
 
 def build_report(out_dir: str | Path) -> Path:
@@ -30,7 +35,8 @@ def build_report(out_dir: str | Path) -> Path:
     config = read_config(out_dir / "config.json", required=False)
     point = np.array(config.get("launch_set", {}).get("target", {}).get("point", [0.0, 0.0, 0.0]))
     summaries = summarize(rows)
-    figures = make_figures(out_dir, rows, point)
+    criterion = (config.get("criteria") or {}).get("contact_error_max_cm", 5.0)
+    figures = make_figures(out_dir, rows, point, float(criterion))
 
     lines = ["# perchbench summary", ""]
     if config:
@@ -54,6 +60,13 @@ def build_report(out_dir: str | Path) -> Path:
                 if times.size:
                     lines.append(f"- retime time, {planner}: median {np.median(times):.2f} ms, "
                                  f"p95 {np.percentile(times, 95):.2f} ms (not in the planning time)")
+        timing = config.get("timing") or {}
+        if timing:
+            load = f"{timing.get('load_average_1min')}" + (f" → {timing['load_average_1min_end']}"
+                                                            if timing.get("load_average_1min_end") is not None else "")
+            lines.append(f"- timing: {timing.get('workers')} worker(s) × {timing.get('threads_per_worker')} thread(s) on "
+                         f"{timing.get('cpu_count')} × {timing.get('cpu_model')}; load average (1 min) {load}; "
+                         "planning times are wall time (`plan_time_ms`), CPU time in `plan_cpu_ms`")
         builds = {k: v.get("build_time_ms") for k, v in config.get("planners", {}).items()}
         if builds:
             lines.append("- planner build (one-off set-up) time: " + ", ".join(
@@ -65,11 +78,12 @@ def build_report(out_dir: str | Path) -> Path:
     for s in summaries:
         lines += [
             f"### {s.label}", "",
-            f"{s.perched} of {s.n} perched.", "",
+            f"{s.perched} of {s.n} perched (95 % Wilson interval of the success rate "
+            f"{percent_interval(s.success_ci_low, s.success_ci_high)}).", "",
             "| | mean | SD |", "|---|---|---|",
-            f"| y-axis | {s.contact_y_mean_cm:.2f} cm | {s.contact_y_sd_cm:.2f} cm |",
-            f"| z-axis | {s.contact_z_mean_cm:.2f} cm | {s.contact_z_sd_cm:.2f} cm |",
-            f"| pitch angle | {s.pitch_mean_deg:.2f}° | {s.pitch_sd_deg:.2f}° |", "",
+            f"| y-axis | {_with_unit(s.contact_y_mean_cm, ' cm')} | {_with_unit(s.contact_y_sd_cm, ' cm')} |",
+            f"| z-axis | {_with_unit(s.contact_z_mean_cm, ' cm')} | {_with_unit(s.contact_z_sd_cm, ' cm')} |",
+            f"| pitch angle | {_with_unit(s.pitch_mean_deg, '°')} | {_with_unit(s.pitch_sd_deg, '°')} |", "",
         ]
     lines += ["The paper (RL planner + PD/geometric tracker, 50 launches, all perched):", "", PAPER_TABLE, ""]
     lines += ["## Figures", ""]

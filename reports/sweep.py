@@ -17,9 +17,10 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
-from reports.tables import format_markdown_table, summarize  # noqa: E402
+from reports.tables import format_markdown_table, percent_interval, summarize  # noqa: E402
 
-SWEEP_COLUMNS = ("planner", "tracker", "point", "n", "perched", "success_rate", "contact_error_mean_cm",
+SWEEP_COLUMNS = ("planner", "tracker", "point", "n", "perched", "success_rate", "success_ci_low", "success_ci_high",
+                 "contact_error_mean_cm",
                  "contact_z_mean_cm", "pitch_mean_deg", "pitch_sd_deg", "time_to_contact_mean_s")
 
 
@@ -37,6 +38,7 @@ def sweep_table(rows: list[dict], sweep: dict) -> list[dict]:
         out.append({
             "planner": s.planner, "tracker": s.tracker, "point": s.scenario, **by_scenario[s.scenario],
             "n": s.n, "perched": s.perched, "success_rate": s.perched / s.n,
+            "success_ci_low": s.success_ci_low, "success_ci_high": s.success_ci_high,
             "contact_error_mean_cm": s.contact_error_mean_cm, "contact_z_mean_cm": s.contact_z_mean_cm,
             "pitch_mean_deg": s.pitch_mean_deg, "pitch_sd_deg": s.pitch_sd_deg,
             "time_to_contact_mean_s": _mean(contact_times.get((s.planner, s.tracker, s.scenario), [])),
@@ -65,9 +67,12 @@ def sweep_figures(out_dir: Path, table: list[dict], sweep: dict) -> list[Path]:
             sel.sort(key=lambda r: r[name])
             x = [r[name] for r in sel]
             label = f"{planner} + {tracker}"
-            ax1.plot(x, [100 * r["success_rate"] for r in sel], "o-", label=label)
+            line, = ax1.plot(x, [100 * r["success_rate"] for r in sel], "o-", label=label)
+            ax1.fill_between(x, [100 * r["success_ci_low"] for r in sel], [100 * r["success_ci_high"] for r in sel],
+                             color=line.get_color(), alpha=0.15, linewidth=0)
             ax2.plot(x, [r["contact_error_mean_cm"] for r in sel], "o-", label=label)
-        ax1.set_ylabel("perched (%)")
+        n = max((r["n"] for r in table), default=0)
+        ax1.set_ylabel(f"perched (%), band: 95 % Wilson interval, n = {n}")
         ax1.set_ylim(-5, 105)
         ax2.set_ylabel("mean contact error of perched flights (cm)")
         for ax in (ax1, ax2):
@@ -94,10 +99,11 @@ def build_sweep_report(out_dir: Path, rows: list[dict], sweep: dict) -> Path:
         w.writeheader()
         w.writerows(table)
     figures = sweep_figures(out_dir, table, sweep)
-    md_rows = [["planner", "tracker", *names, "perched", "mean contact error (cm)", "mean z (cm)", "pitch (deg)",
+    md_rows = [["planner", "tracker", *names, "perched [95 % CI]", "mean contact error (cm)", "mean z (cm)", "pitch (deg)",
                 "time to contact (s)"]]
     for r in table:
-        md_rows.append([r["planner"], r["tracker"], *(f"{r[k]:g}" for k in names), f"{r['perched']}/{r['n']}",
+        md_rows.append([r["planner"], r["tracker"], *(f"{r[k]:g}" for k in names),
+                        f"{r['perched']}/{r['n']} {percent_interval(r['success_ci_low'], r['success_ci_high'])}",
                         _f(r["contact_error_mean_cm"]), _f(r["contact_z_mean_cm"]),
                         f"{_f(r['pitch_mean_deg'])} ± {_f(r['pitch_sd_deg'])}", _f(r["time_to_contact_mean_s"])])
     lines = ["# perchbench sweep", "", f"Base scenario `{sweep.get('base_scenario', '?')}`; swept: "

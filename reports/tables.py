@@ -2,25 +2,16 @@
 
 Contact statistics (mean and SD of contact y, z in cm and pitch in degrees) are over the perched
 flights, as in the paper's table where every flight perched; the success count says how many those
-are. SD is the sample standard deviation (ddof = 1). Planning-time median and p95 are over every
-launch the planner was called on.
+are, with the 95 % Wilson interval of the success rate (``997/1000 [99.1, 99.9] %``). SD is the sample
+standard deviation (ddof = 1). Planning-time median and p95 are over every launch the planner was
+called on. Computed with pandas from the typed results frame (:func:`perchbench.load`).
 """
 
 from __future__ import annotations
 
-from collections import Counter
 from dataclasses import dataclass
 
 import numpy as np
-
-
-def _floats(rows: list[dict], key: str) -> np.ndarray:
-    vals = [r.get(key, "") for r in rows]
-    return np.array([float(v) for v in vals if v not in ("", None)], dtype=float)
-
-
-def _is_true(value) -> bool:
-    return value is True or str(value) == "True"
 
 
 @dataclass(frozen=True)
@@ -42,10 +33,22 @@ class GroupSummary:
     plan_time_p95_ms: float
     feasible: int
     tracking_rms_mean_cm: float
+    success_ci_low: float = float("nan")
+    success_ci_high: float = float("nan")
 
     @property
     def label(self) -> str:
         return f"{self.planner} + {self.tracker} / {self.scenario}"
+
+    @property
+    def perched_text(self) -> str:
+        """``perched/n [low, high] %`` with the 95 % Wilson interval of the success rate."""
+        return f"{self.perched}/{self.n} {percent_interval(self.success_ci_low, self.success_ci_high)}"
+
+
+def percent_interval(low: float, high: float) -> str:
+    """A rate interval as ``[99.1, 99.9] %`` (one decimal; "-" when undefined)."""
+    return "-" if low != low else f"[{100 * low:.1f}, {100 * high:.1f}] %"
 
 
 def wilson_interval(successes: int, n: int, z: float = 1.96) -> tuple[float, float]:
@@ -64,38 +67,44 @@ def wilson_interval(successes: int, n: int, z: float = 1.96) -> tuple[float, flo
     return float(max(0.0, (centre - half) / denom)), float(min(1.0, (centre + half) / denom))
 
 
-def _mean_sd(x: np.ndarray) -> tuple[float, float]:
-    if x.size == 0:
-        return float("nan"), float("nan")
-    return float(np.mean(x)), float(np.std(x, ddof=1)) if x.size > 1 else 0.0
+def summarize(rows) -> list[GroupSummary]:
+    """One :class:`GroupSummary` per (planner, tracker, scenario), in first-seen order. ``rows``: a
+    results table (the rows of :func:`perchbench.results_schema.read_results`, or the DataFrame of
+    :func:`perchbench.load`); computed with a pandas group-by."""
+    import pandas as pd
 
-
-def summarize(rows: list[dict]) -> list[GroupSummary]:
-    """One :class:`GroupSummary` per (planner, tracker, scenario), in first-seen order."""
-    groups: dict[tuple, list[dict]] = {}
-    for r in rows:
-        groups.setdefault((r["planner"], r["tracker"], r["scenario"]), []).append(r)
+    from perchbench.results_schema import to_frame
+    frame = rows if isinstance(rows, pd.DataFrame) else to_frame(list(rows))
     out = []
-    for (p, t, s), g in groups.items():
-        ok = [r for r in g if _is_true(r["success"])]
-        y = _mean_sd(_floats(ok, "contact_y_cm"))
-        z = _mean_sd(_floats(ok, "contact_z_cm"))
-        pitch = _mean_sd(_floats(ok, "pitch_deg"))
-        times = _floats(g, "plan_time_ms")
-        err = _floats(ok, "contact_error_cm")
-        rms = _floats(g, "tracking_rms_cm")
+    for (p, t, s), g in frame.groupby(["planner", "tracker", "scenario"], sort=False):
+        ok = g[g["success"]]
+        n, perched = len(g), len(ok)
+        low, high = wilson_interval(perched, n)
         out.append(GroupSummary(
-            planner=p, tracker=t, scenario=s, n=len(g), perched=len(ok),
-            reasons=dict(Counter(r["reason"] for r in g)),
-            contact_y_mean_cm=y[0], contact_y_sd_cm=y[1], contact_z_mean_cm=z[0], contact_z_sd_cm=z[1],
-            pitch_mean_deg=pitch[0], pitch_sd_deg=pitch[1],
-            contact_error_mean_cm=float(np.mean(err)) if err.size else float("nan"),
-            plan_time_median_ms=float(np.median(times)) if times.size else float("nan"),
-            plan_time_p95_ms=float(np.percentile(times, 95)) if times.size else float("nan"),
-            feasible=sum(1 for r in g if _is_true(r.get("feasible"))),
-            tracking_rms_mean_cm=float(np.mean(rms)) if rms.size else float("nan"),
+            planner=p, tracker=t, scenario=s, n=n, perched=perched,
+            reasons={k: int(v) for k, v in g["reason"].value_counts(sort=False).items()},
+            contact_y_mean_cm=_mean(ok["contact_y_cm"]), contact_y_sd_cm=_sd(ok["contact_y_cm"]),
+            contact_z_mean_cm=_mean(ok["contact_z_cm"]), contact_z_sd_cm=_sd(ok["contact_z_cm"]),
+            pitch_mean_deg=_mean(ok["pitch_deg"]), pitch_sd_deg=_sd(ok["pitch_deg"]),
+            contact_error_mean_cm=_mean(ok["contact_error_cm"]),
+            plan_time_median_ms=float(g["plan_time_ms"].median()) if g["plan_time_ms"].notna().any() else float("nan"),
+            plan_time_p95_ms=float(g["plan_time_ms"].quantile(0.95)) if g["plan_time_ms"].notna().any() else float("nan"),
+            feasible=int(g["feasible"].fillna(False).sum()),
+            tracking_rms_mean_cm=_mean(g["tracking_rms_cm"]),
+            success_ci_low=low, success_ci_high=high,
         ))
     return out
+
+
+def _mean(x) -> float:
+    x = x.dropna()
+    return float(x.mean()) if len(x) else float("nan")
+
+
+def _sd(x) -> float:
+    """Sample SD (ddof = 1); 0 for one value, NaN for none."""
+    x = x.dropna()
+    return float(x.std(ddof=1)) if len(x) > 1 else (0.0 if len(x) == 1 else float("nan"))
 
 
 def _fmt(x: float, digits: int = 2) -> str:
@@ -104,13 +113,13 @@ def _fmt(x: float, digits: int = 2) -> str:
 
 def summary_table(summaries: list[GroupSummary]) -> list[list[str]]:
     """Header + one row per group: the comparison table (terminal and Markdown)."""
-    header = ["planner", "tracker", "scenario", "perched", "y mean ± SD (cm)", "z mean ± SD (cm)",
+    header = ["planner", "tracker", "scenario", "perched [95 % CI]", "y mean ± SD (cm)", "z mean ± SD (cm)",
               "pitch mean ± SD (deg)", "plan median / p95 (ms)", "feasible", "failures"]
     rows = [header]
     for s in summaries:
         failures = ", ".join(f"{k} {v}" for k, v in sorted(s.reasons.items()) if k != "perched") or "-"
         rows.append([
-            s.planner, s.tracker, s.scenario, f"{s.perched}/{s.n}",
+            s.planner, s.tracker, s.scenario, s.perched_text,
             f"{_fmt(s.contact_y_mean_cm)} ± {_fmt(s.contact_y_sd_cm)}",
             f"{_fmt(s.contact_z_mean_cm)} ± {_fmt(s.contact_z_sd_cm)}",
             f"{_fmt(s.pitch_mean_deg)} ± {_fmt(s.pitch_sd_deg)}",

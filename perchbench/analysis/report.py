@@ -36,7 +36,8 @@ def _num(v: float, digits: int = 1) -> str:
     return f"{v:.{digits}f}"
 
 
-def bode_figures(loops: list[Loop], omega: np.ndarray, margins: dict[str, LoopMargins], out: Path) -> list[Path]:
+def bode_figures(loops: list[Loop], omega: np.ndarray, margins: dict[str, LoopMargins], out: Path,
+                 scenario: str = "") -> list[Path]:
     """One PNG per (operating point, loop) with every axis; crossovers marked."""
     import matplotlib
     matplotlib.use("Agg")
@@ -69,7 +70,8 @@ def bode_figures(loops: list[Loop], omega: np.ndarray, margins: dict[str, LoopMa
         ax_m.set_ylim(-80, 80)
         ax_p.set_ylim(-540, 90)
         ax_m.legend(loc="upper right")
-        ax_m.set_title(f"{members[0].tracker}: {loop} loop at {point} (open loop L)")
+        ax_m.set_title(f"{members[0].tracker}: {loop} loop at {point} (open loop L)"
+                       + (f", plant scenario {scenario}" if scenario else ""))
         ax_m.grid(True, which="both", alpha=0.3)
         ax_p.grid(True, which="both", alpha=0.3)
         fig.tight_layout()
@@ -125,7 +127,7 @@ def analyze(tracker: str, vehicle: str = "default", scenario: str = "nominal", o
 
     omega = settings.omega
     margins = {lp.label: loop_margins(lp.open_loop, omega) for lp in loops if lp.open_loop is not None}
-    figures = bode_figures(loops, omega, margins, out)
+    figures = bode_figures(loops, omega, margins, out, sc.name)
     write_json(out / "analysis.json", tracker, config, ctx, loops, margins, command)
     (out / "analysis.md").write_text(markdown(tracker, config, ctx, loops, margins, figures, command))
     return out
