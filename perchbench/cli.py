@@ -338,9 +338,10 @@ def main(argv: list[str] | None = None) -> int:
     if args.command is None:
         parser.print_help()
         return 0
-    if args.command in ("run", "compare", "sweep"):
+    if args.command in ("run", "compare", "sweep") and argv is None:
+        # the perchbench command itself (not a call from Python): before numpy, scipy, CasADi load
         from perchbench.timing import limit_threads_in_environment
-        limit_threads_in_environment(1)  # before numpy, scipy, numba, CasADi load: fair planning timings
+        limit_threads_in_environment(1)
     with warnings.catch_warnings():
         warnings.showwarning = _WarningPrinter()
         return _main(parser, args)

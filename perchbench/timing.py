@@ -3,9 +3,9 @@
 A planner's wall time depends on what else runs on the cores. With ``--workers 2`` on a 2-core machine,
 each worker's BLAS / OpenMP / numba pools would otherwise start one thread per core, four threads fight
 for two cores, and planning looks 3x slower than with ``--workers 1``. So a benchmark run gives each
-worker ``threads_per_worker`` threads (default 1), set in the environment before numpy, scipy, numba or
-CasADi load (:func:`limit_threads_in_environment`, called by the CLI) and again through threadpoolctl and
-numba in every worker (:func:`limit_threads`). Each plan is timed twice: wall time (``plan_time_ms``,
+worker ``threads_per_worker`` threads (default 1), set in the environment before numpy, scipy or CasADi
+load (:func:`limit_threads_in_environment`, called by the ``perchbench`` command) and again through
+threadpoolctl and numba in every worker (:func:`limit_threads`, :func:`thread_limits`). Each plan is timed twice: wall time (``plan_time_ms``,
 ``time.perf_counter``) and the process's CPU time (``plan_cpu_ms``, ``time.process_time``). With one
 thread the two agree unless the core was shared; CPU time is the figure that does not depend on the
 load. ``config.json`` and ``summary.md`` record the workers, threads, CPU model and load average
@@ -20,8 +20,10 @@ import os
 import platform
 
 THREAD_VARIABLES = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "BLIS_NUM_THREADS",
-                    "VECLIB_MAXIMUM_THREADS", "NUMEXPR_NUM_THREADS", "NUMBA_NUM_THREADS")
-"""The environment variables the thread pools of numpy/scipy (BLAS, OpenMP), CasADi's MUMPS and numba read at load."""
+                    "VECLIB_MAXIMUM_THREADS", "NUMEXPR_NUM_THREADS")
+"""The environment variables the thread pools of numpy/scipy (BLAS, OpenMP) and CasADi's MUMPS read at
+load. numba's pool is capped with ``numba.set_num_threads`` instead: numba refuses a changed
+``NUMBA_NUM_THREADS`` once its threads run."""
 
 
 def limit_threads_in_environment(threads: int) -> None:
