@@ -111,6 +111,10 @@ def _fmt(x: float, digits: int = 2) -> str:
     return "-" if x != x else f"{x:.{digits}f}"
 
 
+def _mean_sd_text(mean: float, sd: float) -> str:
+    return "-" if mean != mean else f"{_fmt(mean)} ± {_fmt(sd)}"
+
+
 def summary_table(summaries: list[GroupSummary]) -> list[list[str]]:
     """Header + one row per group: the comparison table (terminal and Markdown)."""
     header = ["planner", "tracker", "scenario", "perched [95 % CI]", "y mean ± SD (cm)", "z mean ± SD (cm)",
@@ -120,9 +124,9 @@ def summary_table(summaries: list[GroupSummary]) -> list[list[str]]:
         failures = ", ".join(f"{k} {v}" for k, v in sorted(s.reasons.items()) if k != "perched") or "-"
         rows.append([
             s.planner, s.tracker, s.scenario, s.perched_text,
-            f"{_fmt(s.contact_y_mean_cm)} ± {_fmt(s.contact_y_sd_cm)}",
-            f"{_fmt(s.contact_z_mean_cm)} ± {_fmt(s.contact_z_sd_cm)}",
-            f"{_fmt(s.pitch_mean_deg)} ± {_fmt(s.pitch_sd_deg)}",
+            _mean_sd_text(s.contact_y_mean_cm, s.contact_y_sd_cm),
+            _mean_sd_text(s.contact_z_mean_cm, s.contact_z_sd_cm),
+            _mean_sd_text(s.pitch_mean_deg, s.pitch_sd_deg),
             f"{_fmt(s.plan_time_median_ms, 3)} / {_fmt(s.plan_time_p95_ms, 3)}",
             f"{s.feasible}/{s.n}", failures,
         ])
