@@ -10,27 +10,18 @@ Conventions (frames, signs, units) are in ``docs/conventions.md``; every module 
 __version__ = "0.1.0"
 
 
-def load(out_dir):
-    """A results folder's ``results.csv`` as a typed ``pandas.DataFrame`` (one row per launch x
-    planner x tracker x scenario; see ``docs/results.md``)::
-
-        import perchbench
-        df = perchbench.load("runs/<folder>")
-        df.groupby(["planner", "tracker", "scenario"]).success.mean()
-    """
-    from perchbench.results_schema import load as _load
-    return _load(out_dir)
+_API = {"run": "perchbench.api", "fly": "perchbench.api", "load": "perchbench.results_schema"}
+"""The Python API (``docs/api.md``), imported on first use so that ``import perchbench`` and the CLI stay light:
+``perchbench.run`` and ``perchbench.fly`` (:mod:`perchbench.api`), ``perchbench.load``
+(:func:`perchbench.results_schema.load`)."""
 
 
-def run(*args, **kwargs):
-    """Every planner x tracker x scenario on the same seeded launches, as a typed DataFrame
-    (:func:`perchbench.api.run`; ``docs/api.md``)."""
-    from perchbench.api import run as _run
-    return _run(*args, **kwargs)
+def __getattr__(name: str):
+    if name in _API:
+        import importlib
+        return getattr(importlib.import_module(_API[name]), name)
+    raise AttributeError(f"module 'perchbench' has no attribute {name!r}")
 
 
-def fly(*args, **kwargs):
-    """One launch planned and flown: its plan, log (a DataFrame per plant step) and metrics
-    (:func:`perchbench.api.fly`; ``docs/api.md``)."""
-    from perchbench.api import fly as _fly
-    return _fly(*args, **kwargs)
+def __dir__() -> list[str]:
+    return sorted([*globals(), *_API])

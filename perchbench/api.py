@@ -20,7 +20,7 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any, Sequence
 
-from perchbench.errors import PlanFailed, UserInputError
+from perchbench.errors import UserInputError
 from perchbench.launches import Launch
 
 
@@ -94,7 +94,7 @@ def fly(planner: str, tracker: str = "pd-geometric", launch: Launch | int | None
     import pandas as pd
 
     from perchbench.config import merge_config
-    from perchbench.feasibility import check_feasibility
+    from perchbench.harness import FEASIBILITY_MARGIN, base_row, plan_launches
     from perchbench.launches import load_launch_set
     from perchbench.metrics import SuccessCriteria, flight_metrics
     from perchbench.registry import planner_class, tracker_class
@@ -119,14 +119,12 @@ def fly(planner: str, tracker: str = "pd-geometric", launch: Launch | int | None
     criteria = SuccessCriteria.from_overrides(overrides.get("criteria"))
     sim = SimulationConfig(**merge_config(asdict(SimulationConfig()), overrides.get("simulation"), "simulation"))
     plan_obj.setup()
-    base = {"planner": planner, "tracker": tracker, "scenario": sc.name, "seed": seed, "launch": launch.index}
-    try:
-        trajectory = plan_obj.plan(launch)
-    except PlanFailed as err:
-        return Flight(launch, None, {**base, "success": False, "reason": "plan_failed", "detail": str(err)}, None, None)
-    report = check_feasibility(trajectory, veh)
-    result = fly_batch(track, sc.plant_vehicle(veh), sc, target, [trajectory], [launch], sim, record=[0], seed=seed)[0]
-    metrics = {**base, "feasible": report.feasible, "plan_duration_s": trajectory.duration,
-               **flight_metrics(result, target, criteria)}
+    record = plan_launches(plan_obj, [launch], veh, FEASIBILITY_MARGIN)[0]  # timed and checked as in a run
+    base = base_row(planner, tracker, sc.name, seed, record)
+    if record.trajectory is None:
+        return Flight(launch, None, {**base, "success": False, "reason": "plan_failed"}, None, None)
+    result = fly_batch(track, sc.plant_vehicle(veh), sc, target, [record.trajectory], [launch], sim, record=[0],
+                       seed=seed)[0]
+    metrics = {**base, **flight_metrics(result, target, criteria)}
     log = pd.DataFrame(flight_table(result.log), columns=list(FLIGHT_COLUMNS))
-    return Flight(launch, trajectory, metrics, log, result)
+    return Flight(launch, record.trajectory, metrics, log, result)

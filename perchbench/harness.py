@@ -28,10 +28,15 @@ the main process dies, however it dies.
 
 from __future__ import annotations
 
+import ctypes
 import errno
 import math
 import os
 import platform
+import signal
+import socket
+import subprocess
+import sys
 import threading
 import time
 import warnings
@@ -68,6 +73,9 @@ SPEC_KEYS = ("planners", "trackers", "scenarios", "n", "seed", "launches", "vehi
              "overrides", "feasibility_margin", "retime", "point_overrides")
 """The settings that define a run's results (stored in config.json, checked on resume)."""
 
+FEASIBILITY_MARGIN = 0.05
+"""Default margin of the feasibility check of every plan (``perchbench.feasibility``)."""
+
 SPEC_DEFAULTS = {"retime": "none", "point_overrides": {}}
 """Values of settings that older config.json files do not store (their runs had them at this value)."""
 
@@ -96,7 +104,7 @@ class RunSpec:
     force: bool = False
     overrides: dict[str, dict] = field(default_factory=dict)
     batch_size: int = 64
-    feasibility_margin: float = 0.05
+    feasibility_margin: float = FEASIBILITY_MARGIN
     progress: bool = True
     command: str = ""
     skip_incompatible: bool = False
@@ -264,10 +272,11 @@ def plan_launches(planner, launches, vehicle: Vehicle, margin: float,
     return records
 
 
-def _base_row(task: Task, tracker: str, scenario: str, rec: PlanRecord) -> dict:
+def base_row(planner: str, tracker: str, scenario: str, seed: int, rec: PlanRecord) -> dict:
+    """The columns of a result row that come from the launch and its plan (the flight adds the rest)."""
     la = rec.launch
     return {
-        "planner": task.planner, "tracker": tracker, "scenario": scenario, "seed": task.seed,
+        "planner": planner, "tracker": tracker, "scenario": scenario, "seed": seed,
         "launch": la.index, "detail": rec.detail, "plan_time_ms": rec.plan_time_ms,
         "plan_cpu_ms": rec.plan_cpu_ms, "retime_ms": rec.retime_ms,
         "feasible": rec.feasible,
@@ -296,7 +305,7 @@ def _run_task(task: Task, cache: _PlannerCache | None) -> TaskResult:
     rows, flights = [], []
     for t_name, s_index in task.combos:
         scenario = task.scenarios[s_index]
-        rows += [{**_base_row(task, t_name, scenario.name, r), "success": False, "reason": "plan_failed"}
+        rows += [{**base_row(task.planner, t_name, scenario.name, task.seed, r), "success": False, "reason": "plan_failed"}
                  for r in plans if r.trajectory is None]
         if not ok:
             continue
@@ -306,7 +315,7 @@ def _run_task(task: Task, cache: _PlannerCache | None) -> TaskResult:
                       [r.trajectory for r in ok], [r.launch for r in ok], task.sim_config, record=record,
                       seed=task.seed)
         for rec, res in zip(ok, results):
-            rows.append({**_base_row(task, t_name, scenario.name, rec),
+            rows.append({**base_row(task.planner, t_name, scenario.name, task.seed, rec),
                          **flight_metrics(res, task.target, task.criteria)})
             if res.log is not None:
                 flights.append((flight_filename(task.planner, t_name, scenario.name, rec.launch.index), res.log))
@@ -670,9 +679,6 @@ def _worker_init(parent_pid: int, threads: int) -> None:
     when the parent dies (``PR_SET_PDEATHSIG``); everywhere a watchdog thread polls the parent id."""
     limit_threads(threads)
     try:
-        import ctypes
-        import signal
-
         libc = ctypes.CDLL(None, use_errno=True)
         libc.prctl(1, int(signal.SIGKILL), 0, 0, 0)  # PR_SET_PDEATHSIG = 1
     except (OSError, AttributeError):
@@ -769,15 +775,12 @@ def check_ray_address(address: str, timeout_s: float = RAY_CONNECT_TIMEOUT_S) ->
                 import grpc  # noqa: F401
             except ImportError:
                 raise UserInputError("--ray-address ray://... needs the Ray Client: pip install 'perchbench[ray]'") from None
-        import socket
         try:
             with socket.create_connection((host.strip("[]"), int(port_text)), timeout=timeout_s):
                 pass
         except OSError as err:
             reason = "timed out" if isinstance(err, socket.timeout) else (err.strerror or str(err))
             raise UserInputError(f"--ray-address {address}: cannot connect within {timeout_s:g} s ({reason})") from None
-    import subprocess
-    import sys
     try:
         probe = subprocess.run([sys.executable, "-c", _RAY_PROBE, address], capture_output=True, text=True,
                                timeout=timeout_s)

@@ -28,6 +28,8 @@ is false, the functions run as (very slow) Python, and callers use their numpy/t
 from __future__ import annotations
 
 import math
+import os
+from pathlib import Path
 
 import numpy as np
 
@@ -52,8 +54,6 @@ def cache_is_warm(name: str) -> bool:
     """True when the on-disk cache of kernel ``name`` exists (numba then loads it instead of compiling,
     which takes seconds on a first run). Looks where numba puts it: ``__pycache__`` beside this file,
     else ``NUMBA_CACHE_DIR``."""
-    import os
-    from pathlib import Path
     places = [Path(__file__).parent / "__pycache__"]
     if os.environ.get("NUMBA_CACHE_DIR"):
         places.append(Path(os.environ["NUMBA_CACHE_DIR"]))

@@ -33,46 +33,31 @@ def limit_threads_in_environment(threads: int) -> None:
         os.environ.setdefault(name, str(threads))
 
 
-def limit_threads(threads: int) -> None:
+def limit_threads(threads: int):
     """Cap the thread pools of libraries already loaded in this process (BLAS and OpenMP through
-    threadpoolctl, numba's parallel pool)."""
-    try:
-        from threadpoolctl import threadpool_limits
-        threadpool_limits(threads)
-    except ImportError:  # pragma: no cover - threadpoolctl is a dependency
-        pass
-    try:
-        import numba
-        numba.set_num_threads(max(1, min(threads, numba.config.NUMBA_NUM_THREADS)))
-    except (ImportError, ValueError):  # pragma: no cover
-        pass
+    threadpoolctl, numba's parallel pool) at ``threads``; returns a function that restores them."""
+    import numba
+    from threadpoolctl import threadpool_limits
+
+    numba_before = numba.get_num_threads()
+    numba.set_num_threads(max(1, min(threads, numba.config.NUMBA_NUM_THREADS)))
+    limiter = threadpool_limits(threads)
+
+    def restore() -> None:
+        limiter.restore_original_limits()
+        numba.set_num_threads(numba_before)
+    return restore
 
 
 @contextlib.contextmanager
 def thread_limits(threads: int):
     """:func:`limit_threads` for the duration of a ``with`` block (the serial path runs in the caller's
     process, whose pools are restored afterwards)."""
+    restore = limit_threads(threads)
     try:
-        from threadpoolctl import threadpool_limits
-    except ImportError:  # pragma: no cover
-        threadpool_limits = None
-    numba_before = None
-    try:
-        import numba
-        numba_before = numba.get_num_threads()
-        numba.set_num_threads(max(1, min(threads, numba.config.NUMBA_NUM_THREADS)))
-    except (ImportError, ValueError):  # pragma: no cover
-        pass
-    try:
-        if threadpool_limits is None:
-            yield
-        else:
-            with threadpool_limits(threads):
-                yield
+        yield
     finally:
-        if numba_before is not None:
-            import numba
-            numba.set_num_threads(numba_before)
+        restore()
 
 
 def cpu_model() -> str:
