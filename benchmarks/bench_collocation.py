@@ -34,7 +34,7 @@ from perchbench.config import parse_key_values
 from perchbench.feasibility import check_feasibility
 from perchbench.launches import load_launch_set
 from perchbench.vehicle import load_vehicle
-from planners.collocation import CollocationPlanner
+from perchbench.planners.collocation import CollocationPlanner
 
 
 def run_mode(mode: str, vehicle, launch_set, launches, overrides: dict, repeat: int) -> dict:

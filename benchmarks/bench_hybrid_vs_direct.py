@@ -15,7 +15,7 @@ import csv
 from pathlib import Path
 
 from perchbench.cli import main
-from reports.tables import wilson_interval
+from perchbench.reports.tables import wilson_interval
 
 FACTORS = {
     "mass+15%": "mass_scale = 1.15\n",

@@ -22,7 +22,7 @@ from perchbench.config import parse_key_values
 from perchbench.feasibility import check_feasibility
 from perchbench.launches import load_launch_set
 from perchbench.vehicle import load_vehicle
-from planners.minsnap import MinSnapPlanner
+from perchbench.planners.minsnap import MinSnapPlanner
 
 
 def main(argv=None) -> int:

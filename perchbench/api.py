@@ -60,7 +60,7 @@ def run(planners: str | Sequence[str], trackers: str | Sequence[str] = ("pd-geom
                        retime=retime, skip_incompatible=True, command="perchbench.run(...)")
         folder = Harness(spec).run()
         if scratch is None:
-            from reports.markdown import build_report
+            from perchbench.reports.markdown import build_report
             build_report(folder)
         return load(folder)
     finally:

@@ -233,8 +233,8 @@ def _given(args, planners, trackers, scenarios) -> dict:
 def _run(args, planners, trackers, scenarios, extra_config=None, point_overrides=None) -> int:
     from perchbench.harness import Harness, RunSpec, resume_spec
     from perchbench.results import read_results
-    from reports.markdown import build_report
-    from reports.tables import format_text_table, summarize, summary_table
+    from perchbench.reports.markdown import build_report
+    from perchbench.reports.tables import format_text_table, summarize, summary_table
 
     workers = args.workers or os.cpu_count() or 1
     command = " ".join(["perchbench"] + sys.argv[1:])
@@ -306,7 +306,7 @@ def _animate(args) -> int:
     if not args.dir.is_dir():
         raise UserInputError(f"results folder not found: {args.dir}")
     from perchbench.results_schema import read_config
-    from reports.animation import animate, find_flight
+    from perchbench.reports.animation import animate, find_flight
     flight = find_flight(args.dir, args.launch, args.planner, args.tracker, args.scenario)
     out = args.out or args.dir / f"animation-{flight.stem}.gif"
     if out.suffix.lower() != ".gif":
@@ -319,7 +319,7 @@ def _animate(args) -> int:
 
 def _margins_text(analysis_md: Path) -> str:
     """The margins table of ``analysis.md`` as a terminal table (the main columns)."""
-    from reports.tables import format_text_table
+    from perchbench.reports.tables import format_text_table
     text = analysis_md.read_text(encoding="utf-8")
     section = text.split("## Margins", 1)[-1].split("\n## ", 1)[0]
     rows = [[c.strip().replace("**", "") for c in line.strip().strip("|").split("|")]
@@ -378,7 +378,7 @@ def _main(parser: argparse.ArgumentParser, args) -> int:
                   "(e.g. collocation.weight_time, pd-geometric.design.attitude_zeta)")
             return 0
         if args.command == "report":
-            from reports.markdown import build_report
+            from perchbench.reports.markdown import build_report
             if not args.dir.is_dir():
                 raise UserInputError(f"results folder not found: {args.dir}")
             print(build_report(args.dir))

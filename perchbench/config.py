@@ -1,14 +1,18 @@
 """Component configuration: each planner and tracker ships a TOML file beside its module with every
-parameter and its default; users override any of them with ``--set NAME.KEY=VALUE`` (NAME: the planner or tracker).
-Overrides are checked against the defaults: unknown keys and values of the wrong type are errors that
-name the key and list what is allowed.
+parameter and its default, and declares a settings schema: a frozen dataclass whose fields are those
+parameters, with their types and allowed values (:func:`setting`). Users override any of them with
+``--set NAME.KEY=VALUE`` (NAME: the planner or tracker). Overrides are checked against the schema:
+unknown keys, values of the wrong type, numbers out of range and strings outside the choices are
+errors that name the key and say what is allowed. The checked settings stay a plain dict (the
+component's ``config``, which ``config.json`` records).
 """
 
 from __future__ import annotations
 
 import copy
 import math
-from dataclasses import dataclass
+import typing
+from dataclasses import dataclass, field, fields, is_dataclass
 from pathlib import Path
 from typing import Any
 
@@ -45,17 +49,97 @@ FRACTION = Range(0.0, 1.0, high_open=True)
 COUNT = Range(1, 10_000)
 
 
-def check_ranges(config: dict[str, Any], ranges: dict[str, Range], where: str) -> None:
-    """Raise :class:`UserInputError` for a setting outside its :class:`Range` (keys ``TABLE.KEY`` reach into tables)."""
-    for key, allowed in ranges.items():
-        node: Any = config
-        for part in key.split("."):
-            node = node.get(part) if isinstance(node, dict) else None
-        if node is None or isinstance(node, (bool, str)):
+def setting(allowed: Range | None = None, *, choices: tuple[str, ...] = ()) -> Any:
+    """A field of a settings schema, with its allowed values: ``allowed`` for a number (each element of
+    a list of numbers), ``choices`` for a string. The field has no default: the component's TOML gives it.
+
+    Example: ``epsilon_m: float = setting(NON_NEGATIVE)``, ``gains: str = setting(choices=("design", "manual"))``.
+    """
+    return field(metadata={"range": allowed, "choices": tuple(choices)})
+
+
+def _has_type(value: Any, kind: Any) -> bool:
+    """Whether a TOML value is of a schema type (``bool``, ``int``, ``float``, ``str``, ``list[T]``)."""
+    if kind is bool:
+        return isinstance(value, bool)
+    if kind is int:
+        return isinstance(value, int) and not isinstance(value, bool)
+    if kind in (float, str):
+        return isinstance(value, kind)
+    if typing.get_origin(kind) is list:
+        (item,) = typing.get_args(kind) or (Any,)
+        return isinstance(value, list) and (item is Any or all(_has_type(v, item) for v in value))
+    raise TypeError(f"settings type {kind!r} is not supported (bool, int, float, str, list[...], a settings dataclass)")
+
+
+def _numeric(kind: Any) -> bool:
+    return kind in (int, float) or (typing.get_origin(kind) is list and typing.get_args(kind)[:1] in ((int,), (float,)))
+
+
+def check_schema_defaults(schema: type, defaults: dict[str, Any], source: str) -> None:
+    """Raise ``TypeError`` unless ``defaults`` (a component's TOML, named ``source``) gives every field of
+    the settings dataclass ``schema`` a value of its declared type, within its range and choices, and
+    has no other key. A mismatch is a bug of the component, not of the user's input."""
+    hints = typing.get_type_hints(schema)
+    names = [f.name for f in fields(schema)]
+    missing = [n for n in names if n not in defaults]
+    extra = sorted(set(defaults) - set(names))
+    if missing or extra:
+        raise TypeError(f"{source} does not match {schema.__name__}: "
+                        + "; ".join(([f"no default for {', '.join(missing)}"] if missing else [])
+                                    + ([f"{', '.join(extra)} not declared"] if extra else [])))
+    for f in fields(schema):
+        kind, value = hints[f.name], defaults[f.name]
+        allowed, choices = f.metadata.get("range"), f.metadata.get("choices", ())
+        if is_dataclass(kind):
+            if not isinstance(value, dict):
+                raise TypeError(f"{source}: '{f.name}' must be a table ({kind.__name__})")
+            check_schema_defaults(kind, value, f"{source} [{f.name}]")
             continue
-        for value in node if isinstance(node, list) else [node]:
-            if isinstance(value, (int, float)) and not isinstance(value, bool) and not allowed.contains(value):
-                raise UserInputError(f"{where}: parameter '{key}' must be in {allowed}, got {value!r:.40}")
+        if not _has_type(value, kind):
+            raise TypeError(f"{source}: '{f.name}' = {value!r} is not of the declared type {kind!r}")
+        if allowed is not None and not _numeric(kind):
+            raise TypeError(f"{schema.__name__}.{f.name}: a range needs a number or a list of numbers")
+        if choices and kind is not str:
+            raise TypeError(f"{schema.__name__}.{f.name}: choices need a str setting")
+        values = value if isinstance(value, list) else [value]
+        if (allowed is not None and not all(allowed.contains(v) for v in values)) or (choices and value not in choices):
+            raise TypeError(f"{source}: the default of '{f.name}', {value!r}, is not allowed by {schema.__name__}")
+
+
+def _either(choices: tuple[str, ...]) -> str:
+    quoted = [repr(c) for c in choices]
+    return quoted[0] if len(quoted) == 1 else f"{', '.join(quoted[:-1])} or {quoted[-1]}"
+
+
+def check_settings(schema: type, config: dict[str, Any], where: str, prefix: str = "") -> None:
+    """Raise :class:`UserInputError` for a value of ``config`` outside its field's range or choices in
+    the settings dataclass ``schema`` (nested schemas are tables; their keys read ``TABLE.KEY``)."""
+    hints = typing.get_type_hints(schema)
+    for f in fields(schema):
+        key, value = prefix + f.name, config[f.name]
+        if is_dataclass(hints[f.name]):
+            check_settings(hints[f.name], value, where, f"{key}.")
+            continue
+        allowed, choices = f.metadata.get("range"), f.metadata.get("choices", ())
+        if allowed is not None:
+            for v in value if isinstance(value, list) else [value]:
+                if not allowed.contains(v):
+                    raise UserInputError(f"{where}: parameter '{key}' must be in {allowed}, got {v!r:.40}")
+        if choices and value not in choices:
+            raise UserInputError(f"{where}: parameter '{key}' must be {_either(choices)}, got {value!r}")
+
+
+def checked_settings(schema: type, defaults: dict[str, Any], overrides: dict[str, Any] | None, where: str,
+                     source: str) -> dict[str, Any]:
+    """``defaults`` updated by ``overrides``, checked against the settings dataclass ``schema``: unknown
+    keys, wrong types (:func:`merge_config`; the defaults are of the declared types), values outside a
+    range or the choices (:func:`check_settings`) raise :class:`UserInputError`. ``source`` names the
+    defaults (the TOML file) for :func:`check_schema_defaults`."""
+    check_schema_defaults(schema, defaults, source)
+    config = merge_config(defaults, overrides, where)
+    check_settings(schema, config, where)
+    return config
 
 
 def load_defaults(path: Path) -> dict[str, Any]:

@@ -8,6 +8,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from perchbench.rotations import project_to_so3
+from perchbench.task import crossing_fraction, interpolate_state
 
 
 @dataclass(frozen=True)
@@ -27,8 +28,9 @@ def interpolate_crossing(x_before: np.ndarray, x_after: np.ndarray, t_before_s: 
 
     Requires ``x_before[0] < wall_x_m <= x_after[0]``.
     """
-    alpha = (wall_x_m - x_before[0]) / (x_after[0] - x_before[0])
-    x = (1 - alpha) * x_before + alpha * x_after
+    alpha = crossing_fraction(x_before[0], x_after[0], wall_x_m)
+    x = np.empty_like(x_before)
+    interpolate_state(x_before, x_after, alpha, x)
     rot = project_to_so3(x[6:15].reshape(3, 3))
     pos = x[0:3].copy()
     pos[0] = wall_x_m

@@ -22,6 +22,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from perchbench.model import numpy_backend
+
 from perchbench.flatness import flat_state
 from perchbench.trajectory import Trajectory
 from perchbench.vehicle import Vehicle
@@ -61,9 +63,9 @@ def check_feasibility(trajectory: Trajectory, vehicle: Vehicle, margin: float = 
     sample = trajectory.sample(t)
     if sample.thrust_n is not None and sample.body_rate_radps is not None:
         thrust, omega = np.asarray(sample.thrust_n, float), np.asarray(sample.body_rate_radps, float)
-        j = vehicle.inertia_kgm2
-        torque = np.gradient(omega, t, axis=0) @ j.T + np.cross(omega, omega @ j.T)
-        motors = np.concatenate([torque, thrust[:, None]], axis=1) @ vehicle.inverse_allocation_matrix.T
+        torque = numpy_backend.body_torque(vehicle.inertia_kgm2, omega, np.gradient(omega, t, axis=0))
+        motors = numpy_backend.motor_commands(vehicle.inverse_allocation_matrix,
+                                              np.concatenate([torque, thrust[:, None]], axis=1))
     else:
         fs = flat_state(vehicle, sample)
         thrust, omega, motors = fs.thrust_n, fs.body_rate_radps, fs.motor_thrust_n

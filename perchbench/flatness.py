@@ -21,6 +21,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from perchbench.model import numpy_backend
+
 from perchbench.rotations import rotation_from_thrust_axis, vee
 from perchbench.trajectory import FlatOutput
 from perchbench.vehicle import Vehicle
@@ -55,7 +57,7 @@ def attitude_and_rates(vehicle: Vehicle, acceleration_mps2, jerk_mps3, yaw_rad, 
     j = np.atleast_2d(jerk_mps3)
     yaw = np.atleast_1d(yaw_rad)
     yaw_rate = np.atleast_1d(yaw_rate_radps)
-    f = a - vehicle.gravity_vector
+    f = numpy_backend.specific_thrust(vehicle.gravity_vector, a)
     f_norm = np.linalg.norm(f, axis=-1)
     b_z = f / f_norm[:, None]
     b_z_dot = (j - np.sum(j * b_z, axis=-1, keepdims=True) * b_z) / f_norm[:, None]
@@ -90,9 +92,8 @@ def flat_state(vehicle: Vehicle, ref: FlatOutput) -> FlatState:
     _, _, _, w_minus = attitude_and_rates(vehicle, a - h * j, j - h * s, yaw - h * yaw_rate,
                                           yaw_rate - h * yaw_acc)
     omega_dot = (w_plus - w_minus) / (2 * h)
-    inertia = vehicle.inertia_kgm2
-    torque = omega_dot @ inertia.T + np.cross(omega, omega @ inertia.T)
-    wrench = np.concatenate([torque, thrust[:, None]], axis=-1)
-    motors = wrench @ vehicle.inverse_allocation_matrix.T
+    torque = numpy_backend.body_torque(vehicle.inertia_kgm2, omega, omega_dot)
+    motors = numpy_backend.motor_commands(vehicle.inverse_allocation_matrix,
+                                          np.concatenate([torque, thrust[..., None]], axis=-1))
     return FlatState(attitude=r, thrust_n=thrust, thrust_rate_nps=thrust_rate, body_rate_radps=omega,
                      body_accel_radps2=omega_dot, torque_nm=torque, motor_thrust_n=motors)

@@ -72,6 +72,15 @@ class Launch:
     rotation: np.ndarray
     body_rate_radps: np.ndarray
 
+    def state(self, vehicle) -> np.ndarray:
+        """The flat state (22,) at launch (``perchbench.model.STATE_LAYOUT``): the launch kinematics, the
+        motors at ``vehicle``'s hover thrust (the vehicle held itself before it was launched)."""
+        x = np.empty(22)
+        x[0:3], x[3:6] = self.position_m, self.velocity_mps
+        x[6:15], x[15:18] = np.asarray(self.rotation, dtype=float).reshape(9), self.body_rate_radps
+        x[18:22] = vehicle.hover_thrust_n / 4
+        return x
+
 
 @dataclass(frozen=True)
 class LaunchSet:

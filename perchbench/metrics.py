@@ -1,6 +1,6 @@
 """From a flight's end to a result row: contact error, pitch at contact, speeds, and the reason.
 
-``reason`` is one of ``perched, missed, bad_attitude, too_fast, floor, timeout, diverged, plan_failed``.
+``reason`` is one of ``perched, missed, bad_attitude, too_fast, floor, diverged, spin, timeout, plan_failed``.
 A contact is ``perched`` when all three success criteria hold; otherwise the first failed one in the
 order contact error (``missed``), attitude (``bad_attitude``), normal speed (``too_fast``).
 Defaults (``SuccessCriteria``): contact error <= 5 cm, |pitch - 90| <= 10 deg, normal speed <= 2 m/s;
@@ -18,8 +18,12 @@ from perchbench.errors import UserInputError
 from perchbench.launches import Target
 from perchbench.rotations import attitude_error_deg, pitch_deg
 from perchbench.simulation import FlightResult
+from perchbench.task import Outcome, Verdict, judge_contact
 
-REASONS = ("perched", "missed", "bad_attitude", "too_fast", "floor", "timeout", "diverged", "plan_failed")
+REASONS = (tuple(v.label for v in Verdict)
+           + tuple(o.label for o in Outcome if o not in (Outcome.RUNNING, Outcome.CONTACT)) + ("plan_failed",))
+"""Every ``reason`` a result row may have: a contact's :class:`perchbench.task.Verdict`, how a flight without
+contact ended (:class:`perchbench.task.Outcome`), or a plan that failed."""
 
 
 @dataclass(frozen=True)
@@ -72,14 +76,8 @@ def flight_metrics(result: FlightResult, target: Target, criteria: SuccessCriter
         tangential_speed_mps=float(np.hypot(result.velocity_mps[1], result.velocity_mps[2])),
         body_rate_radps=float(np.linalg.norm(result.body_rate_radps)),
     )
-    if error_cm > criteria.contact_error_max_cm:
-        reason = "missed"
-    elif abs(pitch - 90.0) > criteria.pitch_error_max_deg:
-        reason = "bad_attitude"
-    elif normal > criteria.normal_speed_max_mps:
-        reason = "too_fast"
-    else:
-        reason = "perched"
+    reason = Verdict(judge_contact(error_cm, pitch, normal, criteria.contact_error_max_cm, criteria.pitch_error_max_deg,
+                                   criteria.normal_speed_max_mps)).label
     row.update(success=reason == "perched", reason=reason)
     return row
 

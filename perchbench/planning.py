@@ -2,7 +2,8 @@
 that ends at the perch point with the thrust axis horizontal.
 
 To add a planner: subclass :class:`Planner`, put a TOML file of its parameters beside the module
-(``config_file``), and register it in your package's ``pyproject.toml``::
+(``config_file``), declare them in a settings dataclass (``config_schema``, fields made with
+:func:`perchbench.config.setting`), and register it in your package's ``pyproject.toml``::
 
     [project.entry-points."perchbench.planners"]
     myplanner = "mypkg.myplanner:MyPlanner"
@@ -16,7 +17,7 @@ from abc import ABC, abstractmethod
 from pathlib import Path
 from typing import Any, ClassVar
 
-from perchbench.config import Range, check_ranges, load_defaults, merge_config
+from perchbench.config import checked_settings, load_defaults, merge_config
 from perchbench.errors import PlanFailed  # noqa: F401  (re-exported for planner authors)
 from perchbench.launches import Launch, Target
 from perchbench.trajectory import Trajectory
@@ -29,23 +30,31 @@ class Planner(ABC):
     Class attributes:
         name: the registry name (``--planner NAME``).
         config_file: TOML of parameters and defaults (None: no parameters).
-        config_ranges: allowed values of numeric parameters (:class:`perchbench.config.Range`); a value
-            outside is a one-line input error before any work.
+        config_schema: the settings dataclass that declares every parameter of ``config_file`` with its
+            type and allowed values; an override that is unknown, of the wrong type or not allowed is a
+            one-line input error before any work. None only for a planner without parameters.
 
-    The harness calls ``setup()`` once (timed as the build time), then ``plan(launch)`` per launch (timed
-    as the planning time). ``plan`` returns a Trajectory or raises :class:`PlanFailed` with a detail.
+    ``self.config`` is the plain dict of the checked settings (what ``config.json`` records). The harness
+    calls ``setup()`` once (timed as the build time), then ``plan(launch)`` per launch (timed as the
+    planning time). ``plan`` returns a Trajectory or raises :class:`PlanFailed` with a detail.
     """
 
     name: ClassVar[str] = ""
     config_file: ClassVar[Path | None] = None
-    config_ranges: ClassVar[dict[str, Range]] = {}
+    config_schema: ClassVar[type | None] = None
 
     def __init__(self, vehicle: Vehicle, target: Target, config: dict[str, Any] | None = None):
         self.vehicle = vehicle
         self.target = target
+        where = f"planner '{self.name}'"
         defaults = load_defaults(self.config_file) if self.config_file else {}
-        self.config = merge_config(defaults, config, f"planner '{self.name}'")
-        check_ranges(self.config, self.config_ranges, f"planner '{self.name}'")
+        if self.config_schema is None:
+            if defaults:
+                raise TypeError(f"{where}: {self.config_file} has settings, but no config_schema declares them")
+            self.config = merge_config(defaults, config, where)  # no parameters: every override is unknown
+        else:
+            self.config = checked_settings(self.config_schema, defaults, config, where,
+                                           str(self.config_file or f"{where} defaults"))
 
     def needs_compiling(self) -> bool:
         """True when ``setup`` will compile code that is not cached yet (the harness then prints a

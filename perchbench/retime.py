@@ -68,6 +68,8 @@ from pathlib import Path
 
 import numpy as np
 
+from perchbench.model import numpy_backend
+
 from perchbench.config import load_defaults, merge_config
 from perchbench.errors import PlanFailed, UserInputError
 from perchbench.rotations import rotation_from_thrust_axis, tilt_to_thrust_axis, vee
@@ -256,10 +258,7 @@ def retime_toppra(trajectory: Trajectory, vehicle: Vehicle, config: RetimeConfig
     x, u = _time_optimal(trajectory, s, q1, q2, x_bounds, f_max, vehicle, cfg)
     if cfg.smoothing_s > 0:
         x, u = _smoothed(trajectory, s, q1, q2, x_bounds, f_max, vehicle, cfg, x, u)
-    out = _output(s, plan, x, u, vehicle, cfg)
-    if hasattr(trajectory, "aim_point_m"):  # the rl plan's aim point (the policy tracker reads it) stays
-        out.aim_point_m = trajectory.aim_point_m
-    return out
+    return _output(s, plan, x, u, vehicle, cfg, trajectory.aim_point_m)
 
 
 def _smoothed(trajectory, s, q1, q2, x_bounds, f_max, vehicle, cfg, x_opt, u_opt):
@@ -269,7 +268,7 @@ def _smoothed(trajectory, s, q1, q2, x_bounds, f_max, vehicle, cfg, x_opt, u_opt
     x_base, u_base = x_opt, u_opt
     for _ in range(_TIGHTEN_ITERATIONS):
         x, u = smooth_profile(s, x_base, u_base, cfg.smoothing_s)
-        thrust = vehicle.mass_kg * np.linalg.norm(q1 * u[:, None] + q2 * x[:, None] - vehicle.gravity_vector, axis=1)
+        thrust = vehicle.mass_kg * np.linalg.norm(numpy_backend.specific_thrust(vehicle.gravity_vector, q1 * u[:, None] + q2 * x[:, None]), axis=1)
         over = float(np.max(thrust)) / f_max
         if over <= 1.0 + 1e-9:
             return x, u
@@ -315,8 +314,9 @@ def _time_optimal(trajectory, s, q1, q2, x_bounds, f_max, vehicle, cfg):
     return x, u_knot
 
 
-def _output(s, plan, x, u_knot, vehicle, cfg) -> SampledTrajectory:
-    """The retimed SampledTrajectory from the profile (x, u) at the knots."""
+def _output(s, plan, x, u_knot, vehicle, cfg, aim_point_m=None) -> SampledTrajectory:
+    """The retimed SampledTrajectory from the profile (x, u) at the knots; it keeps the plan's
+    ``aim_point_m`` (a re-timed path still ends where it aimed)."""
     q1, q2, q3 = plan.velocity_mps, plan.acceleration_mps2, plan.jerk_mps3
     sd = np.sqrt(x)
     speed_sum = sd[:-1] + sd[1:]
@@ -331,7 +331,7 @@ def _output(s, plan, x, u_knot, vehicle, cfg) -> SampledTrajectory:
     refs = {}
     if cfg.plan_references == "tilt" and plan.attitude is not None:
         refs = _tilted_references(plan.attitude, plan.body_rate_radps, sd, t, acc, q2, vehicle)
-    return SampledTrajectory(t, plan.position_m, vel, acc, jerk, yaw_rad=plan.yaw_rad, **refs)
+    return SampledTrajectory(t, plan.position_m, vel, acc, jerk, yaw_rad=plan.yaw_rad, aim_point_m=aim_point_m, **refs)
 
 
 def _tilted_references(attitude: np.ndarray, body_rate: np.ndarray | None, sd: np.ndarray, t: np.ndarray,
@@ -344,8 +344,8 @@ def _tilted_references(attitude: np.ndarray, body_rate: np.ndarray | None, sd: n
     Q dR_plan/ds sd), W_Q = vee(Q^T dQ/dt) by central differences of Q over the knots; collective thrust
     ``m |a - g_vec|`` of the flown vehicle. Where the timing is the plan's (sd = 1, u = 0) Q = I, and
     the attitude and rates are the plan's exactly."""
-    force = acc - vehicle.gravity_vector
-    plan_force = plan_acc - vehicle.gravity_vector
+    force = numpy_backend.specific_thrust(vehicle.gravity_vector, acc)
+    plan_force = numpy_backend.specific_thrust(vehicle.gravity_vector, plan_acc)
     frame = rotation_from_thrust_axis(plan_force / np.linalg.norm(plan_force, axis=1, keepdims=True),
                                       np.zeros(len(t)))
     q = tilt_to_thrust_axis(frame, force) @ np.swapaxes(frame, 1, 2)

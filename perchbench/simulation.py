@@ -1,7 +1,7 @@
 """Flying a batch of planned trajectories: tracker -> actuation delay -> plant (RK4) -> contact.
 
 One call of :func:`fly` flies N launches at once with one tracker on one scenario's plant. Every plant
-step (default 1 ms) integrates :mod:`perchbench.dynamics` with the commands the tracker issued at its
+step (default 1 ms) integrates :mod:`perchbench.model` with the commands the tracker issued at its
 own rate (default 500 Hz), delayed by the scenario's actuation delay, clipped to the motor limits and
 scaled by its thrust error. The tracker sees the plant state plus the scenario's sensor noise; wind
 and gusts act through a linear drag force ``c (w + gust - v)`` held over each step. Noise and gusts
@@ -11,8 +11,9 @@ Each flight ends at the first of:
 * ``contact``: the centre of mass crosses the wall ``x = x*``; time and state are interpolated between
   the two plant steps around the crossing (``perchbench.contact``);
 * ``floor``: ``z <= floor_z``;
-* ``diverged``: a non-finite state, the vehicle farther than ``diverge_distance_m`` from the perch
-  point, or a body rate above ``diverge_body_rate_radps``;
+* ``diverged``: a non-finite state, or the vehicle farther than ``diverge_distance_m`` from the perch
+  point;
+* ``spin``: a body rate above ``diverge_body_rate_radps``;
 * ``timeout``: ``timeout_after_plan_s`` past the plan's duration (or ``max_time_s``) with no contact.
 
 A finished flight is frozen while the rest of the batch flies on.
@@ -26,11 +27,12 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from perchbench.contact import interpolate_crossing
-from perchbench.dynamics import Integrator, State, step
+from perchbench.model import Integrator, State, step
 from perchbench.errors import UserInputError
 from perchbench.launches import Launch, Target
 from perchbench.rotations import expm_so3
 from perchbench.scenario import Scenario
+from perchbench.task import Outcome, crosses_wall
 from perchbench.tracking import Tracker
 from perchbench.trajectory import Trajectory
 from perchbench.vehicle import Vehicle
@@ -71,7 +73,7 @@ class FlightLog:
     """Plant trace of one flight at every plant step (K steps).
 
     Attributes:
-        t_s: (K,); state: (K, 22) in the layout of ``perchbench.dynamics.STATE_LAYOUT``;
+        t_s: (K,); state: (K, 22) in the layout of ``perchbench.model.STATE_LAYOUT``;
         thrust_n: (K, 4) thrusts commanded to the motors over the step that starts at t_s (after the
         actuation delay, clipping and the thrust error); produced_thrust_n: (K, 4) thrusts the motors
         produce at t_s (the motor state; the command itself with ideal motors); ref_position_m: (K, 3);
@@ -91,7 +93,8 @@ class FlightResult:
     """How one flight ended, and the state there (contact state interpolated at the wall).
 
     Attributes:
-        outcome: ``contact``, ``floor``, ``diverged`` or ``timeout``.
+        outcome: the :class:`perchbench.task.Outcome` label: ``contact``, ``floor``, ``diverged``, ``spin``
+            or ``timeout``.
         time_s: time of the event.
         position_m, velocity_mps, body_rate_radps: (3,); rotation: (3, 3) at that time.
         tracking_rms_m: RMS position error against the plan over the control ticks flown.
@@ -162,15 +165,8 @@ class _Disturbances:
 
 
 def initial_state(vehicle: Vehicle, launches: list[Launch]) -> State:
-    """Plant state at launch: the launch kinematics, motors at hover thrust."""
-    n = len(launches)
-    return State.make(
-        np.stack([la.position_m for la in launches]),
-        np.stack([la.velocity_mps for la in launches]),
-        np.stack([la.rotation for la in launches]),
-        np.stack([la.body_rate_radps for la in launches]),
-        np.full((n, 4), vehicle.hover_thrust_n / 4),
-    )
+    """Plant state at launch (:meth:`perchbench.launches.Launch.state` of each launch)."""
+    return State(np.stack([la.state(vehicle) for la in launches]))
 
 
 def fly(tracker: Tracker, plant_vehicle: Vehicle, scenario: Scenario, target: Target,
@@ -239,23 +235,25 @@ def fly(tracker: Tracker, plant_vehicle: Vehicle, scenario: Scenario, target: Ta
         new = step(plant_vehicle, state, applied, dt, config.integrator, disturbance.force(state, k))
         x_old, x_new = state.array, new.array
         finite = np.all(np.isfinite(x_new), axis=1)
-        crossed = active & finite & (x_old[:, 0] < wall_x) & (x_new[:, 0] >= wall_x)
+        crossed = active & finite & crosses_wall(x_old[:, 0], x_new[:, 0], wall_x)
         floor = active & finite & ~crossed & (x_new[:, 2] <= target.floor_z_m)
         far = np.linalg.norm(x_new[:, 0:3] - target.point_m, axis=1) > config.diverge_distance_m
-        spin = np.linalg.norm(x_new[:, 15:18], axis=1) > config.diverge_body_rate_radps
-        diverged = active & ~crossed & ~floor & (~finite | far | spin)
-        timeout = active & ~crossed & ~floor & ~diverged & (t + dt >= end_time - 1e-12)
+        diverged = active & ~crossed & ~floor & (~finite | far)
+        spin = (active & ~crossed & ~floor & ~diverged
+                & (np.linalg.norm(x_new[:, 15:18], axis=1) > config.diverge_body_rate_radps))
+        timeout = active & ~crossed & ~floor & ~diverged & ~spin & (t + dt >= end_time - 1e-12)
         rms = np.sqrt(sq_err / np.maximum(n_err, 1))
         for i in np.flatnonzero(crossed):
             c = interpolate_crossing(x_old[i], x_new[i], t, dt, wall_x)
-            results[i] = FlightResult("contact", c.time_s, c.position_m, c.velocity_mps, c.rotation,
+            results[i] = FlightResult(Outcome.CONTACT.label, c.time_s, c.position_m, c.velocity_mps, c.rotation,
                                       c.body_rate_radps, float(rms[i]))
-        for outcome, mask in (("floor", floor), ("diverged", diverged), ("timeout", timeout)):
+        for outcome, mask in ((Outcome.FLOOR, floor), (Outcome.DIVERGED, diverged), (Outcome.SPIN, spin),
+                              (Outcome.TIMEOUT, timeout)):
             for i in np.flatnonzero(mask):
                 xs = x_new[i] if np.all(np.isfinite(x_new[i])) else x_old[i]
-                results[i] = FlightResult(outcome, t + dt, xs[0:3].copy(), xs[3:6].copy(),
+                results[i] = FlightResult(outcome.label, t + dt, xs[0:3].copy(), xs[3:6].copy(),
                                           xs[6:15].reshape(3, 3).copy(), xs[15:18].copy(), float(rms[i]))
-        ended = crossed | floor | diverged | timeout
+        ended = crossed | floor | diverged | spin | timeout
         if np.any(ended):
             for i in np.flatnonzero(ended):
                 if i in logs:  # the final state, so the trace reaches the event

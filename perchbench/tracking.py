@@ -5,20 +5,23 @@ trajectories and launches, then ``command(t_s, state)`` every ``1 / rate_hz`` se
 thrusts (N, 4) are held until the next call.
 
 To add a tracker: subclass :class:`Tracker`, put its parameters in a TOML beside the module
-(``config_file``, which must have ``rate_hz``), and register it under the ``perchbench.trackers``
-entry-point group. ``trackers/template.py`` is a working example.
+(``config_file``, which must have ``rate_hz``), declare them in a settings dataclass that extends
+:class:`TrackerSettings` (``config_schema``), and register it under the ``perchbench.trackers``
+entry-point group. ``trackers/template.py`` is a working example;
+:class:`perchbench.staged_tracking.StagedReferenceTracker` is the base of the built-in feedback trackers.
 """
 
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, ClassVar
 
 import numpy as np
 
-from perchbench.config import Range, check_ranges, load_defaults, merge_config
-from perchbench.dynamics import State
+from perchbench.config import Range, checked_settings, load_defaults, setting
+from perchbench.model import State
 from perchbench.launches import Launch, Target
 from perchbench.trajectory import Trajectory
 from perchbench.vehicle import Vehicle
@@ -28,29 +31,50 @@ RATE_RANGE = Range(0.0, 1e5, low_open=True)
 """Control rates a tracker may have (Hz); the simulator calls it at most once per plant step."""
 
 
+@dataclass(frozen=True)
+class TrackerSettings:
+    """The settings every tracker has; a tracker's settings schema extends this dataclass
+    (:func:`perchbench.config.setting` gives each field its allowed values; the TOML its default).
+
+    Attributes:
+        rate_hz: control rate (Hz), in :data:`RATE_RANGE`.
+    """
+
+    rate_hz: float = setting(RATE_RANGE)
+
+
 class Tracker(ABC):
     """Base class of trackers.
 
     Class attributes:
         name: registry name (``--tracker NAME``).
-        config_file: TOML of parameters and defaults.
-        config_ranges: allowed values of numeric parameters (:class:`perchbench.config.Range`), on top of
-            ``rate_hz`` in :data:`RATE_RANGE`; a value outside is a one-line input error before any work.
+        config_file: TOML of parameters and defaults (None: only ``rate_hz`` = 500 Hz).
+        config_schema: the settings dataclass (a subclass of :class:`TrackerSettings`) that declares every
+            parameter of ``config_file`` with its type and allowed values; an override that is unknown,
+            of the wrong type or not allowed is a one-line input error before any work. None:
+            :class:`TrackerSettings` (``rate_hz`` only).
         requires_planner: if set, the only planner this tracker can be paired with (e.g. ``policy``
             needs ``rl``).
+
+    ``self.config`` is the plain dict of the checked settings (what ``config.json`` records).
     """
 
     name: ClassVar[str] = ""
     config_file: ClassVar[Path | None] = None
+    config_schema: ClassVar[type[TrackerSettings] | None] = None
     requires_planner: ClassVar[str | None] = None
-    config_ranges: ClassVar[dict[str, Range]] = {}
 
     def __init__(self, vehicle: Vehicle, target: Target, config: dict[str, Any] | None = None):
         self.vehicle = vehicle
         self.target = target
+        where = f"tracker '{self.name}'"
         defaults = load_defaults(self.config_file) if self.config_file else {"rate_hz": 500.0}
-        self.config = merge_config(defaults, config, f"tracker '{self.name}'")
-        check_ranges(self.config, {"rate_hz": RATE_RANGE, **self.config_ranges}, f"tracker '{self.name}'")
+        schema = TrackerSettings if self.config_schema is None else self.config_schema
+        if isinstance(schema, type) and issubclass(schema, TrackerSettings):
+            self.config = checked_settings(schema, defaults, config, where,
+                                           str(self.config_file or f"{where} defaults"))
+        else:
+            raise TypeError(f"{where}: config_schema must be a dataclass extending TrackerSettings, got {schema!r}")
 
     @property
     def rate_hz(self) -> float:

@@ -72,7 +72,14 @@ class FlatOutput:
 
 
 class Trajectory(ABC):
-    """Interface of a planned trajectory. Implement ``duration`` and ``_sample_inside``."""
+    """Interface of a planned trajectory. Implement ``duration`` and ``_sample_inside``.
+
+    Attributes:
+        aim_point_m: (3,) the point the planner aimed at when it is not the perch point (the ``rl``
+            planner's re-aimed rollout, which the ``policy`` tracker is told), or None: the perch point.
+    """
+
+    aim_point_m: np.ndarray | None = None
 
     @property
     @abstractmethod
@@ -234,10 +241,11 @@ class SampledTrajectory(KnotReferences, PiecewisePolynomialTrajectory):
         jerk_mps3: (K, 3) or None; given, the interpolant is degree 7 and C3.
         yaw_rad: (K,) or None (yaw 0); interpolated linearly, yaw rate its slope.
         attitude: (K, 3, 3), body_rate_radps: (K, 3), thrust_n: (K,): optional references.
+        aim_point_m: (3,) or None: :attr:`Trajectory.aim_point_m`.
     """
 
     def __init__(self, t_s, position_m, velocity_mps, acceleration_mps2, jerk_mps3=None, yaw_rad=None,
-                 attitude=None, body_rate_radps=None, thrust_n=None):
+                 attitude=None, body_rate_radps=None, thrust_n=None, aim_point_m=None):
         t = np.asarray(t_s, dtype=float)
         if t.ndim != 1 or len(t) < 2:
             raise ValueError("a sampled trajectory needs at least two knots")
@@ -268,6 +276,7 @@ class SampledTrajectory(KnotReferences, PiecewisePolynomialTrajectory):
         self.knot_body_rate = None if body_rate_radps is None else np.asarray(body_rate_radps, float)
         self.knot_thrust = None if thrust_n is None else np.asarray(thrust_n, float)
         self.knot_values = derivs
+        self.aim_point_m = None if aim_point_m is None else np.asarray(aim_point_m, float)
 
 
 

@@ -39,6 +39,7 @@ from pathlib import Path
 import numpy as np
 
 from perchbench.errors import UserInputError
+from perchbench.model.parameters import ModelParameters, model_parameters
 from perchbench.tomlio import get_float, get_name, get_table, load_toml, reject_unknown
 
 GRAVITY_MPS2 = 9.81
@@ -111,6 +112,11 @@ class Vehicle:
     def inverse_inertia_kgm2(self) -> np.ndarray:
         """J^-1 (3, 3) (read-only)."""
         return _read_only(np.linalg.inv(self.inertia_kgm2))
+
+    @functools.cached_property
+    def model_parameters(self) -> ModelParameters:
+        """The constants of the model's equations (:class:`perchbench.model.parameters.ModelParameters`)."""
+        return model_parameters(self)
 
     def scaled(self, *, mass_scale: float = 1.0, inertia_scale: float = 1.0,
                motor_time_constant_s: float | None = None, name: str | None = None) -> "Vehicle":

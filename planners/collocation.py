@@ -1,7 +1,7 @@
 """Direct-collocation perching planner (``collocation``): full rigid-body optimal control to the perch.
 
 The optimal control problem (the paper's eq. constrained_optimization) over the rigid-body model of
-:mod:`perchbench.dynamics` (written in CasADi in :mod:`planners.casadi_model`), the four motor thrusts as
+:mod:`perchbench.model` (in CasADi: :mod:`perchbench.model.casadi_backend`), the four motor thrusts as
 controls, free final time T::
 
     min  int_0^T [w_u sum_i ((T_i - T_h/4)/span)^2 + w_w |Omega|^2/Omega_max^2] dt + w_T T
@@ -14,14 +14,15 @@ controls, free final time T::
 transcribed by Hermite-Simpson collocation (default; separated form, states and controls at knots and
 midpoints, controls quadratic on each interval) or Legendre collocation (casadi collocation points,
 controls constant on each interval) on N intervals of length T/N. The NLP is built once in
-:meth:`CollocationPlanner.setup` with the launch state and the target as NLP parameters; ``plan`` only
-calls IPOPT (MUMPS, ``expand=True``). The initial guess is the ``minsnap`` plan mapped through
-differential flatness (attitude, body rates, motor thrusts) or, with ``warm_start``, the previous
-solution. Details and measured figures: ``docs/collocation.md``.
+:meth:`CollocationPlanner.setup` (its parts: :mod:`perchbench.planners.collocation_nlp`) with the launch
+state and the target as NLP parameters; ``plan`` only calls IPOPT (MUMPS, ``expand=True``). The initial
+guess is the ``minsnap`` plan mapped through differential flatness (attitude, body rates, motor thrusts)
+or, with ``warm_start``, the previous solution. Details and measured figures: ``docs/collocation.md``.
 """
 
 from __future__ import annotations
 
+import functools
 import math
 import time
 from dataclasses import dataclass
@@ -31,8 +32,8 @@ from typing import Any, ClassVar
 import casadi as ca
 import numpy as np
 
-from perchbench.config import FRACTION, NON_NEGATIVE, POSITIVE, Range
-from perchbench.dynamics import State, step
+from perchbench.config import FRACTION, NON_NEGATIVE, POSITIVE, Range, setting
+from perchbench.model import State, step
 from perchbench.errors import UserInputError
 from perchbench.flatness import flat_state
 from perchbench.launches import Launch, Target
@@ -40,9 +41,71 @@ from perchbench.planning import PlanFailed, Planner
 from perchbench.rotations import from_quaternion, to_quaternion
 from perchbench.trajectory import KnotReferences, PiecewisePolynomialTrajectory, hermite_matrix
 from perchbench.vehicle import Vehicle
-from planners import casadi_model
+from perchbench.planners import collocation_nlp as nlp_parts
+from perchbench.model import casadi_backend as casadi_model
 
 METHODS = ("hermite-simpson", "legendre")
+
+
+@dataclass(frozen=True)
+class CollocationSettings:
+    """The settings of ``collocation``: one field per key of ``collocation.toml`` (defaults, units and
+    meaning there), with its type and allowed values. :class:`CollocationPlanner` checks what one field
+    cannot say: ``duration_min_s < duration_max_s``."""
+
+    # transcription
+    method: str = setting(choices=METHODS)
+    hermite_simpson_form: str = setting(choices=("compressed", "separated"))
+    intervals: int = setting(Range(2, 2000))
+    legendre_degree: int = setting(Range(1, 9))
+    duration_min_s: float = setting(POSITIVE)
+    duration_max_s: float = setting(POSITIVE)
+    # terminal constraints
+    normal_speed_min_mps: float = setting(NON_NEGATIVE)
+    normal_speed_max_mps: float = setting(POSITIVE)
+    tangential_speed_max_mps: float = setting(NON_NEGATIVE)
+    terminal_yaw: str = setting(choices=("fixed", "free"))
+    terminal_body_rate_max_radps: float = setting(NON_NEGATIVE)
+    terminal_thrust_min_n: float = setting(NON_NEGATIVE)
+    # path constraints
+    wall_constraint: bool = setting()
+    floor_clearance_m: float = setting(NON_NEGATIVE)
+    thrust_margin: float = setting(Range(0.0, 0.5, high_open=True))
+    body_rate_margin: float = setting(FRACTION)
+    body_rate_max_radps: float = setting(POSITIVE)
+    angular_acceleration_max_radps2: float = setting(NON_NEGATIVE)
+    # planning model
+    model_motor_time_constant_s: float = setting(NON_NEGATIVE)
+    # cost
+    weight_effort: float = setting(NON_NEGATIVE)
+    weight_time: float = setting(NON_NEGATIVE)
+    weight_body_rate: float = setting(NON_NEGATIVE)
+    weight_heading: float = setting(NON_NEGATIVE)
+    # heading
+    heading_constraint: bool = setting()
+    # the returned Trajectory
+    trajectory_points_per_interval: int = setting(Range(1, 100))
+    # initial guess
+    warm_start: bool = setting()
+    warm_start_fallback: bool = setting()
+    warm_start_multipliers: bool = setting()
+    guess_terminal_jerk_zero: bool = setting()
+    guess_segments: int = setting(Range(1, 50))
+    guess_normal_speed_mps: float = setting(POSITIVE)
+    guess_feasibility_margin: float = setting(FRACTION)
+    guess_duration_scale: float = setting(POSITIVE)
+    # IPOPT
+    ipopt_max_iter: int = setting(Range(1, 1_000_000))
+    ipopt_tol: float = setting(POSITIVE)
+    ipopt_constr_viol_tol: float = setting(POSITIVE)
+    ipopt_compl_inf_tol: float = setting(POSITIVE)
+    ipopt_acceptable_tol: float = setting(POSITIVE)
+    ipopt_acceptable_iter: int = setting(Range(0, 1_000_000))
+    ipopt_mu_strategy: str = setting(choices=("monotone", "adaptive"))
+    ipopt_mu_init: float = setting(POSITIVE)
+    ipopt_print_level: int = setting(Range(0, 12))
+    accept_acceptable: bool = setting()
+    solution_tolerance: float = setting(POSITIVE)
 
 
 @dataclass
@@ -117,17 +180,7 @@ class CollocationPlanner(Planner):
 
     name: ClassVar[str] = "collocation"
     config_file: ClassVar[Path | None] = Path(__file__).with_name("collocation.toml")
-    config_ranges = {
-        "normal_speed_min_mps": NON_NEGATIVE, "normal_speed_max_mps": POSITIVE, "tangential_speed_max_mps": NON_NEGATIVE,
-        "terminal_body_rate_max_radps": NON_NEGATIVE, "terminal_thrust_min_n": NON_NEGATIVE,
-        "floor_clearance_m": NON_NEGATIVE, "weight_effort": NON_NEGATIVE, "weight_time": NON_NEGATIVE,
-        "weight_body_rate": NON_NEGATIVE, "weight_heading": NON_NEGATIVE, "intervals": Range(2, 2000),
-        "trajectory_points_per_interval": Range(1, 100), "guess_segments": Range(1, 50),
-        "guess_normal_speed_mps": POSITIVE, "guess_feasibility_margin": FRACTION, "guess_duration_scale": POSITIVE,
-        "ipopt_max_iter": Range(1, 1_000_000), "ipopt_tol": POSITIVE, "ipopt_constr_viol_tol": POSITIVE,
-        "ipopt_compl_inf_tol": POSITIVE, "ipopt_acceptable_tol": POSITIVE, "ipopt_acceptable_iter": Range(0, 1_000_000),
-        "ipopt_mu_init": POSITIVE, "ipopt_print_level": Range(0, 12), "solution_tolerance": POSITIVE,
-    }
+    config_schema: ClassVar[type | None] = CollocationSettings
     extra_ipopt_options: ClassVar[dict] = {}
     """Further IPOPT options (experiments, e.g. ``{"print_timing_statistics": "yes"}``)."""
 
@@ -135,33 +188,9 @@ class CollocationPlanner(Planner):
         super().__init__(vehicle, target, config)
         c = self.config
         where = f"planner '{self.name}'"
-        if c["method"] not in METHODS:
-            raise UserInputError(f"{where}: method must be one of {', '.join(METHODS)}, got '{c['method']}'")
-        if c["terminal_yaw"] not in ("fixed", "free"):
-            raise UserInputError(f"{where}: terminal_yaw must be 'fixed' or 'free', got '{c['terminal_yaw']}'")
-        if int(c["intervals"]) < 2:
-            raise UserInputError(f"{where}: intervals must be >= 2, got {c['intervals']}")
-        if not 1 <= int(c["legendre_degree"]) <= 9:
-            raise UserInputError(f"{where}: legendre_degree must be in 1..9, got {c['legendre_degree']}")
-        if not 0 < float(c["duration_min_s"]) < float(c["duration_max_s"]):
-            raise UserInputError(f"{where}: need 0 < duration_min_s < duration_max_s")
-        if not 0 <= float(c["thrust_margin"]) < 0.5:
-            raise UserInputError(f"{where}: thrust_margin must be in [0, 0.5), got {c['thrust_margin']}")
-        if not 0 <= float(c["body_rate_margin"]) < 1:
-            raise UserInputError(f"{where}: body_rate_margin must be in [0, 1), got {c['body_rate_margin']}")
-        if not (math.isfinite(float(c["body_rate_max_radps"])) and float(c["body_rate_max_radps"]) > 0):
-            raise UserInputError(f"{where}: body_rate_max_radps must be a positive number, got {c['body_rate_max_radps']}")
-        if not (math.isfinite(float(c["angular_acceleration_max_radps2"]))
-                and float(c["angular_acceleration_max_radps2"]) >= 0):
-            raise UserInputError(f"{where}: angular_acceleration_max_radps2 must be >= 0 (rad/s^2; 0: no limit), "
-                                 f"got {c['angular_acceleration_max_radps2']}")
-        if not (math.isfinite(float(c["model_motor_time_constant_s"])) and float(c["model_motor_time_constant_s"]) >= 0):
-            raise UserInputError(f"{where}: model_motor_time_constant_s must be >= 0 (s), "
-                                 f"got {c['model_motor_time_constant_s']}")
-        if c["hermite_simpson_form"] not in ("compressed", "separated"):
-            raise UserInputError(f"{where}: hermite_simpson_form must be 'compressed' or 'separated'")
-        if c["ipopt_mu_strategy"] not in ("monotone", "adaptive"):
-            raise UserInputError(f"{where}: ipopt_mu_strategy must be 'monotone' or 'adaptive'")
+        if not float(c["duration_min_s"]) < float(c["duration_max_s"]):
+            raise UserInputError(f"{where}: parameter 'duration_max_s' must be > duration_min_s = "
+                                 f"{c['duration_min_s']}, got {c['duration_max_s']!r}")
         self.model_vehicle = planning_model_vehicle(vehicle, float(c["model_motor_time_constant_s"]))
         self._ready = False
         self.last_solution: Solution | None = None
@@ -169,228 +198,62 @@ class CollocationPlanner(Planner):
 
     # ------------------------------------------------------------------ build
     def setup(self) -> None:
-        """Build the NLP and the IPOPT solver once (launch state and target are NLP parameters)."""
+        """Build the NLP and the IPOPT solver once (launch state and target are NLP parameters): the
+        free final time, the transcription of ``method``, path and terminal constraints, the cost and
+        the solver options, each a function of :mod:`perchbench.planners.collocation_nlp`."""
         c = self.config
         v = self.model_vehicle
         self.method = str(c["method"])
         self.n = n = int(c["intervals"])
-        self.nx = nx = casadi_model.state_size(v)
+        self.nx = casadi_model.state_size(v)
         self.lag = v.motor_time_constant_s > 0
-        f = casadi_model.quaternion_rhs(v)
-        out = casadi_model.outputs(v)
-        self._outputs = out
+        self._outputs = casadi_model.outputs(v)
         self._outputs_maps = {}
-        span = v.thrust_max_n - v.thrust_min_n
-        self.u_lo = v.thrust_min_n + float(c["thrust_margin"]) * span
-        self.u_hi = v.thrust_max_n - float(c["thrust_margin"]) * span
-        u_hover = v.hover_thrust_n / 4
-        rate_max = self.body_rate_limit_radps
-        accel_max = float(c["angular_acceleration_max_radps2"])
-
-        # parameters: launch state, perch point, floor height
-        p_x0 = ca.MX.sym("x0", nx)
-        p_target = ca.MX.sym("target", 3)
-        p_floor = ca.MX.sym("floor")
-        p_ey = ca.MX.sym("ey", 2)  # launch heading: e_y = (-sin psi0, cos psi0)
-        params = ca.vertcat(p_x0, p_target, p_floor, p_ey)
-
-        # running-cost integrand and path-constraint functions of one point
-        xs = ca.SX.sym("x", nx)
-        us = ca.SX.sym("u", 4)
-        eys = ca.SX.sym("ey", 2)
-        r_s = casadi_model.rotation_from_quaternion(xs[6:10])
-        heading_error = eys[0] * r_s[0, 0] + eys[1] * r_s[1, 0]  # b_x . e_y(psi0)
-        thr = xs[13:17] if self.lag else us
-        integrand = (float(c["weight_effort"]) * ca.sumsqr((thr - u_hover) / span)
-                     + float(c["weight_body_rate"]) * ca.sumsqr(xs[10:13]) / v.body_rate_max_radps ** 2
-                     + (0.0 if c["heading_constraint"] else float(c["weight_heading"])) * heading_error ** 2)
-        if self.lag:  # the commands too (they are the decision variables)
-            integrand += 1e-3 * float(c["weight_effort"]) * ca.sumsqr((us - u_hover) / span)
-        ell_1 = ca.Function("ell_1", [xs, us, eys], [integrand])
-
-        class _Ell:  # ell(x, u) with the heading parameter
-            @staticmethod
-            def map(k):
-                f_k = ell_1.map(k)
-                return lambda x_, u_: f_k(x_, u_, ca.repmat(p_ey, 1, k))
-
-        ell = _Ell
-        rate_sq = ca.Function("rate_sq", [xs], [ca.sumsqr(xs[10:13])])
-        accel_sq = ca.Function("accel_sq", [xs, us], [ca.sumsqr(casadi_model.angular_acceleration(v, xs, us)
-                                                                / max(accel_max, 1.0))])
-
-        # decision variables
-        w_parts, lbw, ubw = [], [], []
-
-        offsets = {}
-
-        def var(name, rows, cols, lo, hi):
-            offsets[name] = (sum(int(p.shape[0]) for p in w_parts), rows, cols)
-            sym = ca.MX.sym(name, rows * cols)
-            w_parts.append(sym)
-            lo = np.broadcast_to(np.asarray(lo, float).reshape(-1, 1), (rows, cols))
-            hi = np.broadcast_to(np.asarray(hi, float).reshape(-1, 1), (rows, cols))
-            lbw.append(lo.T.ravel())  # column-major, as ca.reshape reads the vector
-            ubw.append(hi.T.ravel())
-            return ca.reshape(sym, rows, cols)
-
-        x_lo = np.full(nx, -np.inf)
-        x_hi = np.full(nx, np.inf)
-        x_lo[6:10], x_hi[6:10] = -1.5, 1.5  # quaternion components (|q| is kept near 1)
-        x_lo[10:13], x_hi[10:13] = -rate_max, rate_max
-        if self.lag:
-            x_lo[13:17], x_hi[13:17] = v.thrust_min_n, v.thrust_max_n
-        t_final = var("T", 1, 1, float(c["duration_min_s"]), float(c["duration_max_s"]))
-        g_parts, lbg, ubg = [], [], []
-
-        def con(expr, lo, hi):
-            expr = ca.vec(expr)
-            g_parts.append(expr)
-            lbg.append(np.broadcast_to(np.asarray(lo, float), (expr.shape[0],)).copy())
-            ubg.append(np.broadcast_to(np.asarray(hi, float), (expr.shape[0],)).copy())
-
-        # interval lengths: one variable per interval, chained equal (h_0 = T/N, h_k+1 = h_k), so the final
-        # time is no dense column of the KKT matrix (each defect sees only its own h_k)
-        hvec = var("H", 1, n, float(c["duration_min_s"]) / n, float(c["duration_max_s"]) / n)
-        con(n * hvec[0] - t_final, 0, 0)
-        con(hvec[1:] - hvec[:-1], 0, 0)
-        h = ca.repmat(hvec, nx, 1)
-        if self.method == "hermite-simpson":
-            compressed = c["hermite_simpson_form"] == "compressed"
-            xk = var("Xk", nx, n, x_lo, x_hi)
-            if not compressed:
-                xm = var("Xm", nx, n, x_lo, x_hi)
-            uk = var("Uk", 4, n + 1, self.u_lo, self.u_hi)
-            um = var("Um", 4, n, self.u_lo, self.u_hi)
-            x_all = ca.horzcat(p_x0, xk)
-            fk = f.map(n + 1)(x_all, uk)
-            x_mid = 0.5 * (x_all[:, :-1] + x_all[:, 1:]) + (h / 8) * (fk[:, :-1] - fk[:, 1:])
-            if compressed:  # midpoint states are the Hermite interpolant, not variables
-                xm = x_mid
-            else:
-                con(xm - x_mid, 0, 0)
-            fm = f.map(n)(xm, um)
-            con(x_all[:, 1:] - x_all[:, :-1] - (h / 6) * (fk[:, :-1] + 4 * fm + fk[:, 1:]), 0, 0)
-            if compressed:
-                mid_states = xm  # evaluated after the solve (_mid_fun)
-            lk = ell.map(n + 1)(x_all, uk)
-            lm = ell.map(n)(xm, um)
-            running = ca.mtimes(hvec, (lk[:, :-1] + 4 * lm + lk[:, 1:]).T) / 6
-            path_x = ca.horzcat(xk[:, :-1], xm)  # every point but x0 (fixed) and the end knot
-            u_end = uk[:, n]
-            accel_points = (ca.horzcat(x_all, xm), ca.horzcat(uk, um))  # every point, launch included
-            # unpacking: names of the blocks in w
-            self._blocks = ("T", "H", "Xk", "Uk", "Um") if compressed else ("T", "H", "Xk", "Xm", "Uk", "Um")
-        else:
-            d = int(c["legendre_degree"])
-            tau = np.append(0.0, ca.collocation_points(d, "legendre"))
-            cmat, dvec, bvec = _collocation_coefficients(tau)
-            self._tau = tau
-            xk = var("Xk", nx, n, x_lo, x_hi)
-            xc = [var(f"Xc{r}", nx, n, x_lo, x_hi) for r in range(1, d + 1)]
-            uk = var("U", 4, n, self.u_lo, self.u_hi)
-            x_all = ca.horzcat(p_x0, xk)
-            pts = [x_all[:, :-1]] + xc  # X_{k,j}, j = 0..d, each (nx, n)
-            fmap = f.map(n)
-            lmap = ell.map(n)
-            running = 0
-            for r in range(1, d + 1):
-                slope = sum(cmat[j, r] * pts[j] for j in range(d + 1))
-                con(h * fmap(pts[r], uk) - slope, 0, 0)
-                running += bvec[r] * ca.mtimes(hvec, lmap(pts[r], uk).T)
-            con(x_all[:, 1:] - sum(dvec[j] * pts[j] for j in range(d + 1)), 0, 0)
-            path_x = ca.horzcat(xk[:, :-1], *xc)
-            u_end = uk[:, n - 1]
-            accel_points = (ca.horzcat(x_all[:, :-1], *xc), ca.repmat(uk, 1, d + 1))  # with their interval's control
-            self._blocks = ("T", "H", "Xk") + tuple(f"Xc{r}" for r in range(1, d + 1)) + ("U",)
-        x_end = xk[:, n - 1]
-        if self.method != "hermite-simpson" or c["hermite_simpson_form"] != "compressed":
-            mid_states = ca.MX.zeros(nx, 0)
-
-        # path constraints: wall, floor, body rates (also as bounds), at every point but x0 and the end
-        n_path = path_x.shape[1]
-        # wall x <= x_wall and floor z >= floor_z + clearance: simple bounds on the position entries of every
-        # state variable, set from the target at each solve (plan()); the wall bound spares the end knot
-        self._x_index, self._z_index = [], []
-        for name, (start, rows, cols) in offsets.items():
-            if name.startswith("X"):
-                cols_wall = range(cols - 1) if name == "Xk" else range(cols)
-                self._x_index += [start + col * rows + 0 for col in cols_wall]
-                self._z_index += [start + col * rows + 2 for col in range(cols)]
-        self._x_index = np.array(self._x_index, int)
-        self._offsets = offsets
-        self._z_index = np.array(self._z_index, int)
-        con(rate_sq.map(n_path + 1)(ca.horzcat(path_x, x_end)), -np.inf, rate_max ** 2)
-        # angular acceleration |dOmega/dt| <= alpha_max at every point (from the motor states with a motor
-        # model, else from the controls)
-        # (scaled by alpha_max; 0 leaves the constraint out)
-        if accel_max > 0:
-            x_acc, u_acc = accel_points
-            con(accel_sq.map(x_acc.shape[1])(x_acc, u_acc), -np.inf, 1.0)
-
-        # heading: b_x . y = 0 at every point after launch (the paper's heading construction with yaw 0,
-        # which the trackers' flatness reference assumes); else only the weight_heading cost
-        if c["heading_constraint"]:
-            heading = ca.Function("heading", [xs, eys], [heading_error])
-            # Legendre: at the knots only (one constant control per interval cannot meet it at every point)
-            pts_h = ca.horzcat(path_x, x_end) if self.method == "hermite-simpson" else xk
-            con(heading.map(pts_h.shape[1])(pts_h, ca.repmat(p_ey, 1, pts_h.shape[1])), 0, 0)
-
-        # terminal constraints
-        r_end = casadi_model.rotation_from_quaternion(x_end[6:10])
-        con(x_end[0:3] - p_target, 0, 0)
-        con(ca.vertcat(r_end[1, 2], r_end[2, 2]), 0, 0)  # b_z = (-1, 0, 0): two components ...
-        con(r_end[0, 2], -np.inf, -0.5)  # ... and the sign
-        if c["terminal_yaw"] == "fixed":
-            if not c["heading_constraint"]:  # (else already imposed at the end)
-                con(r_end[1, 0], 0, 0)  # b_x . y = 0, so b_x = +-z ...
-            con(r_end[2, 0], 0.5, np.inf)  # ... = +z: R_P = [z, y, -x]
-        con(x_end[3], float(c["normal_speed_min_mps"]), float(c["normal_speed_max_mps"]))
-        con(ca.sumsqr(x_end[4:6]), -np.inf, float(c["tangential_speed_max_mps"]) ** 2)
-        con(ca.sumsqr(x_end[10:13]), -np.inf, float(c["terminal_body_rate_max_radps"]) ** 2)
-        thr_end = x_end[13:17] if self.lag else u_end
-        con(ca.sum1(thr_end), float(c["terminal_thrust_min_n"]), np.inf)
-
-        cost = running + float(c["weight_time"]) * t_final
-        w = ca.vertcat(*w_parts)
-        g = ca.vertcat(*g_parts)
-        self._sizes = [int(s.shape[0]) for s in w_parts]
-        self._lbw = np.concatenate(lbw)
-        self._ubw = np.concatenate(ubw)
-        self._lbg = np.concatenate(lbg)
-        self._ubg = np.concatenate(ubg)
-        self.n_variables = int(w.shape[0])
-        self.n_constraints = int(g.shape[0])
-        opts = {
-            "expand": True,
-            "print_time": False,
-            "ipopt": {
-                "linear_solver": "mumps",
-                "print_level": int(c["ipopt_print_level"]),
-                "sb": "yes",
-                "max_iter": int(c["ipopt_max_iter"]),
-                "tol": float(c["ipopt_tol"]),
-                "constr_viol_tol": float(c["ipopt_constr_viol_tol"]),
-                "compl_inf_tol": float(c["ipopt_compl_inf_tol"]),
-                "acceptable_tol": float(c["ipopt_acceptable_tol"]),
-                "acceptable_iter": int(c["ipopt_acceptable_iter"]),
-                "mu_strategy": str(c["ipopt_mu_strategy"]),
-                "mu_init": float(c["ipopt_mu_init"]),
-            },
-        }
-        opts["ipopt"].update(self.extra_ipopt_options)
-        nlp = {"x": w, "f": cost, "g": g, "p": params}
-        self.solver = ca.nlpsol("collocation", "ipopt", nlp, opts)
-        self._warm_solver = None
-        # IPOPT's warm-start mode, for the solves that start from a previous solution
-        if c["warm_start"] and c["warm_start_multipliers"]:
-            warm_opts = {**opts, "ipopt": {**opts["ipopt"], "warm_start_init_point": "yes",
-                                           "warm_start_bound_push": 1e-6, "warm_start_mult_bound_push": 1e-6,
-                                           "warm_start_slack_bound_push": 1e-6}}
-            self._warm_solver = ca.nlpsol("collocation_warm", "ipopt", nlp, warm_opts)
-        self._g_fun = ca.Function("g", [w, params], [g])
-        self._mid_fun = ca.Function("xm", [w, params], [mid_states])
         self._compressed = self.method == "hermite-simpson" and c["hermite_simpson_form"] == "compressed"
+        self.u_lo, self.u_hi = nlp_parts.motor_command_bounds(v, float(c["thrust_margin"]))
+        model = nlp_parts.PlanningModel(
+            vehicle=v, nx=self.nx, motor_states=self.lag, rhs=casadi_model.quaternion_rhs(v),
+            rotation=casadi_model.rotation_from_quaternion,
+            angular_acceleration=functools.partial(casadi_model.angular_acceleration, v))
+
+        builder = nlp_parts.NlpBuilder(self.nx)
+        t_final, hvec = nlp_parts.add_free_final_time(builder, n, float(c["duration_min_s"]),
+                                                      float(c["duration_max_s"]))
+        if self.method == "hermite-simpson":
+            tr = nlp_parts.hermite_simpson(builder, model, hvec, compressed=self._compressed)
+        else:
+            tr = nlp_parts.legendre(builder, model, hvec, degree=int(c["legendre_degree"]))
+        self._tau = tr.tau
+        self._x_index, self._z_index = nlp_parts.add_path_constraints(
+            builder, tr, model, command_bounds_n=(self.u_lo, self.u_hi),
+            body_rate_max_radps=self.body_rate_limit_radps, angular_acceleration_max_radps2=float(c["angular_acceleration_max_radps2"]),
+            heading_constraint=bool(c["heading_constraint"]))
+        nlp_parts.add_terminal_constraints(
+            builder, tr, model, normal_speed_min_mps=float(c["normal_speed_min_mps"]),
+            normal_speed_max_mps=float(c["normal_speed_max_mps"]),
+            tangential_speed_max_mps=float(c["tangential_speed_max_mps"]),
+            terminal_body_rate_max_radps=float(c["terminal_body_rate_max_radps"]),
+            terminal_thrust_min_n=float(c["terminal_thrust_min_n"]), fixed_yaw=c["terminal_yaw"] == "fixed",
+            heading_constraint=bool(c["heading_constraint"]))
+        cost = nlp_parts.collocation_cost(
+            builder, tr, model, t_final, weight_effort=float(c["weight_effort"]),
+            weight_body_rate=float(c["weight_body_rate"]), weight_heading=float(c["weight_heading"]),
+            weight_time=float(c["weight_time"]), heading_constraint=bool(c["heading_constraint"]))
+        nlp = builder.finish()
+
+        self._blocks = tuple(nlp.offsets)
+        self._offsets = nlp.offsets
+        self._sizes = nlp.sizes
+        self._lbw, self._ubw, self._lbg, self._ubg = nlp.lbw, nlp.ubw, nlp.lbg, nlp.ubg
+        self.n_variables = int(nlp.w.shape[0])
+        self.n_constraints = int(nlp.g.shape[0])
+        opts, warm_opts = nlp_parts.ipopt_options(c, self.extra_ipopt_options)
+        problem = {"x": nlp.w, "f": cost, "g": nlp.g, "p": nlp.p}
+        self.solver = ca.nlpsol("collocation", "ipopt", problem, opts)
+        # IPOPT's warm-start mode, for the solves that start from a previous solution
+        self._warm_solver = None if warm_opts is None else ca.nlpsol("collocation_warm", "ipopt", problem, warm_opts)
+        self._g_fun = ca.Function("g", [nlp.w, nlp.p], [nlp.g])
+        self._mid_fun = ca.Function("xm", [nlp.w, nlp.p], [tr.mid_states])
         self._guess_planner = None
         self._previous = None
         self._ready = True
@@ -446,7 +309,7 @@ class CollocationPlanner(Planner):
 
     # ------------------------------------------------------------------ initial guess
     def _make_guess_planner(self) -> None:
-        from planners.minsnap import MinSnapPlanner
+        from perchbench.planners.minsnap import MinSnapPlanner
 
         if self._guess_planner is None:
             c = self.config
@@ -743,25 +606,3 @@ class CollocationTrajectory(KnotReferences, PiecewisePolynomialTrajectory):
         self.knot_attitude = None if attitude is None else np.asarray(attitude, float)
         self.knot_body_rate = None if body_rate_radps is None else np.asarray(body_rate_radps, float)
         self.knot_thrust = None if thrust_n is None else np.asarray(thrust_n, float)
-
-
-
-def _collocation_coefficients(tau: np.ndarray):
-    """Lagrange collocation matrices for the points ``tau`` (tau[0] = 0): C[j, r] = dL_j/dtau at tau_r,
-    D[j] = L_j(1), B[j] = int_0^1 L_j (the casadi direct_collocation example)."""
-    d = len(tau) - 1
-    cmat = np.zeros((d + 1, d + 1))
-    dvec = np.zeros(d + 1)
-    bvec = np.zeros(d + 1)
-    for j in range(d + 1):
-        p = np.poly1d([1.0])
-        for r in range(d + 1):
-            if r != j:
-                p *= np.poly1d([1.0, -tau[r]]) / (tau[j] - tau[r])
-        dvec[j] = p(1.0)
-        dp = np.polyder(p)
-        for r in range(d + 1):
-            cmat[j, r] = dp(tau[r])
-        bvec[j] = np.polyint(p)(1.0)
-    return cmat, dvec, bvec
-

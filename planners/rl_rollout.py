@@ -1,68 +1,69 @@
-"""The ``rl`` planner's single-launch rollout, compiled with numba.
+"""The ``rl`` planner's single-launch rollout: the policy and the planning model packed for the compiled
+kernels :func:`perchbench.kernels.rollout_one` and :func:`perchbench.kernels.crossing_one`.
 
-One launch is rolled out ~100 control steps deep; in :func:`planners.rl.rollout` every step is a few
-dozen numpy calls on (1, k) arrays (RK4: four :func:`perchbench.dynamics.derivative` calls, the SVD
-projection, the MLP), ~100 us of interpreter overhead per step. This module runs the same equations as
-one compiled loop (a few us per step):
-
-* dynamics: :func:`perchbench.compiled_dynamics.step_one` (:func:`perchbench.dynamics.step` for one
-  vehicle: Euler or RK4, R projected onto SO(3) by the SVD polar factor);
-* the policy: :mod:`perchbench.learning.numpy_policy` (observation scaling, three linear layers with ReLU,
-  ``T_min + (tanh z + 1)/2 (T_max - T_min)``);
-* the episode ends as in :func:`planners.rl.rollout` (contact when x crosses the perch point's x; floor,
-  box, spin; timeout), and the crossing state is found inside the crossing step by the same secant
-  iteration as :func:`planners.rl.crossing_state`.
-
-``tests/test_rl_planner.py`` checks the compiled rollout against the numpy one to 1e-10. Compiled
-functions are cached on disk (``cache=True``); :func:`warm_up` compiles them (seconds, the first time
-only) so that the planner's ``setup`` and not its first plan pays for it. Where numba cannot be
-imported, ``AVAILABLE`` is false and :mod:`planners.rl` uses the numpy rollout.
+The model step is :func:`perchbench.model.numba_backend.step_one` (the equations of
+:mod:`perchbench.model.equations`, Euler or RK4, R projected onto SO(3)); the policy is three linear
+layers with ReLU and ``T = T_min + (tanh z + 1)/2 (T_max - T_min)``; the episode ends by the rules of
+:mod:`perchbench.task` (contact when x crosses the aim point's x; floor, box, spin; timeout), and the
+crossing state is found inside the crossing step by secant iterations on the model. :func:`warm_up`
+compiles the kernels (seconds, the first time only; cached on disk) so that the planner's ``setup`` and
+not its first plan pays for it.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from perchbench.kernels import AVAILABLE, OUTCOME_CODES, crossing_one, model_arrays, rollout_one
+from perchbench.kernels import crossing_one, rollout_one
+from perchbench.task import TRAINING_BOUNDS, Bounds, Outcome
+
 
 class CompiledRollout:
-    """A policy and a vehicle model packed for :func:`rollout_one` (arrays contiguous, float64)."""
+    """A policy and a vehicle model packed for :func:`perchbench.kernels.rollout_one` (float64, contiguous).
+
+    Args:
+        weights: the policy's three (W, b) layers, W of shape (out, in).
+        vehicle: the planning model.
+        env: the policy's environment metadata (control period, integrator, box).
+        limits: the planning margins (:class:`perchbench.command_limits.PlanningLimits`) or None.
+    """
 
     def __init__(self, weights: list[tuple[np.ndarray, np.ndarray]], vehicle, env: dict, limits=None):
         if len(weights) != 3:
-            raise ValueError(f"the compiled rollout needs a 3-layer policy, got {len(weights)} layers")
-        (w1, b1), (w2, b2), (w3, b3) = [(np.ascontiguousarray(np.asarray(w, float).T), np.asarray(b, float))
-                                        for w, b in weights]
-        self.weights = (w1, b1, w2, b2, w3, b3)
-        self.model = model_arrays(vehicle)
-        self.limits = (float(vehicle.thrust_min_n), float(vehicle.thrust_max_n))
+            raise ValueError(f"the rollout needs a 3-layer policy, got {len(weights)} layers")
+        self.weights = tuple(a for w, b in weights for a in (np.ascontiguousarray(np.asarray(w, float).T),
+                                                                np.ascontiguousarray(b, dtype=float)))
+        self.model = vehicle.model_parameters
+        self.lo, self.hi = float(vehicle.thrust_min_n), float(vehicle.thrust_max_n)
         self.dt = float(env["dt_s"])
         self.rk4 = env["integrator"] == "rk4"
-        self.box = (float(env.get("box_x_min", -3.0)), float(env.get("box_yz_max", 1.6)),
-                    float(env.get("max_body_rate_radps", 30.0)))
-        # planning margins (planners.rl.PlanningLimits): command range, |Omega| and |dOmega/dt| bounds, on/off
-        lo, hi = self.limits
+        default = TRAINING_BOUNDS
+        self.box = (float(env.get("box_x_min", default.x_min_m)), float(env.get("box_yz_max", default.yz_half_width_m)),
+                    float(env.get("max_body_rate_radps", default.body_rate_max_radps)))
+        lo, hi = self.lo, self.hi
         if limits is not None and limits.active:
             margin, rate, accel = limits.as_tuple()
             self.margins = np.array([lo + margin * (hi - lo), hi - margin * (hi - lo), rate, accel, 1.0])
         else:
             self.margins = np.array([lo, hi, np.inf, np.inf, 0.0])
-        self.alloc_inv = np.ascontiguousarray(vehicle.inverse_allocation_matrix, dtype=float)
 
-    def run(self, x0: np.ndarray, perch: np.ndarray, floor_z: float, max_time_s: float):
-        """Rollout from x0 (22,). Returns (states (k+2, 22), commands (k+1, 4), outcome str, k, fraction)."""
+    def run(self, x0: np.ndarray, aim: np.ndarray, floor_z: float, max_time_s: float):
+        """Rollout from x0 (22,) aiming at ``aim`` (3,). Returns (states (k+2, 22), commands (k+1, 4),
+        outcome name, k, crossing fraction)."""
         n_steps = int(np.ceil(max_time_s / self.dt))
         states = np.empty((n_steps + 1, 22))
         commands = np.empty((n_steps, 4))
-        code, k, frac = rollout_one(np.ascontiguousarray(x0, dtype=float), np.asarray(perch, float), *self.weights,
-                                    *self.limits, self.dt, self.rk4, n_steps, float(floor_z), *self.box, *self.model,
-                                    states, commands, self.margins, self.alloc_inv)
-        return states[: k + 2], commands[: k + 1], OUTCOME_CODES[code], int(k), float(frac)
+        bounds = Bounds(float(floor_z), *self.box)
+        code, k, frac = rollout_one(np.ascontiguousarray(x0, dtype=float), np.ascontiguousarray(aim, dtype=float),
+                                    self.weights, self.lo, self.hi, self.dt, self.rk4, n_steps, bounds, self.model,
+                                    self.margins, states, commands)
+        return states[: k + 2], commands[: k + 1], Outcome(code).label, int(k), float(frac)
 
     def crossing(self, x_k: np.ndarray, u_k: np.ndarray, frac: float, wall_x: float):
-        """The state on the wall inside the step from x_k; see :func:`crossing_one`."""
-        xc, s = crossing_one(np.ascontiguousarray(x_k), np.ascontiguousarray(u_k), self.dt, self.rk4, float(frac),
-                             float(wall_x), *self.model)
+        """The state on the wall inside the step from x_k and the step fraction; see
+        :func:`perchbench.kernels.crossing_one`."""
+        xc, s = crossing_one(np.ascontiguousarray(x_k, dtype=float), np.ascontiguousarray(u_k, dtype=float), self.dt,
+                             self.rk4, float(frac), float(wall_x), self.model)
         return xc, float(s)
 
 
@@ -73,3 +74,10 @@ def warm_up(compiled: CompiledRollout) -> None:
     x0[6:15] = np.eye(3).reshape(9)
     compiled.run(x0, np.zeros(3), -10.0, 2 * compiled.dt)
     compiled.crossing(x0, np.zeros(4), 0.5, -1.0)
+
+
+def is_compiled() -> bool:
+    """Whether the rollout kernels have fresh machine code on disk (else the first plan compiles them)."""
+    from perchbench.model.compile import is_cached
+
+    return is_cached(rollout_one) and is_cached(crossing_one)

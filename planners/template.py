@@ -17,11 +17,12 @@ own package, add to its ``pyproject.toml``::
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from perchbench.config import POSITIVE, Range
+from perchbench.config import POSITIVE, Range, setting
 from perchbench.launches import Launch
 from perchbench.planning import PlanFailed, Planner
 from perchbench.trajectory import PiecewisePolynomialTrajectory, hermite_matrix
@@ -36,12 +37,22 @@ def perch_boundary(vehicle, target, launch: Launch, normal_speed_mps: float, hor
     return start, end
 
 
+@dataclass(frozen=True)
+class QuinticSettings:
+    """The settings of ``quintic``: one field per key of ``template.toml`` (which holds the defaults),
+    with its type and allowed values."""
+
+    duration_s: float = setting(Range(1e-3, 1e3))
+    normal_speed_mps: float = setting(POSITIVE)
+    horizontal_decel_mps2: float = setting(POSITIVE)
+
+
 class QuinticPlanner(Planner):
     """One quintic per axis over ``duration_s`` (parameters in ``template.toml``)."""
 
     name = "quintic"
     config_file = Path(__file__).with_name("template.toml")
-    config_ranges = {"duration_s": Range(1e-3, 1e3), "normal_speed_mps": POSITIVE, "horizontal_decel_mps2": POSITIVE}
+    config_schema = QuinticSettings
 
     def plan(self, launch: Launch) -> PiecewisePolynomialTrajectory:
         duration = float(self.config["duration_s"])

@@ -112,7 +112,7 @@ def _label(combo: tuple[str, str, str]) -> str:
 
 def contacts_figure(out_dir: Path, rows: list[dict], criterion_cm: float = 5.0) -> list[Path]:
     """Contact panels (see the module docstring); returns the page paths."""
-    from reports.tables import percent_interval, wilson_interval
+    from perchbench.reports.tables import percent_interval, wilson_interval
     groups: dict = {}
     for r in rows:
         groups.setdefault((r["planner"], r["tracker"], r["scenario"]), []).append(r)

@@ -11,8 +11,8 @@ import numpy as np
 
 from perchbench.errors import UserInputError
 from perchbench.results_schema import read_config, read_results
-from reports.figures import make_figures
-from reports.tables import format_markdown_table, percent_interval, summarize, summary_table
+from perchbench.reports.figures import make_figures
+from perchbench.reports.tables import format_markdown_table, percent_interval, summarize, summary_table
 
 PAPER_TABLE = (
     "| | mean | SD |\n|---|---|---|\n| y | -0.47 cm | 0.2 cm |\n| z | -1.74 cm | 0.21 cm |\n"
@@ -90,7 +90,7 @@ def build_report(out_dir: str | Path) -> Path:
     for f in figures:
         lines += [f"![{f.stem}]({f.name})", ""]
     if "sweep" in config:
-        from reports.sweep import build_sweep_report
+        from perchbench.reports.sweep import build_sweep_report
         sweep_md = build_sweep_report(out_dir, rows, config["sweep"])
         lines[2:2] = [f"- robustness sweep: [{sweep_md.name}]({sweep_md.name}) (success and contact error "
                       f"against the swept parameters, first)"]

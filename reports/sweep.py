@@ -17,7 +17,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
-from reports.tables import format_markdown_table, percent_interval, summarize  # noqa: E402
+from perchbench.reports.tables import format_markdown_table, percent_interval, summarize  # noqa: E402
 
 SWEEP_COLUMNS = ("planner", "tracker", "point", "n", "perched", "success_rate", "success_ci_low", "success_ci_high",
                  "contact_error_mean_cm",

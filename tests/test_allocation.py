@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from perchbench.allocation import motor_thrusts
-from perchbench.dynamics import wrench
+from perchbench.model import wrench
 from perchbench.vehicle import load_vehicle
 
 VEHICLE = load_vehicle("default")

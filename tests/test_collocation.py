@@ -7,72 +7,19 @@ from __future__ import annotations
 import csv
 from pathlib import Path
 
-import casadi as ca
 import numpy as np
 import pytest
 
 from perchbench.cli import main
-from perchbench.dynamics import State, derivative, step
+from perchbench.model import State, step
 from perchbench.errors import PlanFailed, UserInputError
 from perchbench.feasibility import check_feasibility
 from perchbench.launches import load_launch_set
 from perchbench.rotations import attitude_error_deg, from_quaternion
 from perchbench.vehicle import Vehicle, load_vehicle
-from planners import casadi_model
-from planners.collocation import CollocationPlanner
+from perchbench.planners.collocation import CollocationPlanner
 
 REPLAY_DT_S = 0.001
-
-
-def _random_quaternions(rng, n):
-    q = rng.normal(size=(n, 4))
-    return q / np.linalg.norm(q, axis=1, keepdims=True)
-
-
-def _vehicles():
-    lagged = Vehicle(name="lagged", mass_kg=0.8, inertia_kgm2=np.array([[0.003, 1e-4, -2e-4], [1e-4, 0.0025, 5e-5],
-                                                                         [-2e-4, 5e-5, 0.005]]),
-                     arm_length_m=0.15, torque_coefficient_m=0.012, thrust_min_n=0.1, thrust_max_n=5.0,
-                     motor_time_constant_s=0.03)
-    return [load_vehicle("default"), load_vehicle("crazyflie"), lagged]
-
-
-@pytest.mark.parametrize("vehicle", _vehicles(), ids=lambda v: v.name)
-def test_casadi_model_matches_numpy_dynamics(vehicle):
-    rng = np.random.default_rng(1)
-    n = 50
-    q = _random_quaternions(rng, n)
-    r = from_quaternion(q)
-    p, v, w = rng.normal(size=(n, 3)), rng.normal(size=(n, 3)), rng.normal(scale=5.0, size=(n, 3))
-    motors = rng.uniform(vehicle.thrust_min_n, vehicle.thrust_max_n, size=(n, 4))
-    u = rng.uniform(vehicle.thrust_min_n, vehicle.thrust_max_n, size=(n, 4))
-    x22 = State.make(p, v, r, w, motors).array
-    ref = derivative(vehicle, x22, u)
-    scale = np.maximum(1.0, np.abs(ref))
-
-    # the 22-entry form, entry for entry
-    f22 = casadi_model.flat_rhs(vehicle)
-    got = np.asarray(f22.map(n)(x22.T, u.T)).T
-    assert np.all(np.abs(got - ref) <= 1e-9 * scale)
-
-    # the planner's quaternion form: same p, v, Omega (and motor) derivatives, and d R(q)/dt = R hat(Omega)
-    fq = casadi_model.quaternion_rhs(vehicle)
-    nx = casadi_model.state_size(vehicle)
-    xq = np.concatenate([p, v, q, w] + ([motors] if nx == 17 else []), axis=1)
-    dq = np.asarray(fq.map(n)(xq.T, u.T)).T
-    assert np.all(np.abs(dq[:, 0:6] - ref[:, 0:6]) <= 1e-9 * scale[:, 0:6])
-    assert np.all(np.abs(dq[:, 10:13] - ref[:, 15:18]) <= 1e-9 * scale[:, 15:18])
-    if nx == 17:
-        assert np.all(np.abs(dq[:, 13:17] - ref[:, 18:22]) <= 1e-9 * scale[:, 18:22])
-    qs = ca.SX.sym("q", 4)
-    r_of_q = casadi_model.rotation_from_quaternion(qs)
-    r_flat = ca.reshape(r_of_q.T, 9, 1)  # row-major, as STATE_LAYOUT
-    jac = ca.Function("rotation_jacobian", [qs], [ca.jacobian(r_flat, qs), r_flat])
-    for i in range(n):
-        j_i, r_i = jac(q[i])
-        assert np.allclose(np.asarray(r_i).ravel(), r[i].ravel(), atol=1e-12)
-        r_dot = np.asarray(j_i) @ dq[i, 6:10]
-        assert np.all(np.abs(r_dot - ref[i, 6:15]) <= 1e-9 * scale[i, 6:15])
 
 
 @pytest.fixture(scope="module")
@@ -238,9 +185,9 @@ def test_planning_margins_hold_on_re_evaluation(lag_s):
 
 
 @pytest.mark.parametrize("key, value, needle", [
-    ("angular_acceleration_max_radps2", -1.0, "angular_acceleration_max_radps2 must be >= 0"),
-    ("body_rate_max_radps", 0.0, "body_rate_max_radps must be a positive number"),
-    ("model_motor_time_constant_s", -0.01, "model_motor_time_constant_s must be >= 0"),
+    ("angular_acceleration_max_radps2", -1.0, r"'angular_acceleration_max_radps2' must be in \[0, inf\)"),
+    ("body_rate_max_radps", 0.0, r"'body_rate_max_radps' must be in \(0, inf\)"),
+    ("model_motor_time_constant_s", -0.01, r"'model_motor_time_constant_s' must be in \[0, inf\)"),
 ])
 def test_planning_margin_settings_are_checked(key, value, needle):
     launch_set = load_launch_set("paper")

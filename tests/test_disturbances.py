@@ -11,8 +11,8 @@ from perchbench.scenario import Scenario, load_scenario
 from perchbench.simulation import fly
 from perchbench.trajectory import PiecewisePolynomialTrajectory
 from perchbench.vehicle import load_vehicle
-from trackers.pd_geometric import PDGeometricTracker
-from trackers.template import OpenLoopTracker
+from perchbench.trackers.pd_geometric import PDGeometricTracker
+from perchbench.trackers.template import OpenLoopTracker
 
 VEHICLE = load_vehicle("default")
 TARGET = Target.default()

@@ -1,12 +1,12 @@
 """Domain randomisation and the smoothness terms of the training environment: the randomised plant against
-the core physics (perchbench.dynamics) on vehicles built from the sampled parameters, the sampling's seeds
+the core physics (perchbench.model) on vehicles built from the sampled parameters, the sampling's seeds
 and ranges, and the reward terms."""
 
 import numpy as np
 import pytest
 import torch
 
-from perchbench.dynamics import State, step
+from perchbench.model import State, step
 from perchbench.errors import UserInputError
 from perchbench.learning.env import PLANT_RANGES, EnvConfig, PerchEnv
 from perchbench.learning.train import eval_plants
@@ -29,7 +29,7 @@ def _states(n, seed, hover):
 
 
 def test_randomised_transition_matches_core_dynamics_on_the_sampled_vehicles():
-    """Each vehicle's step equals perchbench.dynamics.step on Vehicle.scaled(mass, inertia, motor lag) with
+    """Each vehicle's step equals perchbench.model.step on Vehicle.scaled(mass, inertia, motor lag) with
     thrust_scale * command, the previous thrust held for the delay and the new one after (two RK4 steps), to
     1e-10 in float64; the thrust it reports as applied is thrust_scale * command."""
     vehicle = load_vehicle("default")
@@ -52,6 +52,7 @@ def test_randomised_transition_matches_core_dynamics_on_the_sampled_vehicles():
         assert np.max(np.abs(ref - x_new.numpy()[i])) < 1e-10, i
 
 
+@pytest.mark.slow
 def test_plants_are_seeded_and_honour_the_ranges():
     """Statistical test on 20 000 draws: every column stays in its range and is uniform there (mean and SD
     of a uniform variable within 4 standard errors); the same seed gives the same plants, another seed others;
@@ -90,28 +91,23 @@ def test_plants_are_seeded_and_honour_the_ranges():
     nominal = PerchEnv(vehicle, 8, EnvConfig(), seed=11)
     nominal.reset()
     assert torch.equal(nominal.plant, nominal.nominal_plant(8))
-    torch_gen = PerchEnv(vehicle, 8, EnvConfig(), seed=11, backend="torch")
-    assert torch.equal(torch_gen.reset(), nominal.observe())
+    again = PerchEnv(vehicle, 8, EnvConfig(), seed=11)
+    assert torch.equal(again.reset(), nominal.observe())
     # held-out plants: fixed by the evaluation seed, none without randomisation
     assert torch.equal(eval_plants(cfg, vehicle, 50, 1000), eval_plants(cfg, vehicle, 50, 1000))
     assert eval_plants(EnvConfig(), vehicle, 50, 1000) is None
 
 
 def test_smoothness_terms_of_the_reward():
-    """w_action_rate charges |du| / span against the thrust applied last step, w_body_rate dt |Omega'| / 10;
-    the numba and torch backends agree."""
+    """w_action_rate charges |du| / span against the thrust applied last step, w_body_rate dt |Omega'| / 10."""
     vehicle = load_vehicle("default")
     x, rng = _states(32, 5, vehicle.hover_thrust_n / 4)
     z = torch.tensor(rng.normal(size=(32, 4)))
     prev = torch.tensor(rng.uniform(1.0, 5.0, (32, 4)))
     rewards = {}
     for name, extra in (("plain", {}), ("smooth", {"w_action_rate": 0.3, "w_body_rate": 2.0})):
-        for backend in ("numba", "torch"):
-            env = PerchEnv(vehicle, 32, EnvConfig.from_dict(extra), dtype=torch.float64, backend=backend)
-            out = env.transition_full(torch.tensor(x), z, torch.zeros(32), None, prev)
-            rewards[name, backend] = out
-    for name in ("plain", "smooth"):
-        np.testing.assert_allclose(rewards[name, "numba"][1].numpy(), rewards[name, "torch"][1].numpy(), atol=1e-10)
+        env = PerchEnv(vehicle, 32, EnvConfig.from_dict(extra), dtype=torch.float64)
+        rewards[name, "numba"] = env.transition_full(torch.tensor(x), z, torch.zeros(32), None, prev)
     x_new, _, _, _, applied = rewards["plain", "numba"]
     span = vehicle.thrust_max_n - vehicle.thrust_min_n
     expected = (0.3 * np.linalg.norm((applied.numpy() - prev.numpy()) / span, axis=1)
@@ -131,11 +127,6 @@ def test_bad_ranges_are_one_line_errors(key, value, needle):
         EnvConfig.from_dict({key: value})
 
 
-def test_torch_backend_refuses_randomised_plants():
-    with pytest.raises(UserInputError, match="numba"):
-        PerchEnv(load_vehicle("default"), 4, EnvConfig.from_dict(RANGES), backend="torch")
-
-
 def _tiny(**kw):
     from perchbench.learning.train import TrainConfig
     base = dict(n_envs=64, rollout_len=8, buffer_segments=2, epochs=1, minibatches=2, eval_every=2, eval_n=16,
@@ -147,6 +138,7 @@ def _tiny(**kw):
 WALL_COLUMNS = ("wall_s", "steps_per_s")
 
 
+@pytest.mark.slow
 def test_a_short_randomised_training_run_repeats_bit_for_bit(tmp_path):
     """The same config, seed and thread count give the same log (apart from wall-time columns) and the same
     networks; a checkpoint taken half-way resumes to the same run (the plants and the thrust held are part of
@@ -182,10 +174,10 @@ def test_a_short_randomised_training_run_repeats_bit_for_bit(tmp_path):
 
 
 def test_action_limits_hold_the_command_before_the_plant():
-    """With action limits the plant receives planners.rl.limit_commands of the policy's thrusts (on the nominal
+    """With action limits the plant receives perchbench.planners.rl.limit_commands of the policy's thrusts (on the nominal
     model, the control period ahead), the same function the rl planner and the policy tracker apply; the rl
     planner takes a trained policy's limits as its own floor."""
-    from planners.rl import PlanningLimits, limit_commands, tighter, trained_limits
+    from perchbench.command_limits import PlanningLimits, limit_commands, tighter, trained_limits
 
     vehicle = load_vehicle("default")
     cfg = EnvConfig.from_dict({"action_thrust_margin": 0.1, "action_body_rate_max_radps": 8.0,
@@ -204,8 +196,6 @@ def test_action_limits_hold_the_command_before_the_plant():
     ref = step(vehicle, State(x.copy()), held, cfg.dt_s, "rk4").array
     assert np.max(np.abs(ref - x_new.numpy())) < 1e-10
     assert tighter(PlanningLimits(0.0, 20.0, np.inf), limits) == limits
-    with pytest.raises(UserInputError, match="numba"):
-        PerchEnv(vehicle, 4, cfg, backend="torch")
 
 
 def test_the_robust_training_config_covers_the_mismatch_preset():

@@ -1,4 +1,4 @@
-"""Tests of perchbench.dynamics against analytic cases: hover, free fall, torque-free rigid body,
+"""Tests of perchbench.model against analytic cases: hover, free fall, torque-free rigid body,
 single-motor torques, convergence order of RK4 and Euler, conservation laws, SO(3), batching and the
 first-order motor model."""
 
@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from perchbench.dynamics import STATE_SIZE, State, derivative, step, wrench
+from perchbench.model import STATE_SIZE, State, derivative, step, wrench
 from perchbench.rotations import axis_angle, expm_so3, hat
 from perchbench.vehicle import Vehicle, load_vehicle
 

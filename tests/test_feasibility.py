@@ -129,7 +129,7 @@ def test_a_plan_with_its_own_inputs_is_checked_on_them():
     A^-1 [J dOmega + Omega x J Omega; T]), which stay within the motor limits the policy was squashed
     into, instead of flatness of the Hermite interpolant (hundreds of newtons)."""
     from perchbench.launches import Target, load_launch_set
-    from planners.rl import RLPlanner
+    from perchbench.planners.rl import RLPlanner
 
     vehicle = load_vehicle("default")
     planner = RLPlanner(vehicle, Target.default(), None)

@@ -1,12 +1,12 @@
 """Tests of perchbench.flatness: analytic hover and perch cases, body rates and thrust rate against
-finite differences, and the plant (perchbench.dynamics) driven open loop by the flat inputs."""
+finite differences, and the plant (perchbench.model) driven open loop by the flat inputs."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from perchbench.dynamics import State, step
+from perchbench.model import State, step
 from perchbench.flatness import attitude_and_rates, flat_state
 from perchbench.rotations import axis_angle, perch_attitude, pitch_deg, rotation_angle, vee
 from perchbench.trajectory import FlatOutput, PiecewisePolynomialTrajectory
@@ -180,7 +180,7 @@ def test_attitude_and_rates_shapes(quad):
 
 # ------------------------------------------------------------------------------------ open loop
 def test_open_loop_plant_follows_the_flat_inputs(quad):
-    """The strongest test: the flat map inverts the plant. Drive perchbench.dynamics (RK4, dt 0.1 ms)
+    """The strongest test: the flat map inverts the plant. Drive perchbench.model (RK4, dt 0.1 ms)
     with the motor thrusts flatness gives (at the step midpoints, held over each step), starting from
     the flat state's attitude and rates, without any feedback: the plant follows the plan."""
     traj = maneuver()

@@ -1,5 +1,5 @@
 """Flight CSVs are lossless: every float64 reads back exactly, and re-integrating each logged row with
-``perchbench.dynamics.step`` from its state and logged motor command gives the next row to 1e-12 m,
+``perchbench.model.step`` from its state and logged motor command gives the next row to 1e-12 m,
 on an ideal plant and on one with motor lag and delay (where the produced thrust lags the command)."""
 
 from __future__ import annotations
@@ -7,15 +7,15 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from perchbench.dynamics import State, step
+from perchbench.model import State, step
 from perchbench.launches import load_launch_set
 from perchbench.results import FLIGHT_COLUMNS, read_flight, write_flight
 from perchbench.rotations import from_quaternion, to_quaternion
 from perchbench.scenario import load_scenario
 from perchbench.simulation import SimulationConfig, fly
 from perchbench.vehicle import load_vehicle
-from planners.minsnap import MinSnapPlanner
-from trackers.pd_geometric import PDGeometricTracker
+from perchbench.planners.minsnap import MinSnapPlanner
+from perchbench.trackers.pd_geometric import PDGeometricTracker
 
 
 @pytest.fixture(scope="module", params=["nominal", "mismatch"])

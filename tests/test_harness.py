@@ -16,7 +16,7 @@ from perchbench.registry import planner_class, planner_names
 
 PLUGIN_MODULE = '''
 import numpy as np
-from planners.template import QuinticPlanner
+from perchbench.planners.template import QuinticPlanner
 from perchbench.planning import PlanFailed
 from perchbench.trajectory import PiecewisePolynomialTrajectory
 
@@ -58,7 +58,7 @@ def third_party(tmp_path, monkeypatch):
     (dist / "METADATA").write_text("Metadata-Version: 2.1\nName: thirdparty-planners\nVersion: 0.1\n")
     (dist / "entry_points.txt").write_text(textwrap.dedent("""\
         [perchbench.planners]
-        quintic = planners.template:QuinticPlanner
+        quintic = perchbench.planners.template:QuinticPlanner
         oddfails = thirdparty_planners:OddFails
         crashes = thirdparty_planners:Crashes
         dives = thirdparty_planners:Dives

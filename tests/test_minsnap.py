@@ -15,7 +15,7 @@ from perchbench.feasibility import check_feasibility
 from perchbench.flatness import flat_state
 from perchbench.launches import Launch, Target, load_launch_set
 from perchbench.vehicle import Vehicle, load_vehicle
-from planners.minsnap import MinSnapPlanner, snap_cost
+from perchbench.planners.minsnap import MinSnapPlanner, snap_cost
 
 G = 9.81
 

@@ -24,6 +24,7 @@ import pytest
 
 import perchbench.harness as harness
 import perchbench.results as results
+import perchbench.work_units as work_units
 from perchbench.cli import main
 from perchbench.results import TIMING_COLUMNS
 
@@ -560,25 +561,25 @@ def test_disk_full_on_flights_keeps_the_rows_and_resume_rewrites_the_flights(ref
 
 
 def test_a_worker_that_dies_ends_the_run_with_its_rows_safe(reference, tmp_path, capsys, monkeypatch):
-    real = harness.plan_launches
+    real = work_units.plan_launches
 
     def die_on_launch_4(planner, launches, *args, **kwargs):
         if any(la.index == 4 for la in launches):
             os._exit(3)  # a worker killed (e.g. out of memory); inherited by the forked workers
         return real(planner, launches, *args, **kwargs)
 
-    monkeypatch.setattr(harness, "plan_launches", die_on_launch_4)
+    monkeypatch.setattr(work_units, "plan_launches", die_on_launch_4)
     out = tmp_path / "run"
     assert _call(COMPARE + ["--out", str(out), "--workers", "2"]) == 1
     assert "a worker process died" in _one_error_line(capsys)
     assert all(r in _rows(reference / "results.csv") for r in _rows(out / "results.csv"))
-    monkeypatch.setattr(harness, "plan_launches", real)
+    monkeypatch.setattr(work_units, "plan_launches", real)
     assert _call(["compare", "--resume", str(out), "--quiet", "--workers", "2"]) == 0
     assert _rows(out / "results.csv") == _rows(reference / "results.csv")
 
 
 def test_a_plugin_error_is_one_line_and_resumable(reference, tmp_path, capsys, monkeypatch):
-    from trackers.pd_geometric import PDGeometricTracker
+    from perchbench.trackers.pd_geometric import PDGeometricTracker
     real = PDGeometricTracker.reset
 
     def broken_reset(self, trajectories, launches, horizon_s):

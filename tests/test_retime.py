@@ -24,7 +24,7 @@ from perchbench.retime import RETIME_METHODS, RetimeConfig, retime_toppra
 from perchbench.rotations import rotation_angle
 from perchbench.trajectory import PiecewisePolynomialTrajectory, SampledTrajectory
 from perchbench.vehicle import load_vehicle
-from planners.minsnap import MinSnapPlanner
+from perchbench.planners.minsnap import MinSnapPlanner
 
 G = 9.81
 BANG_BANG_OVERSHOOT = 0.03

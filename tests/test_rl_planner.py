@@ -14,7 +14,8 @@ from perchbench.learning.policy_file import load_policy, save_policy
 from perchbench.rotations import pitch_deg
 from perchbench.trajectory import SampledTrajectory
 from perchbench.vehicle import load_vehicle
-from planners.rl import SHIPPED_POLICY, RLPlanner
+from perchbench.learning.policy_file import SHIPPED_POLICY
+from perchbench.planners.rl import RLPlanner
 
 
 def _planner(**cfg):
@@ -64,33 +65,27 @@ MARGINS = {"thrust_margin": 0.05, "body_rate_max_radps": 15.0, "angular_accelera
 
 
 @pytest.mark.parametrize("margins", [{}, MARGINS], ids=["as-trained", "planning-margins"])
-def test_compiled_rollout_matches_the_numpy_rollout(margins):
-    """The numba kernel (planners/rl_rollout.py) and the numpy rollout on perchbench.dynamics give the same
-    plans to 1e-10, including failures, with and without planning margins (the planning-time target is
-    measured by benchmarks/bench_rl.py)."""
-    from planners import rl_rollout
+def test_the_rollout_replays_on_the_model(margins):
+    """Every step of the compiled rollout is the model's step (numpy backend, SVD projection) under the
+    policy's command (numpy forward pass, held to the margins by limit_commands), to 1e-10."""
+    from perchbench.model import numpy_backend
+    from perchbench.planners import rl_rollout
+    from perchbench.command_limits import limit_commands
 
-    assert rl_rollout.AVAILABLE
     compiled, ls = _planner(**margins)
-    plain, _ = _planner(compiled=False, **margins)
     compiled.setup()
-    plain.setup()
-    assert compiled._compiled is not None and plain._compiled is None
-    for launch in ls.generate(12, 77):
-        try:
-            a = compiled.plan(launch)
-        except PlanFailed as err:
-            with pytest.raises(PlanFailed, match=str(err).split(" by ")[0]):
-                plain.plan(launch)
-            continue
-        b = plain.plan(launch)
-        np.testing.assert_allclose(a.knot_t_s, b.knot_t_s, atol=1e-12)
-        for x, y in zip(a.knot_values, b.knot_values):
-            np.testing.assert_allclose(x, y, atol=1e-10)
-        np.testing.assert_allclose(a.knot_attitude, b.knot_attitude, atol=1e-10)
-        np.testing.assert_allclose(a.knot_body_rate, b.knot_body_rate, atol=1e-10)
-    # floor and timeout outcomes agree as well: a policy that commands nothing falls to the floor
-    pol = compiled.policy
+    veh, pol = compiled.model_vehicle, compiled.policy
+    dt, integ = float(pol.env["dt_s"]), pol.env["integrator"]
+    aim = np.asarray(compiled.target.point_m, dtype=float)
+    for launch in ls.generate(6, 77):
+        states, commands, outcome, k, _ = compiled._compiled.run(launch.state(veh), aim, compiled.target.floor_z_m, 3.0)
+        replay = numpy_backend.step(veh.model_parameters, states[:-1], commands, dt, integ)
+        np.testing.assert_allclose(replay, states[1:], atol=1e-10)
+        u = pol.numpy_policy().thrust(states[:-1], aim, veh.thrust_min_n, veh.thrust_max_n)
+        if compiled.limits.active:
+            u = limit_commands(veh, states[:-1], u, dt, compiled.limits)
+        np.testing.assert_allclose(u, commands, atol=1e-9)
+    # a policy that commands nothing falls to the floor
     zero = [(np.zeros_like(w), np.full_like(b, -20.0 if i == 2 else 0.0)) for i, (w, b) in enumerate(pol.weights)]
     drop = rl_rollout.CompiledRollout(zero, compiled.model_vehicle, pol.env)
     x0 = np.zeros(22)
@@ -103,7 +98,7 @@ def test_limit_commands_keeps_the_margins():
     """limit_commands: the identity with the margins off; else the thrust margin exactly, the angular
     acceleration bound where no motor saturates, and the one-step body-rate prediction on the bound; the
     collective thrust is kept."""
-    from planners.rl import PlanningLimits, limit_commands
+    from perchbench.command_limits import PlanningLimits, limit_commands
 
     vehicle = load_vehicle("default")
     rng = np.random.default_rng(4)
@@ -164,11 +159,11 @@ def test_a_policy_trained_under_action_limits_plans_and_flies_under_them(tmp_pat
     planner, ls = _planner(policy=str(path), body_rate_max_radps=12.0, angular_acceleration_max_radps2=80.0)
     planner.setup()
     assert planner.limits.as_tuple() == (0.1, 9.0, 80.0)
-    from trackers.policy import PolicyTracker
+    from perchbench.trackers.policy import PolicyTracker
     tracker = PolicyTracker(planner.vehicle, ls.target, {"policy": str(path)})
     tracker.reset([None], ls.generate(1, 0), 1.0)
-    from perchbench.dynamics import State
-    x = planner._initial_state(ls.generate(1, 0))
+    from perchbench.model import State
+    x = ls.generate(1, 0)[0].state(planner.model_vehicle)[None]
     x[:, 15:18] = [0.0, 30.0, 0.0]  # far above the bound: the command must turn the rate back
     u = tracker.command(0.0, State(x))
     span = planner.vehicle.thrust_max_n - planner.vehicle.thrust_min_n
@@ -183,7 +178,7 @@ def test_rollout_with_a_motor_model():
     planner, ls = _planner(model_motor_time_constant_s=0.03)
     planner.setup()
     assert planner.model_vehicle.motor_time_constant_s == 0.03
-    x0 = planner._initial_state(ls.generate(1, 0))[0]
+    x0 = ls.generate(1, 0)[0].state(planner.model_vehicle)
     states, commands, outcome, k, _ = planner._compiled.run(x0, planner.target.point_m, planner.target.floor_z_m, 3.0)
     assert np.allclose(states[0, 18:22], planner.model_vehicle.hover_thrust_n / 4)
     # first-order lag under a held command, one RK4 step: the gap shrinks by the RK4 polynomial of
@@ -196,8 +191,7 @@ def test_rollout_with_a_motor_model():
 
 def test_aim_correction_shrinks_the_contact_miss():
     """``aim_corrections = 1``: the second rollout, told to perch at (perch point - first miss), misses by
-    far less (measured on 200 launches: SD 1.2 -> 0.1 cm); the plan records the aim it used, and
-    ``plan_batch`` (numpy model) gives the same plans as ``plan``."""
+    far less (measured on 200 launches: SD 1.2 -> 0.1 cm); the plan records the aim it used."""
     plain, ls = _planner(aim_corrections=0)
     aimed, _ = _planner()
     launches = ls.generate(10, 4242)
@@ -209,16 +203,11 @@ def test_aim_correction_shrinks_the_contact_miss():
     assert np.all(miss["aimed"] <= miss["plain"] + 1e-12)  # never worse: the better rollout is kept
     traj = aimed.plan(launches[0])
     assert traj.aim_point_m[0] == 0.0 and np.hypot(*traj.aim_point_m[1:]) > 0
-    batch = aimed.plan_batch(launches[:3])
-    for la, b in zip(launches[:3], batch):
-        a = aimed.plan(la)
-        np.testing.assert_allclose(b.aim_point_m, a.aim_point_m, atol=1e-9)
-        np.testing.assert_allclose(b.knot_values[0], a.knot_values[0], atol=1e-9)
 
 
 def test_planning_imports_no_torch():
     code = ("import sys; from perchbench.launches import load_launch_set; from perchbench.vehicle import load_vehicle;"
-            "from planners.rl import RLPlanner; import trackers.policy; ls = load_launch_set('paper');"
+            "from perchbench.planners.rl import RLPlanner; import perchbench.trackers.policy; ls = load_launch_set('paper');"
             "p = RLPlanner(load_vehicle('default'), ls.target); p.setup(); p.plan(ls.generate(1, 3)[0]);"
             "assert 'torch' not in sys.modules, 'torch imported'")
     subprocess.run([sys.executable, "-c", code], check=True)
@@ -292,6 +281,7 @@ def test_train_without_torch_is_a_one_line_error(monkeypatch, capsys, tmp_path):
     assert len(err) == 1 and "torch" in err[0] and err[0].startswith("perchbench: error:")
 
 
+@pytest.mark.slow
 def test_train_cli_log_curve_checkpoint_and_resume(tmp_path, capsys):
     cfg = tmp_path / "tiny.toml"
     cfg.write_text("[train]\nn_envs = 64\nrollout_len = 8\nepochs = 1\nminibatches = 2\neval_every = 2\n"

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from reports.tables import wilson_interval
+from perchbench.reports.tables import wilson_interval
 
 Z2 = 1.96 ** 2
 

@@ -13,7 +13,7 @@ from PIL import Image
 from perchbench.cli import main
 from perchbench.results import write_flight
 from perchbench.simulation import FlightLog
-from reports.figures import MAX_PIXELS, PANELS_PER_FIGURE, contacts_figure, pitch_figure
+from perchbench.reports.figures import MAX_PIXELS, PANELS_PER_FIGURE, contacts_figure, pitch_figure
 
 
 def test_bare_command_prints_help(capsys):
@@ -135,10 +135,10 @@ def test_animate_writes_a_gif_quickly(tmp_path, capsys):
 
 
 def test_first_run_says_it_compiles(capsys, tmp_path, monkeypatch):
-    import perchbench.kernels as kernels
-    monkeypatch.setattr(kernels, "cache_is_warm", lambda name: False)
+    from perchbench.planners import rl_rollout
+    monkeypatch.setattr(rl_rollout, "is_compiled", lambda: False)
     assert main(["run", "--planner", "rl", "--n", "1", "--quiet", "--out", str(tmp_path / "rl")]) == 0
     assert "perchbench: note: compiling kernels (first run only)..." in capsys.readouterr().err
-    monkeypatch.setattr(kernels, "cache_is_warm", lambda name: True)
+    monkeypatch.setattr(rl_rollout, "is_compiled", lambda: True)
     assert main(["run", "--planner", "rl", "--n", "1", "--quiet", "--out", str(tmp_path / "rl2")]) == 0
     assert "compiling" not in capsys.readouterr().err

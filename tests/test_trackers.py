@@ -17,7 +17,7 @@ import math
 import numpy as np
 import pytest
 
-from perchbench.dynamics import State
+from perchbench.model import State
 from perchbench.flatness import flat_state
 from perchbench.launches import Launch, Target
 from perchbench.rotations import pitch_deg
@@ -25,8 +25,8 @@ from perchbench.scenario import Scenario
 from perchbench.simulation import SimulationConfig, fly
 from perchbench.trajectory import PiecewisePolynomialTrajectory, SampledTrajectory
 from perchbench.vehicle import load_vehicle
-from trackers.pd_geometric import PDGeometricTracker
-from trackers.se3 import SE3Tracker
+from perchbench.trackers.pd_geometric import PDGeometricTracker
+from perchbench.trackers.se3 import SE3Tracker
 
 VEHICLE = load_vehicle("default")
 TARGET = Target.default()

@@ -68,104 +68,70 @@ values (the hand-tuned set, ``docs/trackers.md``).
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, ClassVar
 
 import numpy as np
 
-from perchbench.config import NON_NEGATIVE, POSITIVE
+from perchbench.config import NON_NEGATIVE, POSITIVE, setting
 from perchbench.allocation import motor_thrusts
-from perchbench.dynamics import State
+from perchbench.model import State, numpy_backend
 from perchbench.errors import UserInputError
-from perchbench.launches import Launch, Target
-from perchbench.reference import ReferenceTable
-from perchbench.rotations import rotation_from_thrust_axis, tilt_to_thrust_axis, vee
-from perchbench.tracking import Tracker
-from perchbench.trajectory import Trajectory
+from perchbench.launches import Target
+from perchbench.rotations import tilt_to_thrust_axis, vee
+from perchbench.staged_tracking import (
+    StagedReferenceTracker,
+    StagedTrackerSettings,
+    gain_vector,
+    matvec,
+    perch_attitudes,
+    thrust_attitude,
+    transpose,
+)
 from perchbench.vehicle import Vehicle
 
-_MIN_THRUST_DIRECTION_MPS2 = 1e-6
-"""Below this |a_c - g| the thrust direction is undefined; the reference's own b_z is used instead."""
 
-STAGE_PATH = 2
-STAGE_PERCH = 3
+@dataclass(frozen=True)
+class DesignTargetSettings:
+    """The ``[design]`` table: the targets of ``gains = "design"``
+    (:class:`perchbench.analysis.design.DesignTargets`, which checks them further)."""
 
-
-def gain_vector(config: dict[str, Any], key: str) -> np.ndarray:
-    """A per-axis gain (3,) from a config entry that is a number or a list of three numbers."""
-    value = np.asarray(config[key], dtype=float)
-    return np.broadcast_to(value, (3,)).copy()
-
-
-def transpose(r: np.ndarray) -> np.ndarray:
-    """Batched matrix transpose of (..., 3, 3)."""
-    return np.swapaxes(r, -1, -2)
-
-
-def matvec(m: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """Batched ``m @ v`` for (N, 3, 3) x (N, 3) -> (N, 3)."""
-    return np.einsum("nij,nj->ni", m, v)
+    rate_phase_margin_deg: float = setting(NON_NEGATIVE)
+    rate_gain_margin_db: float = setting(NON_NEGATIVE)
+    attitude_phase_margin_deg: float = setting(NON_NEGATIVE)
+    attitude_gain_margin_db: float = setting(NON_NEGATIVE)
+    attitude_zeta: float = setting(POSITIVE)
+    yaw_ratio: float = setting(POSITIVE)
+    integral_zero_radps: float = setting(NON_NEGATIVE)
+    position_zeta: float = setting(POSITIVE)
+    position_separation: float = setting(POSITIVE)
+    position_phase_margin_deg: float = setting(NON_NEGATIVE)
+    position_gain_margin_db: float = setting(NON_NEGATIVE)
+    omega_min_radps: float = setting(POSITIVE)
+    omega_max_radps: float = setting(POSITIVE)
 
 
-def thrust_attitude(vehicle: Vehicle, force_n: np.ndarray, yaw_rad: np.ndarray,
-                    fallback_rotation: np.ndarray) -> np.ndarray:
-    """Desired attitude (N, 3, 3) whose b_z is along ``force_n`` (N, 3), heading ``yaw_rad`` (N,).
+@dataclass(frozen=True)
+class PDGeometricSettings(StagedTrackerSettings):
+    """The settings of ``pd-geometric`` (defaults and units in ``pd_geometric.toml``): gains per axis
+    (``[x, y, z]``), the feed-forward switches, and the ``[design]`` table."""
 
-    Where the force vanishes (free fall commanded) ``fallback_rotation``'s thrust axis is used.
-    """
-    norm = np.linalg.norm(force_n, axis=-1, keepdims=True)
-    ok = norm > _MIN_THRUST_DIRECTION_MPS2 * vehicle.mass_kg
-    b_z = np.where(ok, force_n / np.where(ok, norm, 1.0), fallback_rotation[:, :, 2])
-    return rotation_from_thrust_axis(b_z, yaw_rad)
-
-
-def perch_attitudes(yaw_rad: np.ndarray) -> np.ndarray:
-    """R_P for each heading (N,) -> (N, 3, 3): b_z = -x (``perchbench.rotations.perch_attitude``)."""
-    yaw = np.asarray(yaw_rad, dtype=float)
-    b_z = np.broadcast_to(np.array([-1.0, 0.0, 0.0]), yaw.shape + (3,))
-    return rotation_from_thrust_axis(b_z, yaw)
-
-
-class StagedReferenceTracker(Tracker):
-    """Shared part of the two trackers: the reference table and the stage II -> III switch.
-
-    Subclasses implement :meth:`_control`. Config keys used here: ``rate_hz``, ``epsilon_m``.
-    """
-
-    def __init__(self, vehicle: Vehicle, target: Target, config: dict[str, Any] | None = None):
-        super().__init__(vehicle, target, config)
-        self.table: ReferenceTable | None = None
-        self._stage = np.full(0, STAGE_PATH)
-
-    @property
-    def epsilon_m(self) -> float:
-        """Switching distance to the wall (m), eq. switching_condition."""
-        return float(self.config["epsilon_m"])
-
-    def reset(self, trajectories: list[Trajectory], launches: list[Launch], horizon_s: float) -> None:
-        self.table = ReferenceTable.build(trajectories, self.vehicle, 1.0 / self.rate_hz, horizon_s,
-                                          use_plan_attitude=bool(self.config.get("use_plan_attitude", False)))
-        self._stage = np.full(len(trajectories), STAGE_PATH)
-        self._reset_state(len(trajectories))
-
-    def _reset_state(self, n: int) -> None:
-        """Clear the controller's memory for ``n`` flights."""
-
-    def stage(self) -> np.ndarray:
-        """Stage per flight (N,): 2 = path following, 3 = perch attitude."""
-        return self._stage.copy()
-
-    def _update_stage(self, position_m: np.ndarray) -> np.ndarray:
-        """Apply eq. switching_condition; returns the (N,) mask of flights in stage III."""
-        d_x = self.target.point_m[0] - position_m[:, 0]
-        self._stage = np.where((self._stage == STAGE_PERCH) | (d_x < self.epsilon_m), STAGE_PERCH, STAGE_PATH)
-        return self._stage == STAGE_PERCH
-
-    def _reference(self, t_s: float):
-        """Reference tick index for time ``t_s``."""
-        if self.table is None:
-            raise RuntimeError(f"tracker '{self.name}': command() before reset()")
-        return self.table.index(t_s)
+    gains: str = setting(choices=("design", "manual"))
+    design_scenario: str = setting()
+    k_x: list[float] = setting(NON_NEGATIVE)
+    k_v: list[float] = setting(NON_NEGATIVE)
+    k_R: list[float] = setting(NON_NEGATIVE)
+    rate_feedforward: bool = setting()
+    reexpress_reference_rate: bool = setting()
+    desired_attitude: str = setting(choices=("heading", "plan"))
+    angular_acceleration_feedforward: bool = setting()
+    k_p: list[float] = setting(NON_NEGATIVE)
+    k_i: list[float] = setting(NON_NEGATIVE)
+    k_d: list[float] = setting(NON_NEGATIVE)
+    derivative_filter_hz: float = setting(NON_NEGATIVE)
+    integrator_limit_rad: list[float] = setting(NON_NEGATIVE)
+    design: DesignTargetSettings = setting()
 
 
 class PDGeometricTracker(StagedReferenceTracker):
@@ -173,16 +139,7 @@ class PDGeometricTracker(StagedReferenceTracker):
 
     name: ClassVar[str] = "pd-geometric"
     config_file: ClassVar[Path | None] = Path(__file__).with_name("pd_geometric.toml")
-    config_ranges = {
-        **{k: NON_NEGATIVE for k in ("k_x", "k_v", "k_R", "k_p", "k_i", "k_d", "integrator_limit_rad", "epsilon_m",
-                                     "derivative_filter_hz")},
-        **{f"design.{k}": NON_NEGATIVE for k in ("rate_phase_margin_deg", "rate_gain_margin_db",
-                                                 "attitude_phase_margin_deg", "attitude_gain_margin_db",
-                                                 "position_phase_margin_deg", "position_gain_margin_db")},
-        **{f"design.{k}": POSITIVE for k in ("attitude_zeta", "yaw_ratio", "position_zeta", "position_separation",
-                                             "omega_min_radps", "omega_max_radps")},
-        "design.integral_zero_radps": NON_NEGATIVE,
-    }
+    config_schema = PDGeometricSettings
 
     def __init__(self, vehicle: Vehicle, target: Target, config: dict[str, Any] | None = None):
         super().__init__(vehicle, target, config)
@@ -195,9 +152,6 @@ class PDGeometricTracker(StagedReferenceTracker):
                 raise UserInputError(f"tracker 'pd-geometric': {', '.join(given)} are derived when gains = 'design'; "
                                      f"add --set pd-geometric.gains=manual to set them")
             c.update(designed_gains(c, vehicle))
-        elif c["gains"] != "manual":
-            raise UserInputError(f"tracker 'pd-geometric': parameter 'gains' must be 'design' or 'manual', "
-                                 f"got {c['gains']!r}")
         self.k_x = gain_vector(c, "k_x")
         self.k_v = gain_vector(c, "k_v")
         self.k_R = gain_vector(c, "k_R")
@@ -205,14 +159,10 @@ class PDGeometricTracker(StagedReferenceTracker):
         self.k_i = gain_vector(c, "k_i")
         self.k_d = gain_vector(c, "k_d")
         self.integrator_limit = gain_vector(c, "integrator_limit_rad")
-        self.reexpress = bool(c.get("reexpress_reference_rate", True))
-        self.use_rate_feedforward = bool(c.get("rate_feedforward", True))
-        mode = c.get("desired_attitude", "heading")
-        if mode not in ("heading", "plan"):
-            raise UserInputError(f"tracker 'pd-geometric': parameter 'desired_attitude' must be 'heading' or "
-                                 f"'plan', got {mode!r}")
-        self.attitude_from_plan = mode == "plan"
-        self.use_accel_feedforward = self.use_rate_feedforward and bool(c.get("angular_acceleration_feedforward", False))
+        self.reexpress = bool(c["reexpress_reference_rate"])
+        self.use_rate_feedforward = bool(c["rate_feedforward"])
+        self.attitude_from_plan = c["desired_attitude"] == "plan"
+        self.use_accel_feedforward = self.use_rate_feedforward and bool(c["angular_acceleration_feedforward"])
         h = 1.0 / self.rate_hz
         fc = float(c["derivative_filter_hz"])
         tau_f = 1.0 / (2 * np.pi * fc) if fc > 0 else 0.0
@@ -238,7 +188,7 @@ class PDGeometricTracker(StagedReferenceTracker):
 
         # position loop
         a_c = self.k_x * (x_ref - x) + self.k_v * (v_ref - v) + a_ref
-        f = veh.mass_kg * (a_c - veh.gravity_vector)
+        f = veh.mass_kg * numpy_backend.specific_thrust(veh.gravity_vector, a_c)
         thrust = np.linalg.norm(f, axis=-1)
         if self.attitude_from_plan:
             r_c = tilt_to_thrust_axis(r_ref, np.where(thrust[:, None] > 1e-9, f, r_ref[:, :, 2]))
@@ -277,6 +227,5 @@ class PDGeometricTracker(StagedReferenceTracker):
             dw = np.where(perch[:, None], 0.0, dw)
             domega_c = domega_c + matvec(r_t @ r_c, dw)
 
-        j = veh.inertia_kgm2
-        torque = domega_c @ j.T + np.cross(omega, omega @ j.T)
+        torque = numpy_backend.body_torque(veh.inertia_kgm2, omega, domega_c)
         return motor_thrusts(veh, torque, thrust)

@@ -5,23 +5,35 @@ step, 1 kHz) the deterministic policy maps the measured plant state to the four 
 is ignored. It runs under the scenario's mismatch like any tracker (the simulator applies the actuation
 delay and the plant's mass, inertia and motor lag), while the policy itself only knows the nominal
 vehicle. Note that the policy was trained at its own control period (``env.dt_s`` of the policy file,
-10 ms for the shipped one); here it is evaluated more often, at the plant's rate, as the issue asks.
+10 ms for the shipped one); here it is evaluated at the plant's rate (1 kHz by default).
 
 The policy is told to perch at the plan's aim point (``use_plan_aim = true``): the point the ``rl``
 planner's re-aimed rollout was told (``aim_corrections`` in ``rl.toml``), so that both sides of the
 comparison use the same goal; ``false`` tells it the perch point itself. A policy trained under action
 limits (``action_*`` in its environment metadata) flies under the same limits
-(:func:`planners.rl.limit_commands` at this tracker's period): they are part of its action.
+(:func:`perchbench.command_limits.limit_commands` at this tracker's period): they are part of its action.
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from perchbench.dynamics import State
-from perchbench.tracking import Tracker
+from perchbench.command_limits import limit_commands, trained_limits
+from perchbench.config import setting
+from perchbench.learning.policy_file import resolve_policy
+from perchbench.model import State
+from perchbench.tracking import Tracker, TrackerSettings
+
+
+@dataclass(frozen=True)
+class PolicySettings(TrackerSettings):
+    """The settings of ``policy`` (defaults in ``policy.toml``)."""
+
+    policy: str = setting()
+    use_plan_aim: bool = setting()
 
 
 class PolicyTracker(Tracker):
@@ -29,29 +41,27 @@ class PolicyTracker(Tracker):
 
     name = "policy"
     config_file = Path(__file__).with_name("policy.toml")
+    config_schema = PolicySettings
     requires_planner = "rl"
 
     def __init__(self, vehicle, target, config=None):
         super().__init__(vehicle, target, config)
-        from planners.rl import resolve_policy
         resolve_policy(str(self.config["policy"]), vehicle, warn=False)  # a bad file fails before any work
 
     def reset(self, trajectories, launches, horizon_s: float) -> None:
-        from planners.rl import limit_commands, resolve_policy, trained_limits
         policy, _ = resolve_policy(str(self.config["policy"]), self.vehicle)
         self._net = policy.numpy_policy()
         self._limits = trained_limits(policy.env)
-        self._limit_commands = limit_commands
         self._n = len(launches)
         perch = np.asarray(self.target.point_m, dtype=float)
         use_aim = bool(self.config["use_plan_aim"])
-        self._aims = np.array([getattr(tr, "aim_point_m", perch) if (use_aim and tr is not None) else perch
+        self._aims = np.array([tr.aim_point_m if (use_aim and tr is not None and tr.aim_point_m is not None) else perch
                                for tr in trajectories]).reshape(-1, 3)
 
     def command(self, t_s: float, state: State) -> np.ndarray:
         u = self._net.thrust(state.array, self._aims, self.vehicle.thrust_min_n, self.vehicle.thrust_max_n)
         if self._limits.active:
-            u = self._limit_commands(self.vehicle, state.array, u, 1.0 / self.rate_hz, self._limits)
+            u = limit_commands(self.vehicle, state.array, u, 1.0 / self.rate_hz, self._limits)
         return u
 
     def stage(self) -> np.ndarray:

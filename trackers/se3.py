@@ -39,25 +39,43 @@ Parameters in ``se3.toml`` beside this module; tuning in ``docs/trackers.md``.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, ClassVar
 
 import numpy as np
 
-from perchbench.config import NON_NEGATIVE, POSITIVE
+from perchbench.config import NON_NEGATIVE, POSITIVE, setting
 from perchbench.allocation import motor_thrusts
-from perchbench.dynamics import State
+from perchbench.model import State, numpy_backend
 from perchbench.launches import Target
 from perchbench.rotations import vee
-from perchbench.vehicle import Vehicle
-from trackers.pd_geometric import (
+from perchbench.staged_tracking import (
     StagedReferenceTracker,
+    StagedTrackerSettings,
     gain_vector,
     matvec,
     perch_attitudes,
     thrust_attitude,
     transpose,
 )
+from perchbench.vehicle import Vehicle
+
+
+@dataclass(frozen=True)
+class SE3Settings(StagedTrackerSettings):
+    """The settings of ``se3`` (defaults and units in ``se3.toml``): gains per axis (``[x, y, z]``) for
+    the reference vehicle, scaled to the flown one with ``scale_gains_to_vehicle``."""
+
+    k_x: list[float] = setting(NON_NEGATIVE)
+    k_v: list[float] = setting(NON_NEGATIVE)
+    k_R: list[float] = setting(NON_NEGATIVE)
+    k_Omega: list[float] = setting(NON_NEGATIVE)
+    scale_gains_to_vehicle: bool = setting()
+    reference_mass_kg: float = setting(POSITIVE)
+    reference_inertia_kgm2: list[float] = setting(POSITIVE)
+    rate_feedforward: bool = setting()
+    reexpress_reference_rate: bool = setting()
 
 
 class SE3Tracker(StagedReferenceTracker):
@@ -65,8 +83,7 @@ class SE3Tracker(StagedReferenceTracker):
 
     name: ClassVar[str] = "se3"
     config_file: ClassVar[Path | None] = Path(__file__).with_name("se3.toml")
-    config_ranges = {**{k: NON_NEGATIVE for k in ("k_x", "k_v", "k_R", "k_Omega", "epsilon_m")},
-                     "reference_mass_kg": POSITIVE, "reference_inertia_kgm2": POSITIVE}
+    config_schema = SE3Settings
 
     def __init__(self, vehicle: Vehicle, target: Target, config: dict[str, Any] | None = None):
         super().__init__(vehicle, target, config)
@@ -75,14 +92,14 @@ class SE3Tracker(StagedReferenceTracker):
         self.k_v = gain_vector(c, "k_v")
         self.k_R = gain_vector(c, "k_R")
         self.k_W = gain_vector(c, "k_Omega")
-        if bool(c.get("scale_gains_to_vehicle", True)):
+        if bool(c["scale_gains_to_vehicle"]):
             # the gains are m omega^2, J omega^2 ... of the reference vehicle: keep the loops' frequencies
             mass_ratio = vehicle.mass_kg / float(c["reference_mass_kg"])
             inertia_ratio = np.diag(vehicle.inertia_kgm2) / gain_vector(c, "reference_inertia_kgm2")
             self.k_x, self.k_v = self.k_x * mass_ratio, self.k_v * mass_ratio
             self.k_R, self.k_W = self.k_R * inertia_ratio, self.k_W * inertia_ratio
-        self.reexpress = bool(c.get("reexpress_reference_rate", True))
-        self.use_rate_feedforward = bool(c.get("rate_feedforward", True))
+        self.reexpress = bool(c["reexpress_reference_rate"])
+        self.use_rate_feedforward = bool(c["rate_feedforward"])
 
     def command(self, t_s: float, state: State) -> np.ndarray:
         k = self._reference(t_s)
@@ -98,7 +115,7 @@ class SE3Tracker(StagedReferenceTracker):
             omega_d, domega_d = np.zeros_like(x), np.zeros_like(x)
 
         # translational part
-        f_des = -self.k_x * (x - x_d) - self.k_v * (v - v_d) + veh.mass_kg * (a_d - veh.gravity_vector)
+        f_des = -self.k_x * (x - x_d) - self.k_v * (v - v_d) + veh.mass_kg * numpy_backend.specific_thrust(veh.gravity_vector, a_d)
         thrust = np.sum(f_des * r[:, :, 2], axis=-1)
         r_d = thrust_attitude(veh, f_des, yaw_d, r_ref)
         if self.reexpress:
@@ -118,7 +135,7 @@ class SE3Tracker(StagedReferenceTracker):
         rel = r_t @ r_d
         w_d_body = matvec(rel, omega_d)
         e_w = omega - w_d_body
-        j = veh.inertia_kgm2
-        torque = (-self.k_R * e_r - self.k_W * e_w + np.cross(omega, omega @ j.T)
-                  - (np.cross(omega, w_d_body) - matvec(rel, domega_d)) @ j.T)
+        # feedback plus the inverse dynamics of the desired body acceleration R^T R_d dOmega_d - Omega x Omega_d
+        accel_d = matvec(rel, domega_d) - np.cross(omega, w_d_body)
+        torque = -self.k_R * e_r - self.k_W * e_w + numpy_backend.body_torque(veh.inertia_kgm2, omega, accel_d)
         return motor_thrusts(veh, torque, thrust)

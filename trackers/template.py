@@ -7,9 +7,11 @@ feedback at all::
 
 On the nominal plant, started on the plan, it follows the plan up to integration error; any model
 error or disturbance drifts it away. That makes it a useful yardstick for how much a feedback tracker
-is doing. It shows the three things a tracker implements: a ``config_file`` with ``rate_hz``,
-``reset`` (tabulate the references once with :class:`~perchbench.reference.ReferenceTable`) and
-``command`` (batched: N states in, (N, 4) thrusts out). Register a copy in your package with::
+is doing. It shows what a tracker implements: a ``config_file`` with ``rate_hz`` and the settings
+schema that declares its keys (``config_schema``, a dataclass extending
+:class:`~perchbench.tracking.TrackerSettings`), ``reset`` (tabulate the references once with
+:class:`~perchbench.reference.ReferenceTable`) and ``command`` (batched: N states in, (N, 4) thrusts
+out). Register a copy in your package with::
 
     [project.entry-points."perchbench.trackers"]
     open-loop = "mypkg.template:OpenLoopTracker"
@@ -17,13 +19,21 @@ is doing. It shows the three things a tracker implements: a ``config_file`` with
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from perchbench.dynamics import State
+from perchbench.model import State, numpy_backend
 from perchbench.reference import ReferenceTable
-from perchbench.tracking import Tracker
+from perchbench.tracking import Tracker, TrackerSettings
+
+
+@dataclass(frozen=True)
+class OpenLoopSettings(TrackerSettings):
+    """The settings of ``open-loop``: one field per key of ``template.toml`` (which holds the defaults).
+    ``rate_hz`` comes from :class:`TrackerSettings`; declare more as ``name: type = setting(...)``
+    (:func:`perchbench.config.setting`)."""
 
 
 class OpenLoopTracker(Tracker):
@@ -31,15 +41,14 @@ class OpenLoopTracker(Tracker):
 
     name = "open-loop"
     config_file = Path(__file__).with_name("template.toml")
+    config_schema = OpenLoopSettings
 
     def reset(self, trajectories, launches, horizon_s: float) -> None:
         # tabulated at half the command interval, so each hold interval can use its midpoint
         ref = ReferenceTable.build(trajectories, self.vehicle, 0.5 / self.rate_hz, horizon_s + 1.0 / self.rate_hz)
-        j = self.vehicle.inertia_kgm2
-        w = ref.body_rate_radps
-        torque = ref.body_accel_radps2 @ j.T + np.cross(w, w @ j.T)
+        torque = numpy_backend.body_torque(self.vehicle.inertia_kgm2, ref.body_rate_radps, ref.body_accel_radps2)
         wrench = np.concatenate([torque, ref.thrust_n[..., None]], axis=-1)
-        self._motors = wrench @ self.vehicle.inverse_allocation_matrix.T  # (N, K, 4)
+        self._motors = numpy_backend.motor_commands(self.vehicle.inverse_allocation_matrix, wrench)  # (N, K, 4)
         self._ref = ref
 
     def command(self, t_s: float, state: State) -> np.ndarray:

@@ -1,4 +1,4 @@
-"""Stability analysis of the trackers with python-control (issue 5, ``perchbench analyze``).
+"""Stability analysis of the trackers with python-control (``perchbench analyze``).
 
 * :mod:`perchbench.analysis.loops`: linearised loop models of each loop of a tracker about hover and
   about the perch attitude, with the scenario's motor lag and actuation delay (Pade);

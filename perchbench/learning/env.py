@@ -1,17 +1,12 @@
 """The batched perching environment in torch: thousands of vehicles stepped at once.
 
-**Physics.** The equations, the state layout ``(N, 22)`` (``perchbench.dynamics.STATE_LAYOUT``), the
-allocation matrix (``Vehicle.allocation_matrix``) and the integrators (Euler, RK4, each followed by the
-projection of R onto SO(3) by the polar decomposition) are those of :mod:`perchbench.dynamics`;
-``tests/test_learning_env.py`` checks that :func:`step_torch` and ``perchbench.dynamics.step`` give the same
-next state to 1e-10 in float64. The polar factor is computed by Newton-Schulz iterations
-``X <- X (3 I - X^T X) / 2`` (a fixed ``POLAR_ITERATIONS``), which converge quadratically to the same
-orthogonal polar factor that ``project_to_so3`` gets by SVD, for the near-orthogonal matrices one
-integration step produces; batched SVD in torch on the CPU costs ~9 ms per 4096 matrices, the iteration
-~0.2 ms.
+**Physics.** Every vehicle steps through the model of :mod:`perchbench.model` (the equations of
+:mod:`perchbench.model.equations`, RK4 or Euler, R projected onto SO(3)), compiled with the reward and
+the episode ends into one parallel loop over the batch (:mod:`perchbench.learning.env_kernel`); the
+task's rules (observation, outcomes, success, box) are those of :mod:`perchbench.task`.
 
-**Observation** (18 numbers, :func:`observation`): position relative to the perch point (m, / 1),
-velocity (m/s, / 2), R row-major (9), body rates (rad/s, / 10).
+**Observation** (18 numbers, :func:`observation`; the scales of :mod:`perchbench.task`): position
+relative to the perch point (m, / 1), velocity (m/s, / 2), R row-major (9), body rates (rad/s, / 10).
 
 **Action.** The actor outputs a Gaussian over ``z`` (4,); the motor thrusts are
 ``T_i = T_min + (tanh(z_i) + 1) / 2 (T_max - T_min)`` (a squashed Gaussian mapped into the motor limits).
@@ -59,9 +54,8 @@ uniformly and seeded from the env's generator after the launch: mass scale, iner
 constant, actuation delay (at most one control period: the plant receives the previous command for
 the first d seconds of the step, the new one after) and thrust scale (thrust = scale x command), each
 from its ``*_range`` ``[low, high]``. The policy observes only the state, never the sampled
-parameters; the motors start at that plant's hover thrust. Only the numba backend flies randomised
-plants; ``tests/test_domain_randomization.py`` checks it against ``perchbench.dynamics.step`` on the
-sampled vehicles to 1e-10.
+parameters; the motors start at that plant's hover thrust. ``tests/test_domain_randomization.py``
+checks the randomised step against ``perchbench.model.step`` on the sampled vehicles to 1e-10.
 
 Episodes start from the launch distribution (wider than the ``paper`` set by default, so evaluation is
 not at the edge of what was trained) with the motors at hover thrust, and end at contact or crash;
@@ -78,19 +72,15 @@ import torch
 
 from perchbench.config import merge_config
 from perchbench.errors import UserInputError
+from perchbench.kernels import TransitionOutputs, TransitionWork, launch_states
 from perchbench.learning import env_kernel
+from perchbench.task import OBS_SIZE, POS_SCALE_M, RATE_SCALE_RADPS, TRAINING_BOUNDS, VEL_SCALE_MPS, Outcome
+from perchbench.task import observation as task_observation  # noqa: F401 (OBS_SIZE: the networks read it here)
 from perchbench.vehicle import Vehicle
 
-OBS_SIZE = 18
 ACT_SIZE = 4
-POS_SCALE_M = 1.0
-VEL_SCALE_MPS = 2.0
-RATE_SCALE_RADPS = 10.0
-POLAR_ITERATIONS = {torch.float64: 3, torch.float32: 1}
-"""Newton-Schulz iterations per dtype: from the ~1e-5 departure from orthogonality of one step, one
-iteration reaches float32 rounding and three reach float64 rounding."""
-
-OUTCOMES = ("running", "contact", "floor", "box", "spin", "timeout")
+OUTCOMES = tuple(outcome.label for outcome in Outcome)
+"""Outcome names by code (:class:`perchbench.task.Outcome`)."""
 
 RANGE_LIMITS = {"mass_scale_range": lambda v: v > 0, "inertia_scale_range": lambda v: v > 0,
                 "motor_time_constant_range_s": lambda v: v >= 0, "actuation_delay_range_s": lambda v: v >= 0,
@@ -114,7 +104,7 @@ class EnvConfig:
     integrator: str = "rk4"
     max_time_s: float = 3.0
     perch_point: list = field(default_factory=lambda: [0.0, 0.0, 0.0])
-    floor_z: float = -1.5
+    floor_z: float = TRAINING_BOUNDS.floor_z_m
     # launch distribution, relative to the perch point (wider than the paper set)
     position_min: list = field(default_factory=lambda: [-1.7, -0.65, -0.65])
     position_max: list = field(default_factory=lambda: [-0.35, 0.65, 0.65])
@@ -122,9 +112,9 @@ class EnvConfig:
     velocity_max: list = field(default_factory=lambda: [0.65, 0.65, 0.65])
     tilt_max_deg: float = 7.0
     # box: leaving it ends the episode as a crash
-    box_x_min: float = -3.0
-    box_yz_max: float = 1.6
-    max_body_rate_radps: float = 30.0
+    box_x_min: float = TRAINING_BOUNDS.x_min_m
+    box_yz_max: float = TRAINING_BOUNDS.yz_half_width_m
+    max_body_rate_radps: float = TRAINING_BOUNDS.body_rate_max_radps
     # the paper's running cost
     w1: float = 2.0
     w2: float = 1.0
@@ -143,7 +133,7 @@ class EnvConfig:
     # smoothness (see the module docstring)
     w_action_rate: float = 0.0
     w_body_rate: float = 0.0
-    # action limits (planners.rl.limit_commands on the nominal model; 0 = none)
+    # action limits (perchbench.command_limits.limit_commands on the nominal model; 0 = none)
     action_thrust_margin: float = 0.0
     action_body_rate_max_radps: float = 0.0
     action_angular_acceleration_max_radps2: float = 0.0
@@ -187,77 +177,6 @@ class EnvConfig:
         return asdict(self)
 
 
-# ----------------------------------------------------------------------------------------- physics
-class TorchModel:
-    """The vehicle's constants as tensors of one dtype (the model of :mod:`perchbench.dynamics`)."""
-
-    def __init__(self, vehicle: Vehicle, dtype=torch.float32, device="cpu"):
-        self.vehicle = vehicle
-        self.dtype = dtype
-        kw = dict(dtype=dtype, device=device)
-        self.mass = float(vehicle.mass_kg)
-        self.inertia = torch.tensor(vehicle.inertia_kgm2, **kw)
-        self.inertia_inv = torch.tensor(np.linalg.inv(vehicle.inertia_kgm2), **kw)
-        self.allocation = torch.tensor(vehicle.allocation_matrix, **kw)
-        self.gravity = torch.tensor(vehicle.gravity_vector, **kw)
-        self.tau_m = float(vehicle.motor_time_constant_s)
-        self.thrust_min = float(vehicle.thrust_min_n)
-        self.thrust_max = float(vehicle.thrust_max_n)
-
-
-def derivative_torch(model: TorchModel, x: torch.Tensor, command: torch.Tensor) -> torch.Tensor:
-    """``perchbench.dynamics.derivative`` in torch: d/dt of ``x`` (N, 22) under ``command`` (N, 4)."""
-    thrust_motor = x[:, 18:22] if model.tau_m > 0 else command
-    w = thrust_motor @ model.allocation.T
-    torque, collective = w[:, :3], w[:, 3]
-    r = x[:, 6:15].reshape(-1, 3, 3)
-    omega = x[:, 15:18]
-    acc = r[:, :, 2] * (collective / model.mass)[:, None] + model.gravity
-    wx, wy, wz = omega[:, 0:1], omega[:, 1:2], omega[:, 2:3]
-    r0, r1, r2 = r[:, :, 0], r[:, :, 1], r[:, :, 2]
-    r_dot = torch.stack([r1 * wz - r2 * wy, -r0 * wz + r2 * wx, r0 * wy - r1 * wx], dim=2)
-    j_omega = omega @ model.inertia.T
-    omega_dot = (torque - torch.linalg.cross(omega, j_omega, dim=1)) @ model.inertia_inv.T
-    if model.tau_m > 0:
-        motor_dot = (command - x[:, 18:22]) / model.tau_m
-    else:
-        motor_dot = torch.zeros_like(command)
-    return torch.cat([x[:, 3:6], acc, r_dot.reshape(-1, 9), omega_dot, motor_dot], dim=1)
-
-
-def polar_so3(m: torch.Tensor, iterations: int | None = None) -> torch.Tensor:
-    """Orthogonal polar factor of near-orthogonal 3x3 matrices (N, 3, 3) by Newton-Schulz iterations
-    ``X <- X (3 I - X^T X) / 2``, written out elementwise (batched 3x3 matmuls are slow on the CPU)."""
-    if iterations is None:
-        iterations = POLAR_ITERATIONS.get(m.dtype, 3)
-    cols = [m[:, :, 0], m[:, :, 1], m[:, :, 2]]  # columns, (N, 3) each
-    for _ in range(iterations):
-        g = {(i, j): (cols[i] * cols[j]).sum(1, keepdim=True) for i in range(3) for j in range(i, 3)}
-        corr = lambda i, j: (1.5 if i == j else 0.0) - 0.5 * g[(min(i, j), max(i, j))]  # noqa: E731
-        cols = [cols[0] * corr(0, j) + cols[1] * corr(1, j) + cols[2] * corr(2, j) for j in range(3)]
-    m = torch.stack(cols, dim=2)
-    return m
-
-
-def step_torch(model: TorchModel, x: torch.Tensor, command: torch.Tensor, dt_s: float,
-               integrator: str = "rk4") -> torch.Tensor:
-    """``perchbench.dynamics.step`` in torch on the flat state (N, 22); returns the next state."""
-    f = lambda y: derivative_torch(model, y, command)  # noqa: E731
-    if integrator == "euler":
-        x_new = x + dt_s * f(x)
-    elif integrator == "rk4":
-        k1 = f(x)
-        k2 = f(x + 0.5 * dt_s * k1)
-        k3 = f(x + 0.5 * dt_s * k2)
-        k4 = f(x + dt_s * k3)
-        x_new = x + (dt_s / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
-    else:
-        raise UserInputError(f"unknown integrator '{integrator}'; allowed: euler, rk4")
-    rot = polar_so3(x_new[:, 6:15].reshape(-1, 3, 3)).reshape(-1, 9)
-    motors = command if model.tau_m <= 0 else x_new[:, 18:22]
-    return torch.cat([x_new[:, 0:6], rot, x_new[:, 15:18], motors], dim=1)
-
-
 # ------------------------------------------------------------------------------ observation, action
 def observation(x: torch.Tensor, perch_point: torch.Tensor) -> torch.Tensor:
     """Scaled observation (N, 18) of states (N, 22); see the module docstring."""
@@ -284,22 +203,22 @@ class PerchEnv:
     reward, done, info) where ``done`` marks transitions that ended an episode (the returned observation
     is then the first of the next episode) and ``info`` holds ``outcome`` (N,) codes into ``OUTCOMES``,
     ``success`` (N,) bools (contact meeting ``perchbench.metrics.SuccessCriteria`` defaults) and the
-    episode returns of the finished vehicles.
+    episode returns of the finished vehicles. Observations and rewards come in ``dtype``; the episode
+    state (``state``, ``t``, ``ep_return``, ``plant``, ``prev_applied``) is float64.
     """
 
     def __init__(self, vehicle: Vehicle, n: int, config: EnvConfig | None = None, seed: int = 0,
-                 dtype=torch.float32, device="cpu", backend: str = "auto"):
-        if backend not in ("auto", "numba", "torch"):
-            raise UserInputError(f"unknown environment backend '{backend}'; allowed: auto, numba, torch")
-        if backend == "auto":
-            backend = "numba" if (env_kernel.AVAILABLE and str(device) == "cpu") else "torch"
-        if backend == "numba" and not env_kernel.AVAILABLE:
-            raise UserInputError("environment backend 'numba' needs numba (pip install numba)")
-        self.backend = backend
+                 dtype=torch.float32, device="cpu"):
+        if not env_kernel.AVAILABLE:
+            raise UserInputError("the perching environment needs numba (pip install numba)")
+        if str(device) != "cpu":
+            raise UserInputError(f"the perching environment runs on the CPU (its compiled transition); got device {device!r}")
         self.vehicle = vehicle
         self.n = int(n)
         self.config = config or EnvConfig()
-        self.model = TorchModel(vehicle, dtype, device)
+        self.thrust_min = float(vehicle.thrust_min_n)
+        self._nominal_row = torch.tensor([[1.0, 1.0, float(vehicle.motor_time_constant_s), 0.0, 1.0]], dtype=torch.float64)
+        self.thrust_max = float(vehicle.thrust_max_n)
         self.dtype = dtype
         self.device = device
         self.generator = torch.Generator(device=device).manual_seed(int(seed))
@@ -311,26 +230,72 @@ class PerchEnv:
         self.vel_lo = torch.tensor(c.velocity_min, **kw)
         self.vel_hi = torch.tensor(c.velocity_max, **kw)
         self.hover_motor = vehicle.hover_thrust_n / 4
-        self.state = torch.zeros(self.n, 22, **kw)
-        self.t = torch.zeros(self.n, **kw)
-        self.ep_return = torch.zeros(self.n, **kw)
-        if (self.config.domain_randomization or self.config.has_action_limits) and backend != "numba":
-            raise UserInputError("domain_randomization and action limits need the numba environment backend "
-                                 "(numba on the CPU)")
-        self.plant = self.nominal_plant(self.n)
-        self.prev_applied = self.plant_hover(self.plant)
-        self._kernel_params = env_kernel.pack_params(vehicle, self.config, self.hover_motor)
-        self._kernel_model = tuple(np.ascontiguousarray(a, dtype=float) for a in (
-            vehicle.inertia_kgm2, vehicle.inverse_inertia_kgm2, vehicle.allocation_matrix, vehicle.gravity_vector,
-            vehicle.inverse_allocation_matrix))
+        # the episode state, kept as float64 arrays (views through the properties below)
+        self._x = np.zeros((self.n, 22))
+        self._t = np.zeros(self.n)
+        self._return = np.zeros(self.n)
+        self._plant = self.nominal_plant(self.n).numpy()
+        self._prev = self.plant_hover(torch.from_numpy(self._plant)).numpy()
+        self._kernel_params = env_kernel.env_parameters(vehicle, self.config, self.hover_motor)
+        self._kernel_model = vehicle.model_parameters
         self._kernel_perch = np.asarray(self.config.perch_point, dtype=float)
-        self._kernel_work: tuple | None = None
+        self._launch_box = tuple(np.asarray(v, dtype=float) for v in (c.position_min, c.position_max, c.velocity_min,
+                                                                       c.velocity_max))
+        self._kernel_work: TransitionWork | None = None
+
+    # -------------------------------------------------------------------- the episode state
+    # float64 arrays inside (the compiled transition reads and writes them in place); the properties give
+    # torch views that share their memory, and setting one copies the value in
+
+    @property
+    def state(self) -> torch.Tensor:
+        """(N, 22) the vehicles' flat states, float64."""
+        return torch.from_numpy(self._x)
+
+    @state.setter
+    def state(self, value) -> None:
+        self._x = _float64_array(value, (self.n, 22))
+
+    @property
+    def t(self) -> torch.Tensor:
+        """(N,) time since each episode started (s), float64."""
+        return torch.from_numpy(self._t)
+
+    @t.setter
+    def t(self, value) -> None:
+        self._t = _float64_array(value, (self.n,))
+
+    @property
+    def ep_return(self) -> torch.Tensor:
+        """(N,) the return of each running episode so far, float64."""
+        return torch.from_numpy(self._return)
+
+    @ep_return.setter
+    def ep_return(self, value) -> None:
+        self._return = _float64_array(value, (self.n,))
+
+    @property
+    def plant(self) -> torch.Tensor:
+        """(N, 5) each vehicle's plant (``perchbench.kernels.PLANT_COLUMNS``), float64."""
+        return torch.from_numpy(self._plant)
+
+    @plant.setter
+    def plant(self, value) -> None:
+        self._plant = _float64_array(value, (self.n, 5))
+
+    @property
+    def prev_applied(self) -> torch.Tensor:
+        """(N, 4) the thrust each plant received last step (N), float64."""
+        return torch.from_numpy(self._prev)
+
+    @prev_applied.setter
+    def prev_applied(self, value) -> None:
+        self._prev = _float64_array(value, (self.n, 4))
 
     # -------------------------------------------------------------------- plants
     def nominal_plant(self, k: int) -> torch.Tensor:
         """(k, 5) plant rows of the nominal vehicle (``perchbench.kernels.PLANT_COLUMNS``), float64."""
-        row = torch.tensor([1.0, 1.0, float(self.vehicle.motor_time_constant_s), 0.0, 1.0], dtype=torch.float64)
-        return row.repeat(k, 1)
+        return self._nominal_row.expand(k, 5).clone()
 
     def sample_plant(self, k: int, generator: torch.Generator | None = None) -> torch.Tensor:
         """(k, 5) plants drawn uniformly from the config's ranges (each episode's, with domain
@@ -361,19 +326,22 @@ class PerchEnv:
 
     # -------------------------------------------------------------------- launches
     def sample_launch(self, k: int) -> torch.Tensor:
-        """``k`` launch states (k, 22) from the training launch distribution."""
+        """``k`` launch states (k, 22) from the training launch distribution (eight uniform draws each from
+        the env's generator, :func:`perchbench.kernels.launch_states`)."""
+        return torch.from_numpy(self._launch_arrays(k)[0])
+
+    def _launch_arrays(self, k: int) -> tuple[np.ndarray, np.ndarray]:
+        """Launch states (k, 22) and their observations (k, 18), float64."""
+        c = self.config
         g, kw = self.generator, dict(dtype=self.dtype, device=self.device)
-        u = lambda *s: torch.rand(*s, generator=g, **kw)  # noqa: E731
-        pos = self.pos_lo + (self.pos_hi - self.pos_lo) * u(k, 3) + self.perch_point
-        vel = self.vel_lo + (self.vel_hi - self.vel_lo) * u(k, 3)
-        tilt = torch.deg2rad(torch.tensor(self.config.tilt_max_deg, **kw)) * u(k)
-        az = 2 * math.pi * u(k)
-        axis = torch.stack([torch.cos(az), torch.sin(az), torch.zeros_like(az)], dim=1)
-        rot = axis_angle_torch(axis, tilt)
-        x = torch.zeros(k, 22, **kw)
-        x[:, 0:3], x[:, 3:6], x[:, 6:15] = pos, vel, rot.reshape(k, 9)
-        x[:, 18:22] = self.hover_motor
-        return x
+        # drawn as position (3), velocity (3), tilt, azimuth, each in the env's dtype
+        u = torch.cat([torch.rand(k, 3, generator=g, **kw), torch.rand(k, 3, generator=g, **kw),
+                       torch.rand(k, 1, generator=g, **kw), torch.rand(k, 1, generator=g, **kw)], dim=1)
+        u = u.to(torch.float64).numpy()
+        x, obs = np.empty((k, 22)), np.empty((k, OBS_SIZE))
+        launch_states(u, self._launch_box[0], self._launch_box[1], self._launch_box[2], self._launch_box[3],
+                      self._kernel_perch, math.radians(c.tilt_max_deg), float(self.hover_motor), x, obs)
+        return x, obs
 
     def reset(self, state: torch.Tensor | None = None) -> torch.Tensor:
         """Start all N episodes (from ``state`` (N, 22) if given, on the nominal plant, else from the launch
@@ -381,15 +349,16 @@ class PerchEnv:
         if state is None:
             self.state, self.plant, self.prev_applied = self.start_episodes(self.n)
         else:
-            self.state = state.to(self.dtype).clone()
+            self.state = state
             self.plant = self.nominal_plant(self.n)
             self.prev_applied = self.plant_hover(self.plant)
-        self.t = torch.zeros(self.n, dtype=self.dtype, device=self.device)
-        self.ep_return = torch.zeros_like(self.t)
-        return observation(self.state, self.perch_point)
+        self._t = np.zeros(self.n)
+        self._return = np.zeros(self.n)
+        return self.observe()
 
     def observe(self) -> torch.Tensor:
-        return observation(self.state, self.perch_point)
+        """The observations (N, 18) of the current states, in the env's dtype."""
+        return torch.from_numpy(task_observation(self._x, self._kernel_perch)).to(self.dtype)
 
     # -------------------------------------------------------------------- dynamics + reward
     def transition(self, x: torch.Tensor, z: torch.Tensor, t: torch.Tensor, plant: torch.Tensor | None = None,
@@ -404,19 +373,18 @@ class PerchEnv:
         """One step without resets on the plants ``plant`` (N, 5) that received ``prev_applied`` (N, 4)
         last step: (next state, reward, outcome code, success, thrust applied (N, 4) float64).
 
-        Runs :func:`perchbench.learning.env_kernel.transition_kernel` (``backend = "numba"``, the default
-        on the CPU) or :meth:`transition_torch` (nominal plants only); the two agree to 1e-10 in float64 (a
-        test)."""
+        Runs the compiled :func:`perchbench.learning.env_kernel.transition_kernel` (float64 inside, results
+        in the env's dtype)."""
         n = x.shape[0]
         if plant is None:
             plant = self.nominal_plant(n)
-        if self.backend == "numba":
-            return self.transition_compiled(x, z, t, plant, prev_applied)
-        return self.transition_torch(x, z, t, plant, prev_applied)
+        out = self._transition_arrays(x, z, t, plant, prev_applied)
+        return tuple(torch.from_numpy(a).to(x.dtype) if i < 2 else torch.from_numpy(a) for i, a in enumerate(out[:5]))
 
-    def transition_compiled(self, x: torch.Tensor, z: torch.Tensor, t: torch.Tensor, plant: torch.Tensor,
-                            prev_applied: torch.Tensor | None):
-        """:meth:`transition_torch` by the compiled kernel (float64 inside, results in the env's dtype)."""
+    def _transition_arrays(self, x: torch.Tensor, z: torch.Tensor, t: torch.Tensor, plant: torch.Tensor,
+                           prev_applied: torch.Tensor | None) -> tuple[np.ndarray, ...]:
+        """The compiled transition on float64 arrays: (next states, rewards, outcomes, success, applied
+        thrusts, observations of the next states)."""
         f64 = torch.float64
         xs = x.detach().to(f64).contiguous().numpy()
         zs = z.detach().to(f64).contiguous().numpy()
@@ -427,108 +395,57 @@ class PerchEnv:
             prev_np = np.full((n, 4), np.nan)
         else:
             prev_np = np.ascontiguousarray(prev_applied.detach().to(f64).numpy())
-        if self._kernel_work is None or self._kernel_work[0].shape[0] != n:
-            self._kernel_work = (np.empty((n, 4)), np.empty((n, 5, 22)), np.empty((n, 4, 4)), np.empty((n, 22)))
-        x_new = np.empty_like(xs)
-        reward = np.empty(n)
-        outcome = np.empty(n, dtype=np.int64)
-        success = np.empty(n, dtype=np.bool_)
-        applied = np.empty((n, 4))
-        env_kernel.transition_kernel(xs, zs, ts, self._kernel_perch, self._kernel_params, *self._kernel_model,
-                                     plant_np, prev_np, x_new, reward, outcome, success, *self._kernel_work, applied)
-        return (torch.from_numpy(x_new).to(x.dtype), torch.from_numpy(reward).to(x.dtype), torch.from_numpy(outcome),
-                torch.from_numpy(success), torch.from_numpy(applied))
-
-    def transition_torch(self, x: torch.Tensor, z: torch.Tensor, t: torch.Tensor, plant: torch.Tensor | None = None,
-                         prev_applied: torch.Tensor | None = None):
-        """One step without resets in torch ops (any device), nominal plants only; see :meth:`transition_full`."""
-        c, m = self.config, self.model
-        if plant is not None and not torch.equal(plant.to(torch.float64), self.nominal_plant(x.shape[0])):
-            raise UserInputError("the torch environment backend flies the nominal plant only; "
-                                 "domain randomisation needs the numba backend")
-        thrust = thrust_from_action(z, m.thrust_min, m.thrust_max)
-        x_new = step_torch(m, x, thrust, c.dt_s, c.integrator)
-        rel = x[:, 0:3] - self.perch_point
-        d_x = torch.clamp(-rel[:, 0], min=0.0)
-        att = attitude_error(x)
-        a_norm = torch.linalg.vector_norm((thrust - self.hover_motor) / (m.thrust_max - m.thrust_min), dim=1)
-        reward = -c.dt_s * (c.w1 * torch.exp(-d_x) * att + c.w2 * torch.linalg.vector_norm(rel, dim=1)
-                            + c.w3 * a_norm)
-        prev = thrust if prev_applied is None else prev_applied.to(thrust.dtype)
-        reward = reward - c.w_action_rate * torch.linalg.vector_norm((thrust - prev) / (m.thrust_max - m.thrust_min), dim=1)
-        reward = reward - c.dt_s * c.w_body_rate * torch.linalg.vector_norm(x_new[:, 15:18], dim=1) / 10.0
-
-        dist_new = torch.linalg.vector_norm(x_new[:, 0:3] - self.perch_point, dim=1)
-        reward = reward + c.k_progress * (torch.linalg.vector_norm(rel, dim=1) - c.gamma_shaping * dist_new)
-        wall = self.perch_point[0]
-        crossed = (x[:, 0] < wall) & (x_new[:, 0] >= wall)
-        # contact state interpolated linearly to the wall (as perchbench.contact)
-        s = ((wall - x[:, 0]) / (x_new[:, 0] - x[:, 0]).clamp(min=1e-9)).clamp(0, 1)[:, None]
-        xc = x + s * (x_new - x)
-        err = torch.linalg.vector_norm(xc[:, 1:3] - self.perch_point[1:3], dim=1)
-        att_c = attitude_error(xc)
-        vn = xc[:, 3]
-        vt = torch.linalg.vector_norm(xc[:, 4:6], dim=1)
-        rate = torch.linalg.vector_norm(xc[:, 15:18], dim=1)
-        contact_r = (c.contact_bonus - c.k_e * torch.clamp(err / 0.1, max=3.0) - c.k_att * att_c / 0.35
-                     - c.k_vn * torch.clamp((vn - c.target_normal_speed_mps).abs(), max=2.0)
-                     - c.k_vt * torch.clamp(vt, max=2.0) - c.k_rate * torch.clamp(rate / 10.0, max=2.0))
-        pitch = torch.rad2deg(torch.atan2(-xc[:, 8], xc[:, 14]))  # b_z = column 2: (R02, R12, R22)
-        success = crossed & (err <= 0.05) & ((pitch - 90.0).abs() <= 10.0) & (vn <= 2.0)
-
-        finite = torch.isfinite(x_new).all(dim=1)
-        floor = ~crossed & (x_new[:, 2] <= c.floor_z)
-        box = ~crossed & ((x_new[:, 0] < c.box_x_min) | (x_new[:, 1:3] - self.perch_point[1:3]).abs().gt(c.box_yz_max).any(dim=1)
-                          | ~finite)
-        spin = ~crossed & (torch.linalg.vector_norm(x_new[:, 15:18], dim=1) > c.max_body_rate_radps)
-        timeout = ~crossed & (t + c.dt_s >= c.max_time_s - 1e-9)
-        outcome = torch.zeros(x.shape[0], dtype=torch.long, device=x.device)
-        for code, mask in ((5, timeout), (4, spin), (3, box), (2, floor), (1, crossed)):
-            outcome = torch.where(mask, torch.full_like(outcome, code), outcome)
-        crash = (outcome >= 2)
-        reward = reward + torch.where(crossed, contact_r, torch.zeros_like(reward))
-        reward = reward - c.crash_penalty * crash.to(reward.dtype)
-        x_new = torch.where(finite[:, None], x_new, x)
-        return x_new, reward, outcome, success, thrust.detach().to(torch.float64)
+        if self._kernel_work is None or self._kernel_work.commands.shape[0] != n:
+            self._kernel_work = TransitionWork.empty(n)
+        out = TransitionOutputs.empty(n)
+        env_kernel.transition_kernel(xs, zs, ts, self._kernel_perch, self._kernel_params, self._kernel_model,
+                                     plant_np, prev_np, out, self._kernel_work)
+        return out
 
     def step(self, z: torch.Tensor):
         """Advance every vehicle by one control step with pre-squash actions ``z`` (N, 4)."""
-        x_new, reward, outcome, success, applied = self.transition_full(self.state, z, self.t, self.plant,
-                                                                        self.prev_applied)
-        self.prev_applied = applied
-        done = outcome > 0
-        self.ep_return = self.ep_return + reward
-        final_obs = observation(x_new, self.perch_point)
-        info = {"outcome": outcome, "success": success, "episode_return": self.ep_return[done].clone(),
-                "final_obs": final_obs,
-                "episode_outcome": outcome[done].clone(), "episode_success": success[done].clone()}
-        self.t = self.t + self.config.dt_s
-        n_done = int(done.sum())
-        obs = final_obs.clone()  # the new states' observation, a copy so that info's does not alias it
-        if n_done:
-            x_new = x_new.clone()
-            x_new[done], self.plant[done], self.prev_applied[done] = (
-                a.to(b.dtype) for a, b in zip(self.start_episodes(n_done), (x_new, self.plant, self.prev_applied)))
-            self.t = torch.where(done, torch.zeros_like(self.t), self.t)
-            self.ep_return = torch.where(done, torch.zeros_like(self.ep_return), self.ep_return)
-            obs[done] = observation(x_new[done], self.perch_point)  # finished vehicles start again
-        self.state = x_new
-        return obs, reward, done, info
+        n = self.n
+        if self._kernel_work is None or self._kernel_work.commands.shape[0] != n:
+            self._kernel_work = TransitionWork.empty(n)
+        out = TransitionOutputs.empty(n)
+        zs = np.ascontiguousarray(z.detach().to(torch.float64).numpy())
+        env_kernel.transition_kernel(self._x, zs, self._t, self._kernel_perch, self._kernel_params, self._kernel_model,
+                                     self._plant, self._prev, out, self._kernel_work)
+        dtype = self.dtype
+        self._prev = out.applied
+        self._return = self._return + out.reward
+        self._t = self._t + self.config.dt_s
+        done = out.outcome > 0
+        outcome, success = torch.from_numpy(out.outcome), torch.from_numpy(out.success)
+        final_obs = torch.from_numpy(out.observation).to(dtype)
+        info = {"outcome": outcome, "success": success, "final_obs": final_obs,
+                "episode_return": torch.from_numpy(self._return[done]).to(dtype),
+                "episode_outcome": torch.from_numpy(out.outcome[done]), "episode_success": torch.from_numpy(out.success[done])}
+        x = out.state
+        n_done = int(np.count_nonzero(done))
+        if n_done:  # finished vehicles start again: new launch, plant and held thrust, the new launch's observation
+            x_start, obs_start = self._launch_arrays(n_done)
+            if self.config.domain_randomization:
+                plant = self.sample_plant(n_done).numpy()
+            else:
+                plant = np.broadcast_to(self._nominal_row.numpy(), (n_done, 5))
+            hover = np.repeat(self.hover_motor * plant[:, 0:1], 4, axis=1)
+            x_start[:, 18:22] = hover
+            x[done] = x_start
+            obs = out.observation.copy()
+            obs[done] = obs_start
+            self._plant[done], self._prev[done] = plant, hover
+            self._t[done] = 0.0
+            self._return[done] = 0.0
+            next_obs = torch.from_numpy(obs).to(dtype)
+        else:
+            next_obs = final_obs.clone()
+        self._x = x
+        return next_obs, torch.from_numpy(out.reward).to(dtype), torch.from_numpy(done), info
 
 
-def attitude_error(x: torch.Tensor) -> torch.Tensor:
-    """Angle (rad) between b_z (column 2 of R) and -x, for states (N, 22)."""
-    bzx = x[:, 8]  # R[0, 2]
-    bz_norm = torch.linalg.vector_norm(torch.stack([x[:, 8], x[:, 11], x[:, 14]], dim=1), dim=1)
-    return torch.acos(torch.clamp(-bzx / bz_norm, -1.0 + 1e-7, 1.0 - 1e-7))
-
-
-def axis_angle_torch(axis: torch.Tensor, angle: torch.Tensor) -> torch.Tensor:
-    """Rodrigues' formula (as ``perchbench.rotations.axis_angle``) for (k, 3) unit axes and (k,) angles."""
-    k = torch.zeros(axis.shape[0], 3, 3, dtype=axis.dtype, device=axis.device)
-    k[:, 0, 1], k[:, 0, 2] = -axis[:, 2], axis[:, 1]
-    k[:, 1, 0], k[:, 1, 2] = axis[:, 2], -axis[:, 0]
-    k[:, 2, 0], k[:, 2, 1] = -axis[:, 1], axis[:, 0]
-    eye = torch.eye(3, dtype=axis.dtype, device=axis.device)
-    a = angle[:, None, None]
-    return eye + torch.sin(a) * k + (1 - torch.cos(a)) * (k @ k)
+def _float64_array(value, shape: tuple) -> np.ndarray:
+    """A contiguous float64 copy of a tensor or array of ``shape``."""
+    if isinstance(value, torch.Tensor):
+        value = value.detach().to(torch.float64).numpy()
+    return np.array(np.broadcast_to(np.asarray(value, dtype=np.float64), shape), dtype=np.float64, order="C")

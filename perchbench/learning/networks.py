@@ -10,8 +10,8 @@ nodes were used." Read here as: each network has **three linear layers** with hi
 The actor's standard deviation is a state-independent learned vector ``log_std`` (4,), clamped to
 ``[LOG_STD_MIN, LOG_STD_MAX]``. The actor's last bias is initialised to the hover thrust's pre-squash
 action, and its last weights are scaled down, so the untrained policy hovers (noisily).
-The paper does not name the activation; ReLU is used because torch's tanh on this CPU costs ~25x a
-ReLU (8.5 ms vs 0.34 ms per 8192 x 128 tensor), which dominated the training step.
+The paper does not name the activation; ReLU is used because torch's tanh on the CPU costs far more
+than a ReLU and dominated the training step (figures: ``docs/rl.md``).
 """
 
 from __future__ import annotations
@@ -32,7 +32,7 @@ def mlp(sizes: tuple[int, ...]) -> nn.Sequential:
     for i in range(len(sizes) - 1):
         layers.append(nn.Linear(sizes[i], sizes[i + 1]))
         if i < len(sizes) - 2:
-            layers.append(nn.ReLU(inplace=True))  # in place: 3x faster forward here (no new buffer per layer)
+            layers.append(nn.ReLU(inplace=True))  # in place: no new buffer per layer and call
     return nn.Sequential(*layers)
 
 

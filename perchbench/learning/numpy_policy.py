@@ -1,7 +1,7 @@
 """The actor's deterministic forward pass in numpy (no torch import), for planning and the policy tracker.
 
-It mirrors :mod:`perchbench.learning.env` (observation scaling, tanh-squashed action mapped into the
-motor limits) and :mod:`perchbench.learning.networks` (three linear layers with ReLU between them);
+It uses the task's observation (:func:`perchbench.task.observation`) and the tanh-squashed action mapped
+into the motor limits and :mod:`perchbench.learning.networks` (three linear layers with ReLU between them);
 ``tests/test_learning_env.py`` checks numpy against torch to 1e-6.
 """
 
@@ -9,17 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-# the same constants as perchbench.learning.env (which needs torch); a test checks they agree
-OBS_SIZE = 18
-POS_SCALE_M = 1.0
-VEL_SCALE_MPS = 2.0
-RATE_SCALE_RADPS = 10.0
-
-
-def observation_np(state: np.ndarray, perch_point: np.ndarray) -> np.ndarray:
-    """Scaled observation (N, 18) of flat states (N, 22)."""
-    return np.concatenate([(state[:, 0:3] - perch_point) / POS_SCALE_M, state[:, 3:6] / VEL_SCALE_MPS,
-                           state[:, 6:15], state[:, 15:18] / RATE_SCALE_RADPS], axis=1)
+from perchbench.task import observation as observation_np
 
 
 def thrust_from_action_np(z: np.ndarray, thrust_min: float, thrust_max: float) -> np.ndarray:

@@ -10,6 +10,10 @@ and ``metadata`` (a 0-d string array holding JSON) with at least::
 
 A missing, corrupt or mismatched file raises :class:`~perchbench.errors.UserInputError` naming the file
 and the problem; :func:`check_vehicle` warns when the policy is used on another vehicle.
+
+The ``rl`` planner and the ``policy`` tracker name their policy by a ``policy`` setting ("" = the
+shipped :data:`SHIPPED_POLICY`); :func:`resolve_policy` loads it (once per version of the file) and
+:func:`policy_vehicle` gives the vehicle it was trained for.
 """
 
 from __future__ import annotations
@@ -17,18 +21,24 @@ from __future__ import annotations
 import json
 import warnings
 import zipfile
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
+from functools import lru_cache
+from importlib.resources import files
 from pathlib import Path
 
 import numpy as np
 
 from perchbench.errors import UserInputError
-from perchbench.learning.numpy_policy import OBS_SIZE, NumpyPolicy
+from perchbench.learning.numpy_policy import NumpyPolicy
+from perchbench.task import OBS_SIZE
 from perchbench.vehicle import Vehicle, vehicle_from_dict
 
 FORMAT = "perchbench-policy"
 VERSION = 1
 ACT_SIZE = 4
+
+SHIPPED_POLICY = Path(str(files("perchbench.planners").joinpath("rl_policy.npz")))
+"""The policy shipped with the ``rl`` planner (package data beside it)."""
 
 
 @dataclass
@@ -134,3 +144,27 @@ def check_vehicle(policy: PolicyFile, vehicle: Vehicle, path: str | Path = "") -
     warnings.warn(f"policy {path} was trained for vehicle '{trained.get('name')}' and is used on "
                   f"'{vehicle.name}' (differs in {', '.join(diff)}); expect it to fly worse", UserWarning, stacklevel=2)
     return False
+
+
+@lru_cache(maxsize=8)
+def _cached_policy(path: str, mtime: float) -> PolicyFile:
+    return load_policy(path)
+
+
+def resolve_policy(path_text: str, vehicle, warn: bool = True) -> tuple[PolicyFile, Path]:
+    """The policy named by a config value ("" = the shipped one), checked against ``vehicle`` (warns
+    unless ``warn`` is false)."""
+    path = Path(path_text) if path_text else SHIPPED_POLICY
+    mtime = path.stat().st_mtime if path.exists() else 0.0
+    policy = _cached_policy(str(path), mtime)
+    if warn:
+        check_vehicle(policy, vehicle, path)
+    return policy, path
+
+
+def policy_vehicle(policy: PolicyFile, path: Path):
+    """The vehicle a policy was trained for, from its metadata."""
+    data = dict(policy.metadata["vehicle"])
+    gravity = data.pop("gravity_mps2", None)
+    vehicle = vehicle_from_dict(data, f"vehicle in the metadata of policy {path}")
+    return vehicle if gravity is None else replace(vehicle, gravity_mps2=float(gravity))

@@ -1,0 +1,125 @@
+"""The staged reference tracker: the part the feedback trackers (``pd-geometric``, ``se3``) share.
+
+Both fly the plan in two stages (the paper's Section IV): stage II follows the reference, tabulated
+once per batch on the control clock (:class:`perchbench.reference.ReferenceTable`); at the first tick
+where the distance to the wall along x, ``d_x = x*_x - x_x``, is below ``epsilon_m`` (eq.
+switching_condition) a flight switches to stage III, the perch attitude ``R_P``, and stays there.
+:class:`StagedReferenceTracker` holds the table and the switch; a subclass implements ``command``
+with the batched rotation helpers below.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, ClassVar
+
+import numpy as np
+
+from perchbench.config import NON_NEGATIVE, setting
+from perchbench.launches import Launch, Target
+from perchbench.reference import ReferenceTable
+from perchbench.rotations import rotation_from_thrust_axis
+from perchbench.tracking import Tracker, TrackerSettings
+from perchbench.trajectory import Trajectory
+from perchbench.vehicle import Vehicle
+
+_MIN_THRUST_DIRECTION_MPS2 = 1e-6
+"""Below this |a_c - g| the thrust direction is undefined; the reference's own b_z is used instead."""
+
+STAGE_PATH = 2
+STAGE_PERCH = 3
+
+
+def gain_vector(config: dict[str, Any], key: str) -> np.ndarray:
+    """A per-axis gain (3,) from a config entry that is a number or a list of three numbers."""
+    value = np.asarray(config[key], dtype=float)
+    return np.broadcast_to(value, (3,)).copy()
+
+
+def transpose(r: np.ndarray) -> np.ndarray:
+    """Batched matrix transpose of (..., 3, 3)."""
+    return np.swapaxes(r, -1, -2)
+
+
+def matvec(m: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Batched ``m @ v`` for (N, 3, 3) x (N, 3) -> (N, 3)."""
+    return np.einsum("nij,nj->ni", m, v)
+
+
+def thrust_attitude(vehicle: Vehicle, force_n: np.ndarray, yaw_rad: np.ndarray,
+                    fallback_rotation: np.ndarray) -> np.ndarray:
+    """Desired attitude (N, 3, 3) whose b_z is along ``force_n`` (N, 3), heading ``yaw_rad`` (N,).
+
+    Where the force vanishes (free fall commanded) ``fallback_rotation``'s thrust axis is used.
+    """
+    norm = np.linalg.norm(force_n, axis=-1, keepdims=True)
+    ok = norm > _MIN_THRUST_DIRECTION_MPS2 * vehicle.mass_kg
+    b_z = np.where(ok, force_n / np.where(ok, norm, 1.0), fallback_rotation[:, :, 2])
+    return rotation_from_thrust_axis(b_z, yaw_rad)
+
+
+def perch_attitudes(yaw_rad: np.ndarray) -> np.ndarray:
+    """R_P for each heading (N,) -> (N, 3, 3): b_z = -x (``perchbench.rotations.perch_attitude``)."""
+    yaw = np.asarray(yaw_rad, dtype=float)
+    b_z = np.broadcast_to(np.array([-1.0, 0.0, 0.0]), yaw.shape + (3,))
+    return rotation_from_thrust_axis(b_z, yaw)
+
+
+@dataclass(frozen=True)
+class StagedTrackerSettings(TrackerSettings):
+    """The settings :class:`StagedReferenceTracker` reads; a subclass's schema extends this one.
+
+    Attributes:
+        epsilon_m: switching distance to the wall (m), eq. switching_condition.
+        use_plan_attitude: tabulate the plan's own attitude, body rates and thrust where it has them
+            (else flatness).
+    """
+
+    epsilon_m: float = setting(NON_NEGATIVE)
+    use_plan_attitude: bool = setting()
+
+
+class StagedReferenceTracker(Tracker):
+    """Shared part of the feedback trackers: the reference table and the stage II -> III switch.
+
+    Subclasses implement ``command`` (reading the tick's reference through :meth:`_reference` and
+    switching with :meth:`_update_stage`) and :meth:`_reset_state`; their ``config_schema`` extends
+    :class:`StagedTrackerSettings`.
+    """
+
+    config_schema: ClassVar[type[TrackerSettings] | None] = StagedTrackerSettings
+
+    def __init__(self, vehicle: Vehicle, target: Target, config: dict[str, Any] | None = None):
+        super().__init__(vehicle, target, config)
+        self.table: ReferenceTable | None = None
+        self._stage = np.full(0, STAGE_PATH)
+
+    @property
+    def epsilon_m(self) -> float:
+        """Switching distance to the wall (m), eq. switching_condition."""
+        return float(self.config["epsilon_m"])
+
+    def reset(self, trajectories: list[Trajectory], launches: list[Launch], horizon_s: float) -> None:
+        self.table = ReferenceTable.build(trajectories, self.vehicle, 1.0 / self.rate_hz, horizon_s,
+                                          use_plan_attitude=bool(self.config["use_plan_attitude"]))
+        self._stage = np.full(len(trajectories), STAGE_PATH)
+        self._reset_state(len(trajectories))
+
+    def _reset_state(self, n: int) -> None:
+        """Clear the controller's memory for ``n`` flights."""
+
+    def stage(self) -> np.ndarray:
+        """Stage per flight (N,): 2 = path following, 3 = perch attitude."""
+        return self._stage.copy()
+
+    def _update_stage(self, position_m: np.ndarray) -> np.ndarray:
+        """Apply eq. switching_condition; returns the (N,) mask of flights in stage III."""
+        d_x = self.target.point_m[0] - position_m[:, 0]
+        self._stage = np.where((self._stage == STAGE_PERCH) | (d_x < self.epsilon_m), STAGE_PERCH, STAGE_PATH)
+        return self._stage == STAGE_PERCH
+
+    def _reference(self, t_s: float):
+        """Reference tick index for time ``t_s``."""
+        if self.table is None:
+            raise RuntimeError(f"tracker '{self.name}': command() before reset()")
+        return self.table.index(t_s)

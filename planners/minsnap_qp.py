@@ -1,0 +1,341 @@
+"""The minimum-snap QP of the ``minsnap`` planner, in normalised time.
+
+Segment ``s`` lasts ``h_s = w_s T`` (fractions ``w_s`` summing to 1) and is written in
+``v = (t - t_s) / h_s`` in [0, 1]: ``p_s(v) = sum_k c[s, axis, k] v^k``. Then
+``d^k p/dt^k = (w_s T)^-k d^k p/dv^k`` and
+
+* cost: ``int |snap|^2 dt = T^-7 sum_s w_s^-7 c_s^T Q c_s`` with ``Q_ij = i!/(i-4)! j!/(j-4)! / (i+j-7)``;
+* boundary rows: ``w^-k d^k p/dv^k = T^k d^k p/dt^k`` (the right-hand side is the only place T enters);
+* continuity rows (C^6): ``w_s^-k p_s^(k)(1) - w_(s+1)^-k p_(s+1)^(k)(0) = 0``, k = 0..6;
+* inequality rows: ``x(v_i) <= x_wall`` and ``z(v_i) >= floor_z + clearance`` at sample times.
+
+So P and A do not depend on T: :class:`MinSnapQP` builds the OSQP problem once and every solve only
+updates ``l`` and ``u`` (and warm-starts). The equality-constrained optimum is linear in the right-hand
+side, ``c = M b(T)``, M from the KKT system ``[[P, A^T], [A, 0]]`` (solved once, by the null-space
+method); for one launch it is a polynomial in T (:class:`_Problem`), evaluated for many durations at
+once by :meth:`MinSnapQP.closed_form`. Whenever it also satisfies the inequality rows it *is* the QP
+optimum.
+
+Coefficient vectors have length ``n = S * 3 * 8``, ordered (segment, axis, power).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import osqp
+import scipy.sparse as sp
+
+from perchbench.errors import UserInputError
+from perchbench.planning import PlanFailed
+from perchbench.trajectory import PiecewisePolynomialTrajectory
+
+DEGREE = 7
+N_COEFFS = DEGREE + 1
+START_ORDERS = 4  # p, v, a, j fixed at launch
+END_ORDERS = 3  # p, v, a fixed at the perch (jerk free unless terminal_jerk_zero)
+CONTINUITY_ORDERS = 7  # derivatives 0..6 continuous at interior knots (C^6)
+_OSQP_INF = 1e30
+
+
+# ------------------------------------------------------------------------------------ polynomials
+def derivative_factors(order: int, n: int = N_COEFFS) -> np.ndarray:
+    """``k! / (k - order)!`` for k = 0..n-1 (zero where k < order)."""
+    return np.array([math.perm(k, order) if k >= order else 0 for k in range(n)], dtype=float)
+
+
+def derivative_row(v: float, order: int, n: int = N_COEFFS) -> np.ndarray:
+    """Row r with ``r @ c = d^order/dv^order sum_k c_k v^k`` at ``v``."""
+    powers = np.arange(n) - order
+    with np.errstate(divide="ignore", invalid="ignore"):
+        vals = np.where(powers >= 0, float(v) ** np.maximum(powers, 0), 0.0)
+    return derivative_factors(order, n) * vals
+
+
+def snap_cost_matrix(n: int = N_COEFFS) -> np.ndarray:
+    """Q with ``c^T Q c = int_0^1 (d^4/dv^4 sum_k c_k v^k)^2 dv``."""
+    f = derivative_factors(4, n)
+    q = np.zeros((n, n))
+    for i in range(4, n):
+        for j in range(4, n):
+            q[i, j] = f[i] * f[j] / (i + j - 7)
+    return q
+
+
+def snap_cost(coeffs_s: np.ndarray, breaks_s: np.ndarray) -> float:
+    """Closed-form ``int_0^T |snap(t)|^2 dt`` (m^2 / s^7) of a piecewise polynomial in seconds.
+
+    ``coeffs_s``: (S, 3, 8) coefficients in local seconds (as in
+    :class:`~perchbench.trajectory.PiecewisePolynomialTrajectory`), ``breaks_s``: (S + 1,).
+    """
+    coeffs_s = np.asarray(coeffs_s, float)
+    n = coeffs_s.shape[-1]
+    f = derivative_factors(4, n)
+    total = 0.0
+    for s, h in enumerate(np.diff(breaks_s)):
+        for i in range(4, n):
+            for j in range(4, n):
+                e = i + j - 7
+                total += float(np.sum(coeffs_s[s, :, i] * coeffs_s[s, :, j])) * f[i] * f[j] * h ** e / e
+    return total
+
+
+def _powers(durations) -> np.ndarray:
+    """(K, 4): 1, T, T^2, T^3 for each duration."""
+    t = np.asarray(durations, float).ravel()
+    out = np.empty((len(t), 4))
+    out[:, 0] = 1.0
+    out[:, 1] = t
+    np.multiply(t, t, out=out[:, 2])
+    np.multiply(out[:, 2], t, out=out[:, 3])
+    return out
+
+
+def _vander(v: np.ndarray) -> np.ndarray:
+    """(K, 8) powers v^0..v^7 of v (K,) (by repeated products: much faster than ``**``)."""
+    out = np.empty((len(v), N_COEFFS))
+    out[:, 0] = 1.0
+    out[:, 1] = v
+    for k in range(2, N_COEFFS):
+        np.multiply(out[:, k - 1], v, out=out[:, k])
+    return out
+
+
+# ------------------------------------------------------------------------------------ segments
+@dataclass(frozen=True)
+class SegmentLayout:
+    """How the normalised time u = t / T in [0, 1] is split into segments.
+
+    Attributes:
+        fractions: (S,) relative segment durations w_s, summing to 1.
+        knots: (S + 1,) normalised segment boundaries, 0 and cumulative sums of w, the last exactly 1.
+    """
+
+    fractions: np.ndarray
+    knots: np.ndarray
+
+    @classmethod
+    def from_fractions(cls, fractions: np.ndarray) -> SegmentLayout:
+        knots = np.concatenate([[0.0], np.cumsum(fractions)])
+        knots[-1] = 1.0
+        return cls(fractions=fractions, knots=knots)
+
+    @property
+    def segments(self) -> int:
+        return len(self.fractions)
+
+    def breaks(self, duration: float) -> np.ndarray:
+        """(S + 1,) segment boundaries in seconds for a plan of ``duration`` s."""
+        b = duration * self.knots
+        b[-1] = duration
+        return b
+
+    def trajectory(self, coef: np.ndarray, duration: float) -> PiecewisePolynomialTrajectory:
+        """Normalised coefficients (n,) -> a trajectory in seconds: c_k / h_s^k with h_s = w_s T."""
+        c = coef.reshape(self.segments, 3, N_COEFFS)
+        h = self.fractions * duration
+        return PiecewisePolynomialTrajectory(self.breaks(duration), c / h[:, None, None] ** np.arange(N_COEFFS))
+
+
+# ------------------------------------------------------------------------------------ the QP
+@dataclass(frozen=True)
+class QPSettings:
+    """Rows and solver options of the QP.
+
+    Attributes:
+        terminal_jerk_zero: also fix the end jerk to 0.
+        samples_per_segment: inequality rows sit at ``samples_per_segment * S - 1`` interior,
+            equally spaced normalised times (end excluded).
+        wall: add ``x <= wall_x_m`` rows; floor: add ``z >= floor_min_z_m`` rows (m).
+        eps_abs, eps_rel, max_iter, polish, check_termination: OSQP settings.
+    """
+
+    terminal_jerk_zero: bool
+    samples_per_segment: int
+    wall: bool
+    wall_x_m: float
+    floor: bool
+    floor_min_z_m: float
+    eps_abs: float
+    eps_rel: float
+    max_iter: int
+    polish: bool
+    check_termination: int
+
+
+@dataclass
+class _Problem:
+    """Per-launch QP data as polynomials in T: ``X(T) = sum_k T^k X_pow[k]`` (rows k = 0..3).
+
+    ``coef_pow`` (4, n): closed-form (KKT) coefficients; ``dual_pow`` (4, m_eq): their multipliers;
+    ``rhs_pow`` (4, m_eq): the equality right-hand side b(T); ``ineq_pow`` (4, m_in): the inequality
+    rows applied to the closed-form coefficients.
+    """
+
+    coef_pow: np.ndarray
+    dual_pow: np.ndarray
+    rhs_pow: np.ndarray
+    ineq_pow: np.ndarray
+
+
+class MinSnapQP:
+    """The min-snap QP of one segment layout: cost P (n, n), equality rows A_eq (m_eq, n), inequality
+    rows G (m_in, n) with bounds g_lo <= G c <= g_hi, its closed-form KKT map and one OSQP problem.
+
+    Boundary values enter as z = [start (4, 3): p, v, a, j; end (3, 3): p, v, a] (SI units), flattened
+    row by row to (21,).
+    """
+
+    def __init__(self, layout: SegmentLayout, settings: QPSettings):
+        self.layout = layout
+        S, n1 = layout.segments, N_COEFFS
+        n = S * 3 * n1
+        w = layout.fractions
+
+        def col(s, axis):
+            return (s * 3 + axis) * n1
+
+        # cost: sum_s w_s^-7 c^T Q c (times T^-7, irrelevant), scaled to max entry 1
+        q = snap_cost_matrix()
+        p = np.zeros((n, n))
+        for s in range(S):
+            for a in range(3):
+                i = col(s, a)
+                p[i:i + n1, i:i + n1] = q * w[s] ** -7
+        self.cost_scale = float(np.max(np.abs(p)))
+        p /= self.cost_scale
+        # equality rows; src: index of the boundary value in z = [start (4 x 3), end (3 x 3)] (-1: 0)
+        rows, orders, src = [], [], []
+        for a in range(3):
+            for k in range(START_ORDERS):
+                r = np.zeros(n)
+                r[col(0, a):col(0, a) + n1] = derivative_row(0.0, k) * w[0] ** -k
+                rows.append(r), orders.append(k), src.append(3 * k + a)
+            for k in range(END_ORDERS + (1 if settings.terminal_jerk_zero else 0)):
+                r = np.zeros(n)
+                r[col(S - 1, a):col(S - 1, a) + n1] = derivative_row(1.0, k) * w[S - 1] ** -k
+                rows.append(r), orders.append(k), src.append(3 * START_ORDERS + 3 * k + a if k < END_ORDERS else -1)
+            for s in range(S - 1):
+                for k in range(CONTINUITY_ORDERS):
+                    r = np.zeros(n)
+                    r[col(s, a):col(s, a) + n1] = derivative_row(1.0, k) * w[s] ** -k
+                    r[col(s + 1, a):col(s + 1, a) + n1] = -derivative_row(0.0, k) * w[s + 1] ** -k
+                    rows.append(r), orders.append(0), src.append(-1)
+        a_eq = np.array(rows)
+        m_eq = len(rows)
+        if m_eq > n:
+            raise UserInputError(f"planner 'minsnap': {m_eq} equality rows for {n} coefficients; use more segments")
+        row_scale = np.linalg.norm(a_eq, axis=1)  # unit rows: better conditioned for OSQP and the KKT map
+        a_eq /= row_scale[:, None]
+        # inequality rows at interior sample times (normalised), end excluded
+        ns = settings.samples_per_segment
+        g_rows, g_lo, g_hi = [], [], []
+        for u in np.arange(1, ns * S) / (ns * S):
+            s = min(int(np.searchsorted(layout.knots, u, side="right")) - 1, S - 1)
+            v = (u - layout.knots[s]) / w[s]
+            if settings.wall:
+                r = np.zeros(n)
+                r[col(s, 0):col(s, 0) + n1] = derivative_row(v, 0)
+                g_rows.append(r), g_lo.append(-_OSQP_INF), g_hi.append(settings.wall_x_m)
+            if settings.floor:
+                r = np.zeros(n)
+                r[col(s, 2):col(s, 2) + n1] = derivative_row(v, 0)
+                g_rows.append(r), g_lo.append(settings.floor_min_z_m), g_hi.append(_OSQP_INF)
+        g = np.array(g_rows).reshape(-1, n)
+        self.P, self.A_eq, self.G = p, a_eq, g
+        self.g_lo, self.g_hi = np.array(g_lo, float), np.array(g_hi, float)
+        self.m_eq, self.n = m_eq, n
+        self._z_map, self._sizes = self._kkt_map(p, a_eq, g, orders, src, row_scale)
+        # OSQP, built once; each solve updates l, u (and warm-starts x, y)
+        a_full = np.vstack([a_eq, g]) if len(g) else a_eq
+        self._l = np.concatenate([np.zeros(m_eq), self.g_lo])
+        self._u = np.concatenate([np.zeros(m_eq), self.g_hi])
+        self._osqp = osqp.OSQP()
+        self._osqp.setup(
+            sp.triu(sp.csc_matrix(p), format="csc"), np.zeros(n), sp.csc_matrix(a_full), self._l, self._u,
+            eps_abs=settings.eps_abs, eps_rel=settings.eps_rel, max_iter=settings.max_iter,
+            polishing=settings.polish, check_termination=settings.check_termination, verbose=False,
+        )
+        self._status_solved = int(osqp.SolverStatus.OSQP_SOLVED)
+        self._status_infeasible = {int(osqp.SolverStatus.OSQP_PRIMAL_INFEASIBLE),
+                                   int(osqp.SolverStatus.OSQP_PRIMAL_INFEASIBLE_INACCURATE)}
+
+    @staticmethod
+    def _kkt_map(p, a_eq, g, orders, src, row_scale):
+        """(map (4 * sum(sizes), 21), sizes [n, m_eq, m_eq, m_in]): z -> the rows k = 0..3 of every
+        block of :class:`_Problem`, stacked.
+
+        The KKT system of the equality-constrained problem, ``[[P, A^T], [A, 0]] [c; y] = [0; b]``, is
+        solved by the null-space method (well conditioned where the bordered matrix is not): with A^+
+        and a basis N of null(A) from the SVD, ``c = (A^+ - N (N^T P N)^-1 N^T P A^+) b`` and
+        ``y = -(A^+)^T P c``. Row r of b(T) is ``T^orders[r] z[src[r]] / row_scale[r]`` (0 where
+        src[r] < 0)."""
+        n, m_eq = p.shape[0], a_eq.shape[0]
+        _, sing, vt = np.linalg.svd(a_eq)
+        if sing.min() < 1e-10 * sing.max():
+            raise UserInputError("planner 'minsnap': the boundary and continuity rows are degenerate")
+        a_pinv = np.linalg.pinv(a_eq)
+        null = vt[m_eq:].T
+        coef_map = a_pinv
+        if null.shape[1]:
+            coef_map = a_pinv - null @ np.linalg.solve(null.T @ p @ null, null.T @ p @ a_pinv)
+        dual_map = -(a_pinv.T @ p @ coef_map)
+        n_z = 3 * (START_ORDERS + END_ORDERS)
+        pick = np.zeros((4, m_eq, n_z))  # b(T) = sum_k T^k pick[k] @ z
+        for r, (k, i) in enumerate(zip(orders, src)):
+            if i >= 0:
+                pick[k, r, i] = 1.0 / row_scale[r]
+        x = np.vstack([coef_map, dual_map])
+        coef_w = np.einsum("nr,krz->knz", x[:n], pick)
+        blocks = [coef_w, np.einsum("mr,krz->kmz", x[n:], pick), pick, np.einsum("gn,knz->kgz", g, coef_w)]
+        return np.concatenate(blocks, axis=1).reshape(-1, n_z), [n, m_eq, m_eq, len(g)]
+
+    def problem(self, start: np.ndarray, end: np.ndarray) -> _Problem:
+        """The QP data of one launch: start (4, 3) p, v, a, j; end (3, 3) p, v, a (SI units)."""
+        z = np.concatenate([start.ravel(), end.ravel()])
+        out = (self._z_map @ z).reshape(4, -1)
+        n, m_eq, _, _ = self._sizes
+        return _Problem(coef_pow=out[:, :n], dual_pow=out[:, n:n + m_eq], rhs_pow=out[:, n + m_eq:n + 2 * m_eq],
+                        ineq_pow=out[:, n + 2 * m_eq:])
+
+    def closed_form(self, prob: _Problem, durations) -> tuple[np.ndarray, np.ndarray]:
+        """Equality-constrained optimum (K, n) at K durations (s) and whether it meets every
+        inequality row (K,)."""
+        pw = _powers(durations)
+        coef = pw @ prob.coef_pow
+        if prob.ineq_pow.shape[1]:
+            gc = pw @ prob.ineq_pow
+            inactive = np.all((gc >= self.g_lo) & (gc <= self.g_hi), axis=1)
+        else:
+            inactive = np.ones(len(pw), bool)
+        return coef, inactive
+
+    def osqp_solve(self, prob: _Problem, duration: float, warm: np.ndarray | None):
+        """OSQP at ``duration`` (s): (coefficients (n,) or None when the QP is infeasible, OSQP result).
+
+        ``warm``: closed-form coefficients (n,) to start from (with their KKT multipliers), or None to
+        start from OSQP's previous solution. Raises PlanFailed when OSQP does not converge or its
+        solution misses the equality rows by more than 1e-6 (relative)."""
+        pw = np.array([1.0, duration, duration * duration, duration ** 3])
+        m_eq = self.m_eq
+        b = pw @ prob.rhs_pow
+        l, u = self._l.copy(), self._u.copy()
+        l[:m_eq] = b
+        u[:m_eq] = b
+        self._osqp.update(l=l, u=u)
+        if warm is not None:
+            y = np.zeros(len(l))
+            y[:m_eq] = pw @ prob.dual_pow
+            self._osqp.warm_start(x=warm, y=y)
+        res = self._osqp.solve(raise_error=False)
+        status = int(res.info.status_val)
+        if status in self._status_infeasible:
+            return None, res
+        if status != self._status_solved:
+            raise PlanFailed(f"OSQP status '{res.info.status}' at duration {duration:.4g} s")
+        x = np.array(res.x, float)
+        if np.abs(self.A_eq @ x - b).max() > 1e-6 * max(1.0, np.abs(b).max()):
+            raise PlanFailed(f"OSQP solution misses the boundary conditions at duration {duration:.4g} s")
+        return x, res
