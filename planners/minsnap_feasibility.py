@@ -196,7 +196,7 @@ class FastFeasibility:
         with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
             f_norm, w, w_dot = _rates(rows[0:3], rows[3:6], rows[6:9])
             wrench = np.empty((4, total))  # torque (3) and collective thrust T
-            wrench[:3] = equations.body_torque(lim.inertia, w, w_dot)
+            wrench[0], wrench[1], wrench[2] = equations.body_torque(lim.inertia, w, w_dot)
             np.multiply(f_norm, lim.mass_kg, out=wrench[3])
             motors = lim.inverse_allocation @ wrench
             margins = np.empty((5, total))  # in N of motor thrust

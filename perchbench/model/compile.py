@@ -54,11 +54,13 @@ _DIGEST = source_digest()
 
 def compiled(fn=None, *, parallel: bool = False):
     """``numba.njit(cache=True)`` whose cache is invalidated by a change in any of :data:`SOURCES`.
-    Use as ``@compiled`` or ``@compiled(parallel=True)``."""
+    Use as ``@compiled`` or ``@compiled(parallel=True)``. Float division follows IEEE 754 as in numpy
+    (``error_model="numpy"``: x / 0 is inf or nan, which the task rules then call diverged) instead of
+    raising, which spares a zero check on every division of the equations."""
     def wrap(f):
         if not AVAILABLE:
             return f
-        dispatcher = njit(cache=True, parallel=parallel)(f)
+        dispatcher = njit(cache=True, parallel=parallel, error_model="numpy")(f)
         cache_file = getattr(getattr(dispatcher, "_cache", None), "_cache_file", None)
         if cache_file is not None and hasattr(cache_file, "_source_stamp"):
             cache_file._source_stamp = (cache_file._source_stamp, _DIGEST)
