@@ -152,9 +152,8 @@ def merge_config(defaults: dict[str, Any], overrides: dict[str, Any] | None, whe
     out = copy.deepcopy(defaults)
     for key, value in (overrides or {}).items():
         if key not in defaults:
-            raise UserInputError(
-                f"{where}: unknown parameter '{key}'; allowed: {', '.join(sorted(defaults))}"
-            )
+            allowed = f"allowed: {', '.join(sorted(defaults))}" if defaults else "it takes no parameters"
+            raise UserInputError(f"{where}: unknown parameter '{key}'; {allowed}")
         default = defaults[key]
         if isinstance(default, dict):
             if not isinstance(value, dict):

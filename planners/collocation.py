@@ -92,7 +92,7 @@ class CollocationSettings:
     guess_terminal_jerk_zero: bool = setting()
     guess_segments: int = setting(Range(1, 50))
     guess_normal_speed_mps: float = setting(POSITIVE)
-    guess_feasibility_margin: float = setting(FRACTION)
+    guess_feasibility_margin: float = setting(Range(0.0, 0.5, high_open=True))  # minsnap's feasibility_margin
     guess_duration_scale: float = setting(POSITIVE)
     # IPOPT
     ipopt_max_iter: int = setting(Range(1, 1_000_000))

@@ -188,6 +188,7 @@ def test_planning_margins_hold_on_re_evaluation(lag_s):
     ("angular_acceleration_max_radps2", -1.0, r"'angular_acceleration_max_radps2' must be in \[0, inf\)"),
     ("body_rate_max_radps", 0.0, r"'body_rate_max_radps' must be in \(0, inf\)"),
     ("model_motor_time_constant_s", -0.01, r"'model_motor_time_constant_s' must be in \[0, inf\)"),
+    ("guess_feasibility_margin", 0.6, r"'guess_feasibility_margin' must be in \[0, 0.5\)"),  # minsnap's range
 ])
 def test_planning_margin_settings_are_checked(key, value, needle):
     launch_set = load_launch_set("paper")

@@ -663,3 +663,14 @@ def test_ray_address_that_never_answers_times_out():
     with pytest.raises(UserInputError, match="cannot connect within 3 s"):
         harness.check_ray_address("10.255.255.1:6379", timeout_s=3.0)  # no Ray there (the TCP port may answer)
     assert time.monotonic() - started < 10
+
+
+def test_a_setting_for_a_component_without_settings_says_so():
+    """A plug-in without parameters: an override is refused with a line that says it takes none."""
+    from perchbench.config import merge_config
+    from perchbench.errors import UserInputError
+
+    with pytest.raises(UserInputError, match=r"^planner 'p': unknown parameter 'x'; it takes no parameters$"):
+        merge_config({}, {"x": 1}, "planner 'p'")
+    with pytest.raises(UserInputError, match=r"unknown parameter 'x'; allowed: a, b$"):
+        merge_config({"a": 1, "b": 2}, {"x": 1}, "planner 'p'")
