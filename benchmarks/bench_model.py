@@ -52,6 +52,7 @@ with torch.inference_mode():
 PLAN = """
 import time, numpy as np
 from perchbench.launches import load_launch_set
+from perchbench.planning import PlanFailed
 from perchbench.vehicle import load_vehicle
 import importlib.util, os
 spec = importlib.util.find_spec("perchbench.planners")
@@ -67,7 +68,7 @@ for la in ls.generate(50, 0):
     t = time.perf_counter()
     try:
         p.plan(la)
-    except Exception:
+    except PlanFailed:  # a failed plan is timed like the others
         pass
     times.append(time.perf_counter() - t)
 print(1.0 / float(np.median(times)))

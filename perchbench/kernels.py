@@ -26,7 +26,7 @@ from perchbench.model.compile import AVAILABLE, compiled, is_cached, jitable, pr
 from perchbench.model.numba_backend import NO_FORCE, step_one
 from perchbench.model.parameters import ModelParameters
 from perchbench.task import (OBS_SIZE, Bounds, classify_step, crosses_wall, crossing_fraction, judge_contact, observe_one,
-                             pitch_deg_of, thrust_axis_error_rad)
+                             pitch_deg_of, thrust_axis_error_rad, thrust_from_action)
 
 __all__ = ["AVAILABLE", "is_cached", "limit_commands_one", "limit_commands_batch", "policy_thrust", "rollout_one",
            "crossing_one", "transition_kernel", "TransitionOutputs", "TransitionWork", "launch_states", "PLANT_COLUMNS"]
@@ -43,7 +43,7 @@ def policy_thrust(x, aim, weights, lo, hi, out):
     h2 = np.maximum(h1 @ w2 + b2, 0.0)
     z = h2 @ w3 + b3
     for i in range(4):
-        out[i] = lo + 0.5 * (math.tanh(z[i]) + 1.0) * (hi - lo)
+        out[i] = thrust_from_action(z[i], lo, hi)
 
 
 @jitable
@@ -227,7 +227,7 @@ def transition_kernel(x_all, z_all, t_all, perch, env, p, plant, prev_applied, o
         a2 = 0.0
         du2 = 0.0
         for k in range(4):
-            u[k] = lo + 0.5 * (math.tanh(z_all[i, k]) + 1.0) * (hi - lo)
+            u[k] = thrust_from_action(z_all[i, k], lo, hi)
         if limited:
             limit_commands_one(x, u, dt, lo_m, hi_m, rate_bound, accel_bound, nominal)
         for k in range(4):

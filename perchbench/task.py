@@ -99,6 +99,13 @@ def observation(x: np.ndarray, aim: np.ndarray) -> np.ndarray:
                            x[:, 15:18] / RATE_SCALE_RADPS], axis=1)
 
 
+@jitable
+def thrust_from_action(z, thrust_min, thrust_max):
+    """The policy's motor thrust from its pre-squash action: ``T_min + (tanh z + 1) / 2 (T_max - T_min)``
+    (element-wise for arrays)."""
+    return thrust_min + 0.5 * (np.tanh(z) + 1.0) * (thrust_max - thrust_min)
+
+
 # ---------------------------------------------------------------------------------- the wall
 @jitable
 def crosses_wall(x_before, x_after, wall_x):
@@ -136,11 +143,11 @@ def thrust_axis_error_rad(bx, by, bz):
 
 
 @jitable
-def judge_contact(error_m, pitch_deg, normal_speed_mps, error_max_m, pitch_error_max_deg, normal_speed_max_mps):
+def judge_contact(error, pitch_deg, normal_speed_mps, error_max, pitch_error_max_deg, normal_speed_max_mps):
     """The :class:`Verdict` code of a contact: missed (contact error above the bound), bad attitude (pitch
     farther from 90 deg than the bound), too fast (normal speed above the bound), else perched; the
-    bounds are those of :class:`perchbench.metrics.SuccessCriteria`."""
-    if error_m > error_max_m:
+    bounds are those of :class:`perchbench.metrics.SuccessCriteria` (the error in the unit of its bound)."""
+    if error > error_max:
         return 1
     if abs(pitch_deg - 90.0) > pitch_error_max_deg:
         return 2

@@ -11,6 +11,7 @@ import torch
 from perchbench.model import State, step
 from perchbench.errors import UserInputError
 from perchbench.learning import env as tenv
+from perchbench import task
 from perchbench.learning import numpy_policy as npol
 from perchbench.learning.env import EnvConfig, PerchEnv
 from perchbench.learning.networks import Actor
@@ -36,7 +37,6 @@ def test_compiled_transition_follows_the_model_and_the_task_rules(integrator, mo
     (to 1e-10; a non-finite step keeps its state), outcomes those of perchbench.task.classify_step (plus the
     time limit) and success that of perchbench.task.judge_contact with the SuccessCriteria defaults, on the
     state interpolated to the wall."""
-    from perchbench import task
     from perchbench.metrics import SuccessCriteria
 
     vehicle = load_vehicle("default").scaled(motor_time_constant_s=motor_lag)
@@ -57,7 +57,7 @@ def test_compiled_transition_follows_the_model_and_the_task_rules(integrator, mo
     t = rng.uniform(0, cfg.max_time_s, 4000)
     z = torch.tensor(rng.normal(size=(4000, 4)))
     x_new, reward, outcome, success = (a.numpy() for a in env.transition(torch.tensor(x), z, torch.tensor(t)))
-    u = tenv.thrust_from_action(z, vehicle.thrust_min_n, vehicle.thrust_max_n).numpy()
+    u = task.thrust_from_action(z.numpy(), vehicle.thrust_min_n, vehicle.thrust_max_n)
     core = step(vehicle, State(x.copy()), u, cfg.dt_s, integrator).array
     fin = np.all(np.isfinite(core), axis=1)
     assert np.max(np.abs(x_new[fin] - core[fin])) < 1e-10
@@ -90,6 +90,7 @@ def test_env_runs_on_the_cpu():
 
 
 def test_numpy_forward_matches_torch():
+    """The numpy actor (planning, the policy tracker) against the torch actor in float64."""
     torch.manual_seed(3)
     actor = Actor(hover_action=-0.3)
     with torch.no_grad():
@@ -97,25 +98,25 @@ def test_numpy_forward_matches_torch():
             p.add_(0.3 * torch.randn_like(p))
     x, _ = _random_states(500, 4)
     perch = np.array([0.0, 0.1, -0.2])
-    obs_t = tenv.observation(torch.tensor(x), torch.tensor(perch))
-    obs_n = npol.observation_np(x, perch)
-    np.testing.assert_allclose(obs_n, obs_t.numpy(), atol=1e-12)
+    obs = task.observation(x, perch)
+    np.testing.assert_array_equal(obs[:, 0:3], x[:, 0:3] - perch)  # the scales: 1 m, 2 m/s, 10 rad/s
+    np.testing.assert_array_equal(obs[:, 3:6] * 2.0, x[:, 3:6])
+    np.testing.assert_array_equal(obs[:, 6:15], x[:, 6:15])
+    np.testing.assert_allclose(obs[:, 15:18] * 10.0, x[:, 15:18], rtol=1e-15)
     linears = [m for m in actor.net if isinstance(m, torch.nn.Linear)]
     net = npol.NumpyPolicy([(m.weight.detach().double().numpy(), m.bias.detach().double().numpy()) for m in linears])
     with torch.no_grad():  # float64 on both sides: the comparison is of the maths, not of float32 rounding
-        z_t = actor.double()(obs_t).numpy()
-        thrust_t = tenv.thrust_from_action(torch.tensor(z_t), 0.0, 6.5).numpy()
-    z_n = net.mean_action(obs_n)
-    np.testing.assert_allclose(z_n, z_t, atol=1e-6)
-    np.testing.assert_allclose(npol.thrust_from_action_np(z_n, 0.0, 6.5), thrust_t, atol=1e-6)
+        z_t = actor.double()(torch.from_numpy(obs)).numpy()
+    np.testing.assert_allclose(net.mean_action(obs), z_t, atol=1e-6)
+    np.testing.assert_allclose(net.thrust(x, perch, 0.0, 6.5), task.thrust_from_action(z_t, 0.0, 6.5), atol=1e-6)
 
 
 def test_action_mapping_inside_motor_limits_and_hover():
-    z = torch.linspace(-20, 20, 101)[:, None].repeat(1, 4)
-    t = tenv.thrust_from_action(z, 0.5, 6.5)
+    z = np.repeat(np.linspace(-20, 20, 101)[:, None], 4, axis=1)
+    t = task.thrust_from_action(z, 0.5, 6.5)
     assert t.min() >= 0.5 and t.max() <= 6.5
     hover = tenv.action_from_thrust(2.4525, 0.0, 6.5)
-    assert abs(tenv.thrust_from_action(torch.tensor([hover], dtype=torch.float64), 0.0, 6.5).item() - 2.4525) < 1e-9
+    assert abs(task.thrust_from_action(hover, 0.0, 6.5) - 2.4525) < 1e-9
 
 
 def test_env_episode_ends_and_reset():

@@ -137,7 +137,7 @@ def test_inverse_dynamics_inverts_the_forward(backend, name):
         fn = ca.Function("tau", [w, wd], [ca.vertcat(*equations.body_torque(p.inertia_kgm2, tuple(w[i] for i in range(3)),
                                                                           tuple(wd[i] for i in range(3))))])
         tau = np.array([np.asarray(fn(a, b)).ravel() for a, b in zip(omega, omega_dot)])
-    ref = omega_dot @ p.inertia_kgm2.T + np.cross(omega, omega @ p.inertia_kgm2.T)
+    ref = omega_dot @ p.inertia_kgm2.T + np.cross(omega, omega @ p.inertia_kgm2.T)  # the closed form, independently
     assert np.max(np.abs(tau - ref)) < 1e-12 * max(1.0, np.abs(ref).max())
     back = numpy_backend.angular_acceleration(p.inertia_kgm2, p.inertia_inverse, omega, tau)
     assert np.max(np.abs(back - omega_dot)) < 1e-9

@@ -5,11 +5,11 @@
 the episode ends into one parallel loop over the batch (:mod:`perchbench.learning.env_kernel`); the
 task's rules (observation, outcomes, success, box) are those of :mod:`perchbench.task`.
 
-**Observation** (18 numbers, :func:`observation`; the scales of :mod:`perchbench.task`): position
+**Observation** (18 numbers, :func:`perchbench.task.observation`): position
 relative to the perch point (m, / 1), velocity (m/s, / 2), R row-major (9), body rates (rad/s, / 10).
 
 **Action.** The actor outputs a Gaussian over ``z`` (4,); the motor thrusts are
-``T_i = T_min + (tanh(z_i) + 1) / 2 (T_max - T_min)`` (a squashed Gaussian mapped into the motor limits).
+``T_i = T_min + (tanh(z_i) + 1) / 2 (T_max - T_min)`` (:func:`perchbench.task.thrust_from_action`) (a squashed Gaussian mapped into the motor limits).
 Log-likelihoods are taken over ``z``; the tanh Jacobian cancels in every ratio pi/mu.
 
 **Reward** per step (the paper's, Section III), with ``d_x = max(0, -x)`` the distance to the wall::
@@ -74,8 +74,8 @@ from perchbench.config import merge_config
 from perchbench.errors import UserInputError
 from perchbench.kernels import TransitionOutputs, TransitionWork, launch_states
 from perchbench.learning import env_kernel
-from perchbench.task import OBS_SIZE, POS_SCALE_M, RATE_SCALE_RADPS, TRAINING_BOUNDS, VEL_SCALE_MPS, Outcome
-from perchbench.task import observation as task_observation  # noqa: F401 (OBS_SIZE: the networks read it here)
+from perchbench.task import OBS_SIZE, TRAINING_BOUNDS, Outcome  # noqa: F401 (OBS_SIZE: the networks read it here)
+from perchbench.task import observation as task_observation
 from perchbench.vehicle import Vehicle
 
 ACT_SIZE = 4
@@ -178,19 +178,9 @@ class EnvConfig:
 
 
 # ------------------------------------------------------------------------------ observation, action
-def observation(x: torch.Tensor, perch_point: torch.Tensor) -> torch.Tensor:
-    """Scaled observation (N, 18) of states (N, 22); see the module docstring."""
-    return torch.cat([(x[:, 0:3] - perch_point) / POS_SCALE_M, x[:, 3:6] / VEL_SCALE_MPS, x[:, 6:15],
-                      x[:, 15:18] / RATE_SCALE_RADPS], dim=1)
-
-
-def thrust_from_action(z: torch.Tensor, thrust_min: float, thrust_max: float) -> torch.Tensor:
-    """Motor thrusts (N) from the pre-squash action ``z``: ``T_min + (tanh z + 1)/2 (T_max - T_min)``."""
-    return thrust_min + 0.5 * (torch.tanh(z) + 1.0) * (thrust_max - thrust_min)
-
-
 def action_from_thrust(thrust_n: float, thrust_min: float, thrust_max: float) -> float:
-    """The pre-squash action that gives ``thrust_n`` per motor (inverse of :func:`thrust_from_action`)."""
+    """The pre-squash action that gives ``thrust_n`` per motor (inverse of
+    :func:`perchbench.task.thrust_from_action`)."""
     u = 2.0 * (thrust_n - thrust_min) / (thrust_max - thrust_min) - 1.0
     return math.atanh(max(-0.999, min(0.999, u)))
 
@@ -315,14 +305,22 @@ class PerchEnv:
         return (self.hover_motor * plant[:, 0:1]).repeat(1, 4).to(torch.float64)
 
     def start_episodes(self, k: int) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-        """``k`` new episodes: (launch states (k, 22), plants (k, 5), thrust held before launch (k, 4)).
-        The launch is drawn first, then (with domain randomisation) the plant; motors start at the plant's
-        hover thrust."""
-        x = self.sample_launch(k)
-        plant = self.sample_plant(k) if self.config.domain_randomization else self.nominal_plant(k)
-        hover = self.plant_hover(plant)
-        x[:, 18:22] = hover.to(x.dtype)
-        return x, plant, hover
+        """``k`` new episodes: (launch states (k, 22), plants (k, 5), thrust held before launch (k, 4)),
+        float64. The launch is drawn first, then (with domain randomisation) the plant; motors start at
+        the plant's hover thrust."""
+        x, _, plant, hover = self._start_arrays(k)
+        return torch.from_numpy(x), torch.from_numpy(plant), torch.from_numpy(hover)
+
+    def _start_arrays(self, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`start_episodes` as arrays, with the launch observations: (x, observation, plant, hover)."""
+        x, obs = self._launch_arrays(k)
+        if self.config.domain_randomization:
+            plant = self.sample_plant(k).numpy()
+        else:
+            plant = np.repeat(self._nominal_row.numpy(), k, axis=0)
+        hover = np.repeat(self.hover_motor * plant[:, 0:1], 4, axis=1)
+        x[:, 18:22] = hover
+        return x, obs, plant, hover
 
     # -------------------------------------------------------------------- launches
     def sample_launch(self, k: int) -> torch.Tensor:
@@ -424,13 +422,7 @@ class PerchEnv:
         x = out.state
         n_done = int(np.count_nonzero(done))
         if n_done:  # finished vehicles start again: new launch, plant and held thrust, the new launch's observation
-            x_start, obs_start = self._launch_arrays(n_done)
-            if self.config.domain_randomization:
-                plant = self.sample_plant(n_done).numpy()
-            else:
-                plant = np.broadcast_to(self._nominal_row.numpy(), (n_done, 5))
-            hover = np.repeat(self.hover_motor * plant[:, 0:1], 4, axis=1)
-            x_start[:, 18:22] = hover
+            x_start, obs_start, plant, hover = self._start_arrays(n_done)
             x[done] = x_start
             obs = out.observation.copy()
             obs[done] = obs_start

@@ -10,7 +10,8 @@ import numpy as np
 import torch
 
 from perchbench.launches import load_launch_set
-from perchbench.learning.env import OUTCOMES, EnvConfig, PerchEnv, observation
+from perchbench.learning.env import OUTCOMES, EnvConfig, PerchEnv
+from perchbench.task import observation
 from perchbench.learning.networks import Actor
 
 
@@ -54,7 +55,8 @@ def evaluate(actor: Actor, vehicle, env_cfg: EnvConfig, states: torch.Tensor, dt
     contact_err = torch.full((n,), float("nan"), dtype=dtype)
     max_steps = int(math.ceil(env_cfg.max_time_s / env_cfg.dt_s)) + 1
     for _ in range(max_steps):
-        z = actor(observation(x, env.perch_point).float()).to(dtype)
+        obs = observation(x.detach().to(torch.float64).numpy(), env.perch_point.to(torch.float64).numpy())
+        z = actor(torch.from_numpy(obs).float()).to(dtype)
         x_new, r, oc, ok, prev = env.transition_full(x, z, t, plant, prev)
         ret = ret + torch.where(active, r, torch.zeros_like(r))
         ended = active & (oc > 0)

@@ -9,12 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from perchbench.task import observation as observation_np
-
-
-def thrust_from_action_np(z: np.ndarray, thrust_min: float, thrust_max: float) -> np.ndarray:
-    """``T_min + (tanh z + 1) / 2 (T_max - T_min)``."""
-    return thrust_min + 0.5 * (np.tanh(z) + 1.0) * (thrust_max - thrust_min)
+from perchbench.task import observation, thrust_from_action
 
 
 class NumpyPolicy:
@@ -40,4 +35,4 @@ class NumpyPolicy:
 
     def thrust(self, state: np.ndarray, perch_point: np.ndarray, thrust_min: float, thrust_max: float) -> np.ndarray:
         """Motor thrusts (N, 4) the policy commands in the flat states (N, 22)."""
-        return thrust_from_action_np(self.mean_action(observation_np(state, perch_point)), thrust_min, thrust_max)
+        return thrust_from_action(self.mean_action(observation(state, perch_point)), thrust_min, thrust_max)
