@@ -56,6 +56,29 @@ def _seed(text: str) -> int:
     return value
 
 
+def _replan_hz(text: str) -> float:
+    from perchbench.replanning import ReplanSettings
+
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a number of replans per second (0: off), got {text!r}") from None
+    try:
+        ReplanSettings(hz=value)
+    except UserInputError as err:
+        raise argparse.ArgumentTypeError(str(err).split(": ", 1)[-1]) from None
+    return value
+
+
+def _replan_latency(text: str) -> str:
+    from perchbench.replanning import parse_latency
+
+    try:
+        return parse_latency(text)
+    except UserInputError as err:
+        raise argparse.ArgumentTypeError(str(err).split(": ", 1)[-1]) from None
+
+
 RUN_DEFAULTS = {"n": 50, "seed": 0, "launches": "paper", "vehicle": "default", "retime": "none"}
 
 
@@ -72,13 +95,19 @@ def _common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--save-flights", action="store_true", help="write flights/<...>.csv for every launch")
     p.add_argument("--force", action="store_true", help="overwrite an existing results folder")
     p.add_argument("--set", action="append", default=[], metavar="SCOPE.KEY=VALUE", dest="assignments",
-                   help="override a parameter: a planner or tracker name, 'criteria', 'simulation' or (with "
+                   help="override a parameter: a planner or tracker name, 'criteria', 'simulation', 'replan' or (with "
                         "--retime toppra) 'retime' as SCOPE (e.g. --set pd-geometric.epsilon_m=0.05; a key of a "
                         "table: --set pd-geometric.design.attitude_zeta=0.9); repeatable")
     p.add_argument("--retime", choices=RETIME_METHODS, default=None,
                    help="toppra: re-parameterise every plan in time before tracking, as fast as the --vehicle's "
                         "collective thrust allows (a fraction of it, retime.thrust_fraction) and never faster "
                         "than the plan, on the plan's own path (docs/retime.md); none (default): fly plans as planned")
+    p.add_argument("--replan", type=_replan_hz, default=None, metavar="HZ",
+                   help="replan every 1/HZ s of flight from the measured state (default 0: one plan per launch; "
+                        "docs/replanning.md); same as --set replan.hz=HZ")
+    p.add_argument("--replan-latency", type=_replan_latency, default=None, metavar="period|SECONDS|measured",
+                   help="when a replan takes over: one replan period after its measurement (period, the default), "
+                        "a fixed time in seconds, or its measured planning time (measured: not deterministic)")
     p.add_argument("--workers", type=_positive_int, default=None,
                    help=f"worker processes (default: the number of cores, {os.cpu_count()}); results do not depend on it")
     p.add_argument("--executor", choices=("local", "ray"), default="local",
@@ -95,10 +124,12 @@ def _common(p: argparse.ArgumentParser) -> None:
 
 EXAMPLES = {
     "run": "perchbench run --planner minsnap --n 50 --seed 0\n"
-           "  perchbench run --planner rl --tracker se3 --scenario mismatch --set se3.epsilon_m=0.03",
+           "  perchbench run --planner rl --tracker se3 --scenario mismatch --set se3.epsilon_m=0.03\n"
+           "  perchbench run --planner minsnap --scenario severe --replan 50",
     "compare": "perchbench compare --planners minsnap,collocation,rl --trackers pd-geometric,se3 "
                "--scenarios nominal,mismatch --n 200\n  perchbench compare --resume runs/<folder>",
     "sweep": "perchbench sweep --planners minsnap --param motor_time_constant_s=0:0.05:6\n"
+             "  perchbench sweep --scenario severe --planners rl,minsnap --param replan_hz=0:100:5\n"
              "  perchbench sweep --scenario mismatch --planners collocation --param collocation.weight_time=0.05:0.2:4",
     "report": "perchbench report runs/<folder>",
     "list": "perchbench list",
@@ -222,12 +253,23 @@ def _overrides(assignments: list[str]) -> dict[str, dict]:
     return out
 
 
+def _run_overrides(args) -> dict[str, dict]:
+    """``--set`` assignments, with ``--replan`` and ``--replan-latency`` as ``replan.hz`` and
+    ``replan.latency`` (the flags win over a ``--set`` of the same key)."""
+    out = _overrides(args.assignments)
+    flags = {"hz": args.replan, "latency": args.replan_latency}
+    for key, value in flags.items():
+        if value is not None:
+            out.setdefault("replan", {})[key] = value
+    return out
+
+
 def _given(args, planners, trackers, scenarios) -> dict:
     """The run settings the user gave on the command line (None: not given)."""
     return {"planners": planners, "trackers": trackers, "scenarios": scenarios, "n": args.n,
             "seed": args.seed, "launches": args.launches, "vehicle": args.vehicle,
             "save_flights": True if args.save_flights else None, "retime": args.retime,
-            "overrides": _overrides(args.assignments) or None}
+            "overrides": _run_overrides(args) or None}
 
 
 def _run(args, planners, trackers, scenarios, extra_config=None, point_overrides=None) -> int:
@@ -253,7 +295,7 @@ def _run(args, planners, trackers, scenarios, extra_config=None, point_overrides
                        seed=RUN_DEFAULTS["seed"] if args.seed is None else args.seed,
                        launches=args.launches or RUN_DEFAULTS["launches"],
                        vehicle=args.vehicle or RUN_DEFAULTS["vehicle"], out=args.out,
-                       save_flights=args.save_flights, force=args.force, overrides=_overrides(args.assignments),
+                       save_flights=args.save_flights, force=args.force, overrides=_run_overrides(args),
                        progress=not args.quiet, command=command, skip_incompatible=args.command != "run",
                        workers=workers, extra_config=extra_config or {}, batch_size=args.batch_size,
                        executor=args.executor, ray_address=args.ray_address,
@@ -375,7 +417,7 @@ def _main(parser: argparse.ArgumentParser, args) -> int:
             from perchbench.sweep import SWEEP_PARAMS
             print("sweep --param (plant): " + ", ".join(SWEEP_PARAMS))
             print("sweep --param (settings): SCOPE.KEY, any numeric setting of a planner or tracker of the run "
-                  "(e.g. collocation.weight_time, pd-geometric.design.attitude_zeta)")
+                  "(e.g. collocation.weight_time, pd-geometric.design.attitude_zeta), and replan_hz")
             return 0
         if args.command == "report":
             from perchbench.reports.markdown import build_report

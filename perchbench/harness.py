@@ -4,7 +4,8 @@
     task = (planner, a chunk of launches):                                        perchbench.work_units
         planner.setup() once per process (build time), plan(launch) per launch (planning time),
         [--retime toppra: the plan re-parameterised for the flown vehicle (retime time)],
-        feasibility check, then fly the chunk with every tracker x scenario -> metrics -> rows
+        feasibility check, then fly the chunk with every tracker x scenario [--replan HZ: replanning
+        during the flights, perchbench.replanning] -> metrics -> rows
     tasks run here, in worker processes or on Ray                                 perchbench.executors
     rows -> results.csv, flights -> flights/, settings -> config.json             this module
 
@@ -51,6 +52,7 @@ from perchbench.executors import (EXECUTORS, RAY_CONNECT_TIMEOUT_S, TaskError, W
 from perchbench.launches import MAX_LAUNCHES, load_launch_set
 from perchbench.metrics import SuccessCriteria
 from perchbench.registry import planner_class, tracker_class
+from perchbench.replanning import ReplanSettings
 from perchbench.results import ResultsWriter, check_output_folder, flight_filename, write_flight, write_json
 from perchbench.results_schema import RowExpectations, read_config, read_results
 from perchbench.retime import RetimeConfig, check_method
@@ -130,7 +132,7 @@ class Harness:
         spec = self.spec
         self.planner_classes = {p: planner_class(p) for p in spec.planners}
         self.tracker_classes = {t: tracker_class(t) for t in spec.trackers}
-        known = set(spec.planners) | set(spec.trackers) | {"criteria", "simulation"}
+        known = set(spec.planners) | set(spec.trackers) | {"criteria", "simulation", "replan"}
         if spec.retime != "none":
             known.add("retime")
         for scope in spec.overrides:
@@ -144,7 +146,7 @@ class Harness:
             if point not in names:
                 raise UserInputError(f"settings given for scenario '{point}', which is not in this run")
             for scope in table:
-                if scope not in components:
+                if scope not in components | {"replan"}:
                     raise UserInputError(f"--param: '{scope}' is not a planner or tracker of this run; "
                                          f"allowed: {', '.join(sorted(components))}")
 
@@ -156,6 +158,26 @@ class Harness:
         self.sim_config = SimulationConfig(**merge_config(sim_defaults, overrides.get("simulation"), "simulation"))
         self.retime_config = (RetimeConfig.from_overrides(overrides.get("retime"))
                               if self.spec.retime == "toppra" else None)
+        self.replan_settings = ReplanSettings.from_overrides(overrides.get("replan"))
+        self.replan_points = {name: ReplanSettings.from_overrides(merge_overrides(overrides, table).get("replan"))
+                              for name, table in self.spec.point_overrides.items() if "replan" in table}
+        self._check_replanning()
+
+    def _check_replanning(self) -> None:
+        """With replanning anywhere in the run: every tracker must switch plans, at a rate at least the
+        replan rate."""
+        every = [self.replan_settings, *self.replan_points.values()]
+        fastest = max(s.hz for s in every)
+        if fastest <= 0:
+            return
+        for name, cls in self.tracker_classes.items():
+            if not cls.can_switch_plans():
+                raise UserInputError(f"tracker '{name}' cannot switch plans during a flight (no switch_plan), so it "
+                                     "cannot fly with --replan; leave it out or replan at 0 Hz")
+            rate = cls(self.vehicle, self.target, self.spec.overrides.get(name)).rate_hz
+            if fastest > rate:
+                raise UserInputError(f"replan rate {fastest:g} Hz is above tracker '{name}''s control rate {rate:g} Hz; "
+                                     f"allowed: at most {rate:g} Hz")
 
     def _build_every_component(self) -> bool:
         """Construct every planner and tracker, with the run's settings and with each scenario's own, so
@@ -172,6 +194,8 @@ class Harness:
         for table in spec.point_overrides.values():  # every swept value is accepted, before any work
             merged = merge_overrides(spec.overrides, table)
             for scope in table:
+                if scope == "replan":
+                    continue  # checked with the flight settings
                 cls = self.planner_classes.get(scope) or self.tracker_classes[scope]
                 cls(self.vehicle, self.target, merged.get(scope))
         return compiling
@@ -233,6 +257,10 @@ class Harness:
             "criteria": self.criteria.to_dict(),
             "retime": {"method": spec.retime,
                        "config": None if self.retime_config is None else self.retime_config.to_dict()},
+            "replanning": {**self.replan_settings.to_dict(),
+                           "per_scenario": {k: v.to_dict() for k, v in self.replan_points.items()},
+                           "deterministic": all(s.deterministic for s in
+                                                [self.replan_settings, *self.replan_points.values()])},
             "feasibility_margin": spec.feasibility_margin,
             "save_flights": spec.save_flights,
             "workers": spec.workers,

@@ -72,6 +72,13 @@ class Launch:
     rotation: np.ndarray
     body_rate_radps: np.ndarray
 
+    @classmethod
+    def from_state(cls, index: int, x: np.ndarray) -> "Launch":
+        """The launch whose kinematics are those of the flat state ``x`` (22,) (its motor entries are not
+        kept: :meth:`state` puts the motors at hover). A replan starts from one."""
+        x = np.asarray(x, dtype=float)
+        return cls(int(index), x[0:3].copy(), x[3:6].copy(), x[6:15].reshape(3, 3).copy(), x[15:18].copy())
+
     def state(self, vehicle) -> np.ndarray:
         """The flat state (22,) at launch (``perchbench.model.STATE_LAYOUT``): the launch kinematics, the
         motors at ``vehicle``'s hover thrust (the vehicle held itself before it was launched)."""

@@ -17,6 +17,7 @@ from perchbench.config import merge_config
 from perchbench.errors import UserInputError
 from perchbench.launches import Target
 from perchbench.rotations import attitude_error_deg, pitch_deg
+from perchbench.replanning import NO_REPLANS
 from perchbench.simulation import FlightResult
 from perchbench.task import Outcome, Verdict, judge_contact
 
@@ -55,9 +56,10 @@ CONTACT_COLUMNS = ("time_to_contact_s", "contact_y_cm", "contact_z_cm", "contact
 
 def flight_metrics(result: FlightResult, target: Target, criteria: SuccessCriteria) -> dict:
     """Columns ``success, reason`` and the contact columns (None where there was no contact), plus
-    ``tracking_rms_cm``."""
+    ``tracking_rms_cm`` and the replan columns (:meth:`perchbench.replanning.ReplanRecord.columns`)."""
     row = {c: None for c in CONTACT_COLUMNS}
     row["tracking_rms_cm"] = 100.0 * result.tracking_rms_m
+    row.update(NO_REPLANS if result.replans is None else result.replans.columns())
     if result.outcome != "contact":
         row.update(success=False, reason=result.outcome)
         return row

@@ -17,6 +17,8 @@ from abc import ABC, abstractmethod
 from pathlib import Path
 from typing import Any, ClassVar
 
+import numpy as np
+
 from perchbench.config import checked_settings, load_defaults, merge_config
 from perchbench.errors import PlanFailed  # noqa: F401  (re-exported for planner authors)
 from perchbench.launches import Launch, Target
@@ -36,7 +38,9 @@ class Planner(ABC):
 
     ``self.config`` is the plain dict of the checked settings (what ``config.json`` records). The harness
     calls ``setup()`` once (timed as the build time), then ``plan(launch)`` per launch (timed as the
-    planning time). ``plan`` returns a Trajectory or raises :class:`PlanFailed` with a detail.
+    planning time). ``plan`` returns a Trajectory or raises :class:`PlanFailed` with a detail. With
+    replanning (``--replan HZ``) the simulator also calls ``replan(state, t, previous)`` during each
+    flight; the default plans from that state as from a launch.
     """
 
     name: ClassVar[str] = ""
@@ -67,3 +71,21 @@ class Planner(ABC):
     @abstractmethod
     def plan(self, launch: Launch) -> Trajectory:
         """A trajectory from ``launch`` to the perch; raise :class:`PlanFailed` when there is none."""
+
+    def replan(self, state: np.ndarray, t_s: float, previous: Trajectory) -> Trajectory:
+        """A trajectory from ``state`` to the perch, made during a flight (closed-loop replanning,
+        :mod:`perchbench.replanning`); its own t = 0 is flight time ``t_s``.
+
+        Args:
+            state: (22,) the flat state to plan from (``perchbench.model.STATE_LAYOUT``): the measured
+                state at ``t_s``, or with ``replan.start = "reference"`` the reference of the plan in
+                effect at ``t_s``.
+            t_s: flight time (s) of the new plan's start.
+            previous: the newest plan of this flight, in flight time (``previous.sample(t_s)`` is its
+                reference at ``t_s``; a :class:`~perchbench.trajectory.ShiftedTrajectory` whose ``plan``
+                is this planner's own trajectory, for a warm start).
+
+        Default: :meth:`plan` from ``state`` as from a launch (:meth:`Launch.from_state`), so that every
+        planner replans. Raise :class:`PlanFailed` when there is no plan; the flight keeps the one it has.
+        """
+        return self.plan(Launch.from_state(-1, state))

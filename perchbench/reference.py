@@ -54,28 +54,47 @@ class ReferenceTable:
         """
         k = int(np.floor(horizon_s / dt_s + 1e-9)) + 1
         t = np.arange(k) * dt_s
-        cols = {name: [] for name in ("position_m", "velocity_mps", "acceleration_mps2", "jerk_mps3",
-                                      "yaw_rad", "attitude", "body_rate_radps", "body_accel_radps2", "thrust_n")}
-        for traj in trajectories:
-            s = traj.sample(t)
-            fs = flat_state(vehicle, s)
-            cols["position_m"].append(s.position_m)
-            cols["velocity_mps"].append(s.velocity_mps)
-            cols["acceleration_mps2"].append(s.acceleration_mps2)
-            cols["jerk_mps3"].append(s.jerk_mps3)
-            cols["yaw_rad"].append(s.yaw_rad)
-            plan_att = use_plan_attitude and s.attitude is not None
-            cols["attitude"].append(s.attitude if plan_att else fs.attitude)
-            plan_rate = use_plan_attitude and s.body_rate_radps is not None
-            cols["body_rate_radps"].append(s.body_rate_radps if plan_rate else fs.body_rate_radps)
-            if plan_rate:
-                cols["body_accel_radps2"].append(np.gradient(s.body_rate_radps, dt_s, axis=0))
-            else:
-                cols["body_accel_radps2"].append(fs.body_accel_radps2)
-            cols["thrust_n"].append(s.thrust_n if (use_plan_attitude and s.thrust_n is not None) else fs.thrust_n)
-        arrays = {name: np.stack(v) for name, v in cols.items()}
+        rows = [_rows(traj, t, vehicle, dt_s, use_plan_attitude) for traj in trajectories]
+        arrays = {name: np.stack([r[name] for r in rows]) for name in _COLUMNS}
         return cls(dt_s=dt_s, t_s=t, duration_s=np.array([tr.duration for tr in trajectories]), **arrays)
+
+    def splice(self, index: int, trajectory: Trajectory, from_tick: int, until_tick: int, vehicle: Vehicle,
+               use_plan_attitude: bool = False) -> None:
+        """Flight ``index`` follows ``trajectory`` (in the table's time) on ticks ``from_tick ..
+        until_tick`` (clamped to the table); the rows before are kept. A replan takes over this way."""
+        k0 = max(int(from_tick), 0)
+        k1 = min(int(until_tick), len(self.t_s) - 1)
+        if k1 < k0:
+            return
+        rows = _rows(trajectory, self.t_s[k0:k1 + 1], vehicle, self.dt_s, use_plan_attitude)
+        for name in _COLUMNS:
+            getattr(self, name)[index, k0:k1 + 1] = rows[name]
+        self.duration_s[index] = trajectory.duration
 
     def index(self, t_s: float) -> int:
         """Tick index for time ``t_s`` (clamped to the table)."""
         return int(min(max(round(t_s / self.dt_s), 0), len(self.t_s) - 1))
+
+
+_COLUMNS = ("position_m", "velocity_mps", "acceleration_mps2", "jerk_mps3", "yaw_rad", "attitude",
+            "body_rate_radps", "body_accel_radps2", "thrust_n")
+
+
+def _rows(traj: Trajectory, t: np.ndarray, vehicle: Vehicle, dt_s: float, use_plan_attitude: bool) -> dict:
+    """The table's columns for one trajectory at times ``t`` (K,), each with a leading K axis."""
+    s = traj.sample(t)
+    fs = flat_state(vehicle, s)
+    plan_att = use_plan_attitude and s.attitude is not None
+    plan_rate = use_plan_attitude and s.body_rate_radps is not None
+    if plan_rate:
+        body_accel = np.gradient(s.body_rate_radps, dt_s, axis=0) if len(t) > 1 else np.zeros_like(s.body_rate_radps)
+    else:
+        body_accel = fs.body_accel_radps2
+    return {
+        "position_m": s.position_m, "velocity_mps": s.velocity_mps, "acceleration_mps2": s.acceleration_mps2,
+        "jerk_mps3": s.jerk_mps3, "yaw_rad": s.yaw_rad,
+        "attitude": s.attitude if plan_att else fs.attitude,
+        "body_rate_radps": s.body_rate_radps if plan_rate else fs.body_rate_radps,
+        "body_accel_radps2": body_accel,
+        "thrust_n": s.thrust_n if (use_plan_attitude and s.thrust_n is not None) else fs.thrust_n,
+    }

@@ -24,9 +24,9 @@ from perchbench.results_schema import RESULT_COLUMNS, read_results  # noqa: F401
 from perchbench.rotations import to_quaternion
 from perchbench.simulation import FlightLog
 
-TIMING_COLUMNS = ("plan_time_ms", "plan_cpu_ms", "retime_ms")
+TIMING_COLUMNS = ("plan_time_ms", "plan_cpu_ms", "retime_ms", "replan_ms_median", "replan_ms_max")
 FLIGHT_COLUMNS = ("t", "x", "y", "z", "vx", "vy", "vz", "qw", "qx", "qy", "qz", "wx", "wy", "wz",
-                  "T1", "T2", "T3", "T4", "ref_x", "ref_y", "ref_z", "cmd1", "cmd2", "cmd3", "cmd4")
+                  "T1", "T2", "T3", "T4", "ref_x", "ref_y", "ref_z", "cmd1", "cmd2", "cmd3", "cmd4", "plan")
 
 
 def _format(value) -> str:
@@ -165,12 +165,15 @@ def flight_table(log: FlightLog) -> np.ndarray:
     """(K, len(FLIGHT_COLUMNS)) array of a flight log: position (m), velocity (m/s), quaternion
     (w, x, y, z), body rates in the body frame (rad/s), ``T1..T4`` the thrusts the motors produce at
     ``t`` (N; the motor state, which lags the command on a plant with motor lag), reference position
-    (m), and ``cmd1..cmd4`` the thrusts commanded to the motors over the step that starts at ``t`` (N,
-    after the actuation delay, clipping and the thrust error)."""
+    (m), ``cmd1..cmd4`` the thrusts commanded to the motors over the step that starts at ``t`` (N,
+    after the actuation delay, clipping and the thrust error), and ``plan``, the plan in effect (0: the
+    launch plan, j: the j-th replan that took over; it changes on the row where a plan takes over)."""
     s = log.state
     quat = to_quaternion(s[:, 6:15].reshape(-1, 3, 3))
     produced = log.thrust_n if log.produced_thrust_n is None else log.produced_thrust_n
-    return np.hstack([log.t_s[:, None], s[:, 0:6], quat, s[:, 15:18], produced, log.ref_position_m, log.thrust_n])
+    plan = np.zeros(len(log.t_s)) if log.plan is None else log.plan
+    return np.hstack([log.t_s[:, None], s[:, 0:6], quat, s[:, 15:18], produced, log.ref_position_m, log.thrust_n,
+                      plan[:, None]])
 
 
 def write_flight(path: Path, log: FlightLog) -> None:

@@ -28,14 +28,16 @@ RESULT_COLUMNS = (
     "plan_cpu_ms", "retime_ms", "feasible", "time_to_contact_s", "contact_y_cm", "contact_z_cm", "contact_error_cm", "pitch_deg",
     "attitude_error_deg", "normal_speed_mps", "tangential_speed_mps", "body_rate_radps", "tracking_rms_cm",
     "x0", "y0", "z0", "vx0", "vy0", "vz0", "plan_duration_s",
+    "replans", "replan_ms_median", "replan_ms_max", "replan_overruns", "replan_failures",
 )
-LATER_COLUMNS = ("retime_ms", "plan_cpu_ms")
+REPLAN_COLUMNS = ("replans", "replan_ms_median", "replan_ms_max", "replan_overruns", "replan_failures")
+LATER_COLUMNS = ("retime_ms", "plan_cpu_ms") + REPLAN_COLUMNS
 """Columns a file written by an earlier perchbench may lack (they read as empty)."""
 
 NAME_COLUMNS = ("planner", "tracker", "scenario")
 REQUIRED_NUMBERS = ("plan_time_ms", "x0", "y0", "z0", "vx0", "vy0", "vz0")
 NON_NEGATIVE_NUMBERS = ("plan_time_ms", "plan_cpu_ms", "retime_ms", "time_to_contact_s", "contact_error_cm", "attitude_error_deg",
-                        "tangential_speed_mps", "body_rate_radps", "tracking_rms_cm", "plan_duration_s")
+                        "tangential_speed_mps", "body_rate_radps", "tracking_rms_cm", "plan_duration_s") + REPLAN_COLUMNS
 OPTIONAL_NUMBERS = tuple(c for c in RESULT_COLUMNS if c not in NAME_COLUMNS + REQUIRED_NUMBERS
                          + ("seed", "launch", "success", "reason", "detail", "feasible"))
 LAUNCH_COLUMNS = ("x0", "y0", "z0", "vx0", "vy0", "vz0")

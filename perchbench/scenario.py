@@ -112,8 +112,13 @@ class Scenario:
         return self.drag_coefficient_nspm > 0
 
     def flight_rng(self, seed: int, launch_index: int) -> np.random.Generator:
-        """The generator of one flight's noise and gusts (independent of batching)."""
+        """The generator of one flight's sensor noise (independent of batching)."""
         return np.random.Generator(np.random.PCG64([seed, launch_index, zlib.crc32(self.name.encode())]))
+
+    def gust_rng(self, seed: int, launch_index: int) -> np.random.Generator:
+        """The generator of one flight's gusts: a stream of its own, so that the gusts do not depend on
+        how many noise samples the flight draws (which grows with the batch's horizon)."""
+        return np.random.Generator(np.random.PCG64([seed, launch_index, zlib.crc32(self.name.encode()), 1]))
 
     def with_values(self, **values) -> "Scenario":
         """A copy with some fields changed (used by sweeps); names are checked."""

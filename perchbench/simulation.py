@@ -5,7 +5,9 @@ step (default 1 ms) integrates :mod:`perchbench.model` with the commands the tra
 own rate (default 500 Hz), delayed by the scenario's actuation delay, clipped to the motor limits and
 scaled by its thrust error. The tracker sees the plant state plus the scenario's sensor noise; wind
 and gusts act through a linear drag force ``c (w + gust - v)`` held over each step. Noise and gusts
-are drawn per flight (``Scenario.flight_rng``), so a flight does not depend on its batch.
+are drawn per flight (``Scenario.flight_rng``, ``Scenario.gust_rng``), so a flight does not depend on
+its batch. With a :class:`~perchbench.replanning.Replanner` the planner is called again during the
+flight and each new plan takes over at a control tick (:mod:`perchbench.replanning`).
 Each flight ends at the first of:
 
 * ``contact``: the centre of mass crosses the wall ``x = x*``; time and state are interpolated between
@@ -14,7 +16,8 @@ Each flight ends at the first of:
 * ``diverged``: a non-finite state, or the vehicle farther than ``diverge_distance_m`` from the perch
   point;
 * ``spin``: a body rate above ``diverge_body_rate_radps``;
-* ``timeout``: ``timeout_after_plan_s`` past the plan's duration (or ``max_time_s``) with no contact.
+* ``timeout``: ``timeout_after_plan_s`` past the end of the plan in effect (or ``max_time_s``) with no
+  contact.
 
 A finished flight is frozen while the rest of the batch flies on.
 """
@@ -25,11 +28,13 @@ from collections import deque
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy.signal import lfilter
 
 from perchbench.contact import interpolate_crossing
 from perchbench.model import Integrator, State, step
 from perchbench.errors import UserInputError
 from perchbench.launches import Launch, Target
+from perchbench.replanning import Replanner, ReplanRecord
 from perchbench.rotations import expm_so3
 from perchbench.scenario import Scenario
 from perchbench.task import Outcome, crosses_wall
@@ -78,6 +83,7 @@ class FlightLog:
         actuation delay, clipping and the thrust error); produced_thrust_n: (K, 4) thrusts the motors
         produce at t_s (the motor state; the command itself with ideal motors); ref_position_m: (K, 3);
         stage: (K,) tracker stage (2 path following, 3 perch attitude; 0 when the tracker has none).
+        plan: (K,) which plan is in effect (0: the launch plan, j: the j-th replan that took over).
     """
 
     t_s: np.ndarray
@@ -86,6 +92,7 @@ class FlightLog:
     ref_position_m: np.ndarray
     stage: np.ndarray
     produced_thrust_n: np.ndarray | None = None
+    plan: np.ndarray | None = None
 
 
 @dataclass
@@ -97,8 +104,9 @@ class FlightResult:
             or ``timeout``.
         time_s: time of the event.
         position_m, velocity_mps, body_rate_radps: (3,); rotation: (3, 3) at that time.
-        tracking_rms_m: RMS position error against the plan over the control ticks flown.
+        tracking_rms_m: RMS position error against the plan in effect over the control ticks flown.
         log: the plant trace when recorded, else None.
+        replans: the flight's :class:`~perchbench.replanning.ReplanRecord` when it replanned, else None.
     """
 
     outcome: str
@@ -109,6 +117,7 @@ class FlightResult:
     body_rate_radps: np.ndarray
     tracking_rms_m: float
     log: FlightLog | None = field(default=None, repr=False)
+    replans: ReplanRecord | None = None
 
 
 class _Disturbances:
@@ -127,15 +136,13 @@ class _Disturbances:
         noise = np.zeros((n, n_ticks, 12))
         gust = np.zeros((n, n_steps + 1, 3))
         decay = np.exp(-dt / scenario.gust_time_constant_s)
+        kick = np.sqrt(1.0 - decay ** 2)
         for i, launch in enumerate(launches):
-            rng = scenario.flight_rng(seed, launch.index)
-            noise[i] = rng.standard_normal((n_ticks, 12)) * sd
-            xi = rng.standard_normal((n_steps + 1, 3)) * scenario.gust_sd_mps
-            g = gust[i]
-            g[0] = xi[0]
-            kick = np.sqrt(1.0 - decay ** 2)
-            for k in range(1, n_steps + 1):
-                g[k] = decay * g[k - 1] + kick * xi[k]
+            noise[i] = scenario.flight_rng(seed, launch.index).standard_normal((n_ticks, 12)) * sd
+            xi = scenario.gust_rng(seed, launch.index).standard_normal((n_steps + 1, 3)) * scenario.gust_sd_mps
+            # first-order Gauss-Markov: g_0 = xi_0, g_k = decay g_(k-1) + kick xi_k
+            xi[0] /= kick
+            gust[i] = lfilter([kick], [1.0, -decay], xi, axis=0)
         if scenario.has_sensor_noise:
             self.noise = noise
         if scenario.has_aerodynamics and scenario.gust_sd_mps > 0:
@@ -171,7 +178,8 @@ def initial_state(vehicle: Vehicle, launches: list[Launch]) -> State:
 
 def fly(tracker: Tracker, plant_vehicle: Vehicle, scenario: Scenario, target: Target,
         trajectories: list[Trajectory], launches: list[Launch],
-        config: SimulationConfig = SimulationConfig(), record=(), seed: int = 0) -> list[FlightResult]:
+        config: SimulationConfig = SimulationConfig(), record=(), seed: int = 0,
+        replanner: Replanner | None = None) -> list[FlightResult]:
     """Fly ``launches[i]`` along ``trajectories[i]`` for all i at once; see the module docstring.
 
     Args:
@@ -180,16 +188,20 @@ def fly(tracker: Tracker, plant_vehicle: Vehicle, scenario: Scenario, target: Ta
         scenario: supplies the actuation delay.
         record: indices of flights whose full plant trace is kept (``FlightResult.log``).
         seed: run seed; with the launch index it seeds each flight's noise and gusts.
+        replanner: replans during the flights (None: the launch plans are flown to the end).
     """
     n = len(launches)
     dt = config.plant_dt_s
     durations = np.array([tr.duration for tr in trajectories])
     end_time = np.minimum(durations + config.timeout_after_plan_s, config.max_time_s)
-    horizon = float(end_time.max())
+    # a replan may end later than the launch plan: the tables then cover the longest flight allowed
+    horizon = config.max_time_s if replanner is not None else float(end_time.max())
     tracker.reset(trajectories, launches, horizon)
     ratio = max(1, int(round(1.0 / (tracker.rate_hz * dt))))
     n_steps = int(np.ceil(horizon / dt))
     delay_steps = int(round(scenario.actuation_delay_s / dt))
+    if replanner is not None:
+        replanner.reset(trajectories, ratio * dt)
 
     state = initial_state(plant_vehicle, launches)
     hover = np.full((n, 4), plant_vehicle.hover_thrust_n / 4)
@@ -201,9 +213,10 @@ def fly(tracker: Tracker, plant_vehicle: Vehicle, scenario: Scenario, target: Ta
     ref_tick = np.stack([tr.sample(ticks).position_m for tr in trajectories])  # (N, ticks, 3)
     sq_err = np.zeros(n)
     n_err = np.zeros(n)
+    plan_index = np.zeros(n, dtype=int)
 
     record = sorted(set(int(i) for i in record))
-    logs = {i: {"t": [], "x": [], "u": [], "stage": []} for i in record}
+    logs = {i: {"t": [], "x": [], "u": [], "stage": [], "plan": []} for i in record}
     ref_log = {i: trajectories[i].sample(np.arange(n_steps + 1) * dt).position_m for i in record}
 
     active = np.ones(n, dtype=bool)
@@ -214,7 +227,21 @@ def fly(tracker: Tracker, plant_vehicle: Vehicle, scenario: Scenario, target: Ta
         t = k * dt
         if k % ratio == 0:
             tick = k // ratio
-            command = np.clip(tracker.command(t, disturbance.measure(state, tick)), lo, hi)
+            measured = disturbance.measure(state, tick)
+            if replanner is not None:
+                # what the vehicle knows: the measured kinematics and the thrusts it last commanded
+                known = measured.array.copy()
+                known[:, 18:22] = command
+                for i, plan in replanner.update(tick, known, active):
+                    end_time[i] = min(plan.duration + config.timeout_after_plan_s, config.max_time_s)
+                    tracker.switch_plan(i, plan, t, float(end_time[i]))
+                    last_tick = min(int(np.ceil(end_time[i] / (ratio * dt))) + 1, len(ticks) - 1)
+                    ref_tick[i, tick:last_tick + 1] = plan.sample(ticks[tick:last_tick + 1]).position_m
+                    if i in ref_log:
+                        last_step = min(int(np.ceil(end_time[i] / dt)) + 1, n_steps)
+                        ref_log[i][k:last_step + 1] = plan.sample(np.arange(k, last_step + 1) * dt).position_m
+                    plan_index[i] += 1
+            command = np.clip(tracker.command(t, measured), lo, hi)
             err = np.linalg.norm(state.position_m - ref_tick[:, tick], axis=-1)
             sq_err[active] += err[active] ** 2
             n_err[active] += 1
@@ -228,10 +255,7 @@ def fly(tracker: Tracker, plant_vehicle: Vehicle, scenario: Scenario, target: Ta
         stage = tracker.stage()
         for i in record:
             if active[i]:
-                logs[i]["t"].append(t)
-                logs[i]["x"].append(state.array[i].copy())
-                logs[i]["u"].append(applied[i].copy())
-                logs[i]["stage"].append(stage[i] if stage.size else 0)
+                _log_step(logs[i], t, state.array[i], applied[i], stage[i] if stage.size else 0, plan_index[i])
         new = step(plant_vehicle, state, applied, dt, config.integrator, disturbance.force(state, k))
         x_old, x_new = state.array, new.array
         finite = np.all(np.isfinite(x_new), axis=1)
@@ -257,10 +281,8 @@ def fly(tracker: Tracker, plant_vehicle: Vehicle, scenario: Scenario, target: Ta
         if np.any(ended):
             for i in np.flatnonzero(ended):
                 if i in logs:  # the final state, so the trace reaches the event
-                    logs[i]["t"].append(t + dt)
-                    logs[i]["x"].append(x_new[i].copy() if finite[i] else x_old[i].copy())
-                    logs[i]["u"].append(applied[i].copy())
-                    logs[i]["stage"].append(stage[i] if stage.size else 0)
+                    _log_step(logs[i], t + dt, x_new[i] if finite[i] else x_old[i], applied[i],
+                              stage[i] if stage.size else 0, plan_index[i])
             active &= ~ended
         if not np.any(active):
             break
@@ -273,5 +295,16 @@ def fly(tracker: Tracker, plant_vehicle: Vehicle, scenario: Scenario, target: Ta
         x_log, u_log = np.array(lg["x"]), np.array(lg["u"])
         produced = x_log[:, 18:22] if plant_vehicle.motor_time_constant_s > 0 else u_log
         results[i].log = FlightLog(np.array(lg["t"]), x_log, u_log, ref_log[i][:k_len], np.array(lg["stage"]),
-                                   produced)
+                                   produced, np.array(lg["plan"]))
+    if replanner is not None:
+        for i in range(n):
+            results[i].replans = replanner.records[i]
     return results  # type: ignore[return-value]
+
+
+def _log_step(log: dict, t: float, x: np.ndarray, applied: np.ndarray, stage: int, plan: int) -> None:
+    log["t"].append(t)
+    log["x"].append(x.copy())
+    log["u"].append(applied.copy())
+    log["stage"].append(stage)
+    log["plan"].append(int(plan))

@@ -6,6 +6,18 @@ where the distance to the wall along x, ``d_x = x*_x - x_x``, is below ``epsilon
 switching_condition) a flight switches to stage III, the perch attitude ``R_P``, and stays there.
 :class:`StagedReferenceTracker` holds the table and the switch; a subclass implements ``command``
 with the batched rotation helpers below.
+
+**Plan switches (replanning) without a jump in the command.** When a new plan takes over at tick k
+(:meth:`StagedReferenceTracker.switch_plan`), the position loop's desired acceleration
+``a_c = K_x (x_ref - x) + K_v (v_ref - v) + a_ref`` would jump by ``Delta = K_x (x_old - x_new) +
+K_v (v_old - v_new) + (a_old - a_new)`` (the two references at tick k). A plan made from the measured
+state starts where the vehicle is, so its error is zero, and the feedback the tracker was applying (its
+compensation of a heavier vehicle or a wind, say) would be lost at every replan. The tracker instead
+adds ``Delta`` to an acceleration offset ``o`` that it adds to ``a_ref`` from then on (bumpless
+transfer), so that ``a_c`` is the same just before and after the switch; ``o`` decays as
+``exp(-(t - t_switch) / switch_offset_decay_s)`` (0: no offset, the command jumps). Repeated replans thus
+integrate the tracker's feedback, the integral action a PD position loop lacks. Where the new plan
+agrees with the old one, ``Delta = 0``.
 """
 
 from __future__ import annotations
@@ -73,17 +85,21 @@ class StagedTrackerSettings(TrackerSettings):
         epsilon_m: switching distance to the wall (m), eq. switching_condition.
         use_plan_attitude: tabulate the plan's own attitude, body rates and thrust where it has them
             (else flatness).
+        switch_offset_decay_s: time constant (s) of the acceleration offset that keeps the command
+            continuous across a plan switch (module docstring); 0 = none.
     """
 
     epsilon_m: float = setting(NON_NEGATIVE)
     use_plan_attitude: bool = setting()
+    switch_offset_decay_s: float = setting(NON_NEGATIVE)
 
 
 class StagedReferenceTracker(Tracker):
     """Shared part of the feedback trackers: the reference table and the stage II -> III switch.
 
-    Subclasses implement ``command`` (reading the tick's reference through :meth:`_reference` and
-    switching with :meth:`_update_stage`) and :meth:`_reset_state`; their ``config_schema`` extends
+    Subclasses implement ``command`` (reading the tick's reference through :meth:`_reference`, adding
+    :meth:`acceleration_offset` to the reference acceleration, and switching with :meth:`_update_stage`),
+    :meth:`position_gains` and :meth:`_reset_state`; their ``config_schema`` extends
     :class:`StagedTrackerSettings`.
     """
 
@@ -103,7 +119,38 @@ class StagedReferenceTracker(Tracker):
         self.table = ReferenceTable.build(trajectories, self.vehicle, 1.0 / self.rate_hz, horizon_s,
                                           use_plan_attitude=bool(self.config["use_plan_attitude"]))
         self._stage = np.full(len(trajectories), STAGE_PATH)
+        self._offset = np.zeros((len(trajectories), 3))
+        self._offset_t = np.zeros(len(trajectories))
         self._reset_state(len(trajectories))
+
+    def position_gains(self) -> tuple[np.ndarray, np.ndarray]:
+        """(K_x, K_v), each (3,), of the position loop in acceleration units (1/s^2, 1/s)."""
+        raise NotImplementedError
+
+    def switch_plan(self, index: int, trajectory: Trajectory, from_t_s: float, until_t_s: float) -> None:
+        """Re-tabulate flight ``index``'s reference from the tick at ``from_t_s`` to ``until_t_s``; the
+        stage and the controller's memory stay as they are, and the jump of the position loop's command
+        goes into the acceleration offset (module docstring)."""
+        tab = self.table
+        if tab is None:
+            raise RuntimeError(f"tracker '{self.name}': switch_plan() before reset()")
+        k = tab.index(from_t_s)
+        old = tab.position_m[index, k].copy(), tab.velocity_mps[index, k].copy(), tab.acceleration_mps2[index, k].copy()
+        tab.splice(index, trajectory, k, int(np.ceil(until_t_s / tab.dt_s - 1e-9)) + 1,
+                   self.vehicle, use_plan_attitude=bool(self.config["use_plan_attitude"]))
+        if float(self.config["switch_offset_decay_s"]) > 0:
+            k_x, k_v = self.position_gains()
+            jump = (k_x * (old[0] - tab.position_m[index, k]) + k_v * (old[1] - tab.velocity_mps[index, k])
+                    + old[2] - tab.acceleration_mps2[index, k])
+            self._offset[index] = self.acceleration_offset(from_t_s)[index] + jump
+            self._offset_t[index] = from_t_s
+
+    def acceleration_offset(self, t_s: float) -> np.ndarray:
+        """The offset (N, 3) (m/s^2) added to the reference acceleration at ``t_s`` (module docstring)."""
+        decay = float(self.config["switch_offset_decay_s"])
+        if decay <= 0:
+            return np.zeros_like(self._offset)
+        return self._offset * np.exp(-(t_s - self._offset_t) / decay)[:, None]
 
     def _reset_state(self, n: int) -> None:
         """Clear the controller's memory for ``n`` flights."""

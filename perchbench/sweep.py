@@ -15,6 +15,9 @@ A name ``SCOPE.KEY`` sweeps a numeric setting of a planner or tracker of the run
 is the base scenario's, and at each point that component is built with ``KEY`` set to the value (the
 other components of the run keep their settings, as references). Plant and setting parameters mix in
 one grid. The harness checks that the scope is in the run and that the component accepts the value.
+
+``replan_hz`` sweeps the replan rate (``--replan``; :mod:`perchbench.replanning`): at each point the flights
+replan that many times per second (0: one plan per launch), on the base scenario's plant.
 """
 
 from __future__ import annotations
@@ -46,6 +49,8 @@ SWEEP_PARAMS = {
     "wind_z_mps": "constant wind along z (m/s)",
 }
 _WIND_AXIS = {"wind_x_mps": 0, "wind_y_mps": 1, "wind_z_mps": 2}
+RUN_SETTING_PARAMS = {"replan_hz": ("replan", "hz", "replans per second")}
+"""Sweepable settings of the run itself: name -> (scope, key, label)."""
 MAX_COUNT = 1000
 """The most values one ``--param`` takes."""
 MAX_POINTS = 10_000
@@ -58,7 +63,8 @@ class SweepParam:
     values: tuple[float, ...]
 
     def to_dict(self) -> dict:
-        label = SWEEP_PARAMS.get(self.name, f"{self.name} (setting)")
+        label = SWEEP_PARAMS.get(self.name) or (RUN_SETTING_PARAMS[self.name][2] if self.name in RUN_SETTING_PARAMS
+                                                else f"{self.name} (setting)")
         return {"name": self.name, "values": list(self.values), "label": label}
 
 
@@ -67,8 +73,8 @@ def parse_param(text: str) -> SweepParam:
     if "=" not in text:
         raise UserInputError(f"--param expects NAME=START:STOP:COUNT, got '{text}'")
     name, spec = (part.strip() for part in text.split("=", 1))
-    if name not in SWEEP_PARAMS and not is_setting(name):
-        raise UserInputError(f"--param: unknown parameter '{name}'; allowed: {', '.join(SWEEP_PARAMS)}, "
+    if name not in SWEEP_PARAMS and name not in RUN_SETTING_PARAMS and not is_setting(name):
+        raise UserInputError(f"--param: unknown parameter '{name}'; allowed: {', '.join([*SWEEP_PARAMS, *RUN_SETTING_PARAMS])}, "
                              f"or SCOPE.KEY for a planner or tracker setting (e.g. minsnap.body_rate_max_radps)")
     parts = spec.split(":")
     if len(parts) != 3:
@@ -97,6 +103,10 @@ def setting_overrides(point: dict[str, float]) -> dict[str, dict]:
     ``{scope: {key: value}}`` (``SCOPE.TABLE.KEY`` nests)."""
     out: dict[str, dict] = {}
     for name, value in point.items():
+        if name in RUN_SETTING_PARAMS:
+            scope, key, _ = RUN_SETTING_PARAMS[name]
+            out.setdefault(scope, {})[key] = value
+            continue
         if not is_setting(name):
             continue
         scope, *tables, leaf = name.split(".")
@@ -110,6 +120,14 @@ def setting_overrides(point: dict[str, float]) -> dict[str, dict]:
 def _check_value(name: str, value: float) -> None:
     if is_setting(name):
         return  # checked by the component (Harness)
+    if name in RUN_SETTING_PARAMS:
+        from perchbench.replanning import ReplanSettings
+
+        try:
+            ReplanSettings(hz=value)
+        except UserInputError as err:
+            raise UserInputError(f"--param {name}: value {value:g} is not allowed ({str(err).split(': ', 1)[-1]})") from None
+        return
     try:
         apply_point(Scenario(name="check"), {name: value})
     except UserInputError as err:
@@ -118,7 +136,7 @@ def _check_value(name: str, value: float) -> None:
 
 def apply_point(base: Scenario, point: dict[str, float]) -> Scenario:
     """``base`` with the swept plant fields set, named after the whole point (settings included)."""
-    values = {k: v for k, v in point.items() if k not in _WIND_AXIS and not is_setting(k)}
+    values = {k: v for k, v in point.items() if k not in _WIND_AXIS and k not in RUN_SETTING_PARAMS and not is_setting(k)}
     wind = list(base.wind_mps)
     for k, axis in _WIND_AXIS.items():
         if k in point:

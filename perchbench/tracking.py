@@ -2,7 +2,8 @@
 
 A tracker flies N vehicles at once. The simulator calls ``reset`` once per batch with the N planned
 trajectories and launches, then ``command(t_s, state)`` every ``1 / rate_hz`` seconds; the returned
-thrusts (N, 4) are held until the next call.
+thrusts (N, 4) are held until the next call. With replanning, ``switch_plan(i, trajectory, t, until)``
+hands flight i a new plan at a control tick, before that tick's ``command``.
 
 To add a tracker: subclass :class:`Tracker`, put its parameters in a TOML beside the module
 (``config_file``, which must have ``rate_hz``), declare them in a settings dataclass that extends
@@ -92,3 +93,18 @@ class Tracker(ABC):
     def stage(self) -> np.ndarray:
         """Current stage per flight (N,): 2 = path following, 3 = perch attitude. Optional."""
         return np.full(0, 2)
+
+    def switch_plan(self, index: int, trajectory: Trajectory, from_t_s: float, until_t_s: float) -> None:
+        """From the control tick at ``from_t_s`` on, flight ``index`` follows ``trajectory`` (in flight
+        time: a replan, :class:`~perchbench.trajectory.ShiftedTrajectory`); the flight ends by
+        ``until_t_s``, so the reference is needed on ``[from_t_s, until_t_s]`` only.
+
+        The tracker keeps its memory (integrators, filters, stage), so that its command does not jump
+        where the new plan agrees with the old one. Needed for replanning (``--replan``): a tracker that
+        does not implement it is refused there with a one-line error."""
+        raise NotImplementedError(f"tracker '{self.name}' cannot switch plans during a flight")
+
+    @classmethod
+    def can_switch_plans(cls) -> bool:
+        """Whether this tracker implements :meth:`switch_plan` (and so flies with replanning)."""
+        return cls.switch_plan is not Tracker.switch_plan

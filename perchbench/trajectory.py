@@ -11,7 +11,7 @@ K axis). Outside ``[0, duration]`` a trajectory continues at its end velocity wi
 jerk and snap (and holds yaw and any attitude/rate/thrust references), so a tracker that lags behind
 the plan keeps a consistent reference.
 
-Two implementations:
+Two implementations, and a wrapper:
 
 * :class:`PiecewisePolynomialTrajectory`: polynomial segments, derivatives exact.
 * :class:`SampledTrajectory`: knots (t_k, p_k, v_k, a_k[, j_k]) joined by Hermite polynomials of degree
@@ -112,6 +112,46 @@ class Trajectory(ABC):
                 body_rate_radps=out.body_rate_radps,
             )
         return out.at(0) if scalar else out
+
+
+class ShiftedTrajectory(Trajectory):
+    """A plan made during a flight, in flight time: ``sample(t) = plan.sample(t - start_s)``.
+
+    A replan's trajectory starts at its own t = 0 (the state it was planned from); the simulator flies it
+    from flight time ``start_s`` on. ``duration`` is the flight time at which the plan ends
+    (``start_s + plan.duration``). Before ``start_s`` the plan is extrapolated backwards at its start
+    velocity (as :meth:`Trajectory.sample` does past either end).
+
+    Attributes:
+        plan: the planner's own trajectory (its attributes, e.g. a solver solution, stay reachable).
+        start_s: flight time of the plan's t = 0 (s).
+    """
+
+    def __init__(self, plan: Trajectory, start_s: float):
+        if isinstance(plan, ShiftedTrajectory):  # one level: shifts add up
+            plan, start_s = plan.plan, plan.start_s + start_s
+        self.plan = plan
+        self.start_s = float(start_s)
+        self.aim_point_m = plan.aim_point_m
+
+    @property
+    def duration(self) -> float:
+        return self.start_s + self.plan.duration
+
+    def _sample_inside(self, t: np.ndarray) -> FlatOutput:
+        return self.sample(t)
+
+    def sample(self, t) -> FlatOutput:
+        scalar = np.ndim(t) == 0
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        tau = t - self.start_s
+        tau = np.where((tau < 0) & (tau > -_ROUND_OFF_S), 0.0, tau)  # a tick time that equals start_s up to round-off
+        out = replace(self.plan.sample(tau), t_s=t)
+        return out.at(0) if scalar else out
+
+
+_ROUND_OFF_S = 1e-9
+"""Times this close before a shifted plan's start are its start (tick times are sums of periods)."""
 
 
 def _derivative_factors(degree: int, order: int) -> np.ndarray:

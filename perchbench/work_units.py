@@ -4,7 +4,8 @@
         planner.setup() once per process (build time, :class:`PlannerCache`),
         plan(launch) per launch (planning time, :func:`plan_launches`),
         [retime: the plan re-parameterised for the flown vehicle (retime time)], feasibility check,
-        then per (tracker, scenario): fly the planned launches -> flight metrics -> result rows
+        then per (tracker, scenario): fly the planned launches [replanning during the flights, with the
+        scenario's ``replan`` settings] -> flight metrics -> result rows
 
 A planner that raises on a launch gives a ``plan_failed`` row with the reason in ``detail``. A task
 needs nothing but its own fields, so it runs the same in this process, a worker process or on a Ray
@@ -24,6 +25,7 @@ from perchbench.feasibility import check_feasibility
 from perchbench.launches import Launch, Target
 from perchbench.metrics import SuccessCriteria, flight_metrics
 from perchbench.registry import planner_class, tracker_class
+from perchbench.replanning import Replanner, ReplanSettings
 from perchbench.results import flight_filename
 from perchbench.retime import RetimeConfig, retime_toppra
 from perchbench.retime import prepare as prepare_retime
@@ -137,6 +139,22 @@ def _plan_one(planner, launch: Launch, vehicle: Vehicle, margin: float, retime: 
                       retime_ms, cpu_ms)
 
 
+def replan_function(planner, vehicle: Vehicle, retime: RetimeConfig | None):
+    """The function a :class:`~perchbench.replanning.Replanner` calls for one replan: ``planner.replan``,
+    checked like a launch plan and, with ``retime``, re-parameterised for ``vehicle`` (its time counts)."""
+
+    def make(state, t0_s, previous):
+        traj = planner.replan(state, t0_s, previous)
+        _check_is_a_plan(traj)
+        if retime is not None:
+            traj, _, failure = _retime_plan(traj, vehicle, retime)
+            if traj is None:
+                raise PlanFailed(failure)
+        return traj
+
+    return make
+
+
 def _check_is_a_plan(traj) -> None:
     """Raise :class:`PlanFailed` unless ``traj`` is a Trajectory of positive, finite duration."""
     if not isinstance(traj, Trajectory):
@@ -190,30 +208,39 @@ def _run_task(task: Task, cache: PlannerCache | None) -> TaskResult:
     plans = plan_launches(planner, task.launches, task.vehicle, task.feasibility_margin, task.retime)
     result = TaskResult([], build_ms)
     for tracker_name, scenario_index in task.combos:
-        rows, flights = _fly_plans(task, tracker_name, task.scenarios[scenario_index], scenario_index, plans)
+        rows, flights = _fly_plans(task, tracker_name, task.scenarios[scenario_index], scenario_index, plans,
+                                   planner)
         result.rows += rows
         result.flights += flights
     return result
 
 
 def _fly_plans(task: Task, tracker_name: str, scenario: Scenario, scenario_index: int,
-               plans: list[PlanRecord]) -> tuple[list[dict], list[tuple[str, FlightLog]]]:
+               plans: list[PlanRecord], planner) -> tuple[list[dict], list[tuple[str, FlightLog]]]:
     """The rows of one (tracker, scenario): a ``plan_failed`` row per failed plan, then a row per flight
-    of the others; and the flights recorded (every one with ``save_flights``, else the figure launches)."""
+    of the others; and the flights recorded (every one with ``save_flights``, else the figure launches).
+    With ``replan.hz > 0`` on this scenario, ``planner`` replans during the flights."""
     rows = [{**base_row(task.planner, tracker_name, scenario.name, task.seed, r), "success": False,
              "reason": "plan_failed"} for r in plans if r.trajectory is None]
     planned = [r for r in plans if r.trajectory is not None]
     if not planned:
         return rows, []
-    tracker = tracker_class(tracker_name)(task.vehicle, task.target, task.overrides_for(scenario_index).get(tracker_name))
+    overrides = task.overrides_for(scenario_index)
+    tracker = tracker_class(tracker_name)(task.vehicle, task.target, overrides.get(tracker_name))
     record = [i for i, r in enumerate(planned) if task.save_flights or r.launch.index < FIGURE_LAUNCHES]
+    settings = ReplanSettings.from_overrides(overrides.get("replan"))
+    replanner = (Replanner(settings, replan_function(planner, task.vehicle, task.retime), task.vehicle,
+                           float(task.target.point_m[0])) if settings.enabled else None)
     flown = fly(tracker, scenario.plant_vehicle(task.vehicle), scenario, task.target,
                 [r.trajectory for r in planned], [r.launch for r in planned], task.sim_config, record=record,
-                seed=task.seed)
+                seed=task.seed, replanner=replanner)
     flights = []
     for rec, res in zip(planned, flown):
-        rows.append({**base_row(task.planner, tracker_name, scenario.name, task.seed, rec),
-                     **flight_metrics(res, task.target, task.criteria)})
+        row = {**base_row(task.planner, tracker_name, scenario.name, task.seed, rec),
+               **flight_metrics(res, task.target, task.criteria)}
+        if res.replans is not None and res.replans.details and not row["detail"]:
+            row["detail"] = res.replans.details
+        rows.append(row)
         if res.log is not None:
             flights.append((flight_filename(task.planner, tracker_name, scenario.name, rec.launch.index), res.log))
     return rows, flights

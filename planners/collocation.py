@@ -89,6 +89,8 @@ class CollocationSettings:
     warm_start: bool = setting()
     warm_start_fallback: bool = setting()
     warm_start_multipliers: bool = setting()
+    replan_warm_start: bool = setting()
+    replan_keeps_arrival: bool = setting()
     guess_terminal_jerk_zero: bool = setting()
     guess_segments: int = setting(Range(1, 50))
     guess_normal_speed_mps: float = setting(POSITIVE)
@@ -194,7 +196,7 @@ class CollocationPlanner(Planner):
         self.model_vehicle = planning_model_vehicle(vehicle, float(c["model_motor_time_constant_s"]))
         self._ready = False
         self.last_solution: Solution | None = None
-        self._previous: dict | None = None
+        self._previous: dict | None = None  # the last launch plan's solution (warm_start between launches)
 
     # ------------------------------------------------------------------ build
     def setup(self) -> None:
@@ -366,21 +368,79 @@ class CollocationPlanner(Planner):
         :class:`CollocationTrajectory`; raise PlanFailed with the IPOPT status when it does not solve."""
         if not self._ready:
             self.setup()
+        x0 = self.launch_state(launch)
+        warm = None
+        if self.config["warm_start"] and self._previous is not None:
+            multipliers = ((self._previous["lam_x"], self._previous["lam_g"]) if self.config["warm_start_multipliers"]
+                           else None)
+            warm = (self._shifted_previous(x0), multipliers)
+        traj = self._solve_from(launch, x0, warm)
+        self._previous = traj.warm_start
+        return traj
+
+    def replan(self, state: np.ndarray, t_s: float, previous) -> "CollocationTrajectory":
+        """The NLP from ``state`` during a flight. The first command is fixed to the previous plan's
+        command at ``t_s`` (the state's motor entries when ``previous`` is not this planner's), so that the
+        plan's acceleration does not jump where it takes over (the commands are free controls of the NLP). With ``replan_keeps_arrival`` (default) the final time
+        is fixed to the arrival time of ``previous`` (the free-final-time problem is flat in T, so a free
+        replan drifts in its arrival); when no plan keeps it, the replan fails and the flight keeps its
+        plan. With
+        ``replan_warm_start`` (default) and a previous plan of this planner, IPOPT starts from that plan's solution shifted in time: the plan's states and
+        commands at ``t - t_s`` later (interpolated), its remaining duration, the difference between
+        ``state`` and the shifted start faded out along the plan, and its multipliers, in IPOPT's
+        warm-start mode. Without one it solves from the minsnap guess, as for a launch. Replans leave the
+        launch-to-launch warm start (``warm_start``) alone."""
+        if not self._ready:
+            self.setup()
+        launch = Launch.from_state(-1, state)
+        x0 = self.launch_state(launch)
+        if self.lag:
+            x0[13:17] = np.clip(state[18:22], self.u_lo, self.u_hi)  # the motors start at the thrusts commanded
+        own = getattr(getattr(previous, "plan", previous), "warm_start", None)
+        warm = None
+        remaining = previous.duration - t_s
+        if self.config["replan_warm_start"] and own is not None:
+            shift = t_s - float(getattr(previous, "start_s", 0.0))
+            warm = (self._time_shifted(own, shift, x0), (own["lam_x"], own["lam_g"]))
+        c = self.config
+        if own is not None:  # the previous plan's own commands there: its acceleration carries on
+            first = own["solution"].control(np.array([t_s - float(getattr(previous, "start_s", 0.0))]))[0]
+        else:
+            first = np.asarray(state[18:22], float)
+        first = np.clip(first, self.u_lo, self.u_hi)
+        if not c["replan_keeps_arrival"]:
+            return self._solve_from(launch, x0, warm, first_command=first)
+        if not float(c["duration_min_s"]) <= remaining <= float(c["duration_max_s"]):
+            raise PlanFailed(f"{remaining:.3g} s to the previous arrival, outside [duration_min_s, duration_max_s]")
+        return self._solve_from(launch, x0, warm, duration_s=remaining, first_command=first)
+
+    def _solve_from(self, launch: Launch, x0: np.ndarray, warm, duration_s: float | None = None,
+                    first_command: np.ndarray | None = None) -> "CollocationTrajectory":
+        """Solve from launch state ``x0``; ``warm`` = (initial point, multipliers (lam_x, lam_g) or None),
+        or None for the minsnap guess; ``duration_s``: the final time fixed (None: free);
+        ``first_command``: (4,) the commands at t = 0 fixed (None: free). The trajectory carries its
+        solution (``warm_start``)."""
         if launch.position_m[0] >= self.target.point_m[0]:
             raise PlanFailed(f"launch x = {launch.position_m[0]:.3g} m is not in front of the wall")
-        x0 = self.launch_state(launch)
         psi0 = self.launch_heading(launch)
         params = np.concatenate([x0, self.target.point_m, [self.target.floor_z_m], [-np.sin(psi0), np.cos(psi0)]])
         lbw, ubw = self._lbw.copy(), self._ubw.copy()
         if self.config["wall_constraint"]:
             ubw[self._x_index] = self.target.point_m[0]
         lbw[self._z_index] = self.target.floor_z_m + float(self.config["floor_clearance_m"])
+        if duration_s is not None:
+            t_at, h_at = self._offsets["T"][0], self._offsets["H"][0]
+            lbw[t_at] = ubw[t_at] = duration_s
+            lbw[h_at:h_at + self.n] = ubw[h_at:h_at + self.n] = duration_s / self.n
+        if first_command is not None:
+            u_at = self._offsets["Uk" if self.method == "hermite-simpson" else "U"][0]  # column 0: t = 0
+            lbw[u_at:u_at + 4] = ubw[u_at:u_at + 4] = first_command
         args = {"p": params, "lbx": lbw, "ubx": ubw, "lbg": self._lbg, "ubg": self._ubg}
         solver = self.solver
-        if self.config["warm_start"] and self._previous is not None:
-            args["x0"] = self._shifted_previous(x0)
-            if self._warm_solver is not None:
-                args.update(lam_x0=self._previous["lam_x"], lam_g0=self._previous["lam_g"])
+        if warm is not None:
+            args["x0"] = warm[0]
+            if warm[1] is not None and self._warm_solver is not None:
+                args.update(lam_x0=warm[1][0], lam_g0=warm[1][1])
                 solver = self._warm_solver
             source = "warm"
         else:
@@ -403,8 +463,6 @@ class CollocationPlanner(Planner):
         tol = float(self.config["solution_tolerance"])
         if not np.isfinite(viol) or viol > tol:
             raise PlanFailed(f"IPOPT {status} after {iters} iterations but constraint violation {viol:.3g} > {tol:g}")
-        self._previous = {"x": w, "x0": x0, "lam_x": np.asarray(sol["lam_x"], float).ravel(),
-                          "lam_g": np.asarray(sol["lam_g"], float).ravel()}
         blocks = self._unpack(w)
         if self._compressed:
             blocks["Xm"] = np.asarray(self._mid_fun(w, params), float)
@@ -426,7 +484,40 @@ class CollocationPlanner(Planner):
         self.last_solution.t_s = t_pts[order]
         self.last_solution.states = x_pts[order]
         self.last_solution.controls = self.last_solution.control(self.last_solution.t_s)
-        return self._trajectory(self.last_solution)
+        traj = self._trajectory(self.last_solution)
+        traj.warm_start = {"x": w, "x0": x0, "lam_x": np.asarray(sol["lam_x"], float).ravel(),
+                           "lam_g": np.asarray(sol["lam_g"], float).ravel(), "solution": self.last_solution}
+        return traj
+
+    def _time_shifted(self, own: dict, shift_s: float, x0: np.ndarray) -> np.ndarray:
+        """A solution ``own`` (a trajectory's ``warm_start``) moved ``shift_s`` later in time: its
+        remaining duration (within the duration bounds), every block's states and commands interpolated
+        at ``shift_s`` plus the new point times (quaternions re-normalised), and the difference between
+        ``x0`` and the shifted start (positions, velocities) faded out linearly along the plan."""
+        sol: Solution = own["solution"]
+        c = self.config
+        duration = float(np.clip(sol.duration_s - shift_s, float(c["duration_min_s"]), float(c["duration_max_s"])))
+        times = self.point_times(duration)
+        t_src = sol.t_s
+
+        def at(values: np.ndarray, t: np.ndarray) -> np.ndarray:
+            t = np.clip(t, t_src[0], t_src[-1])
+            return np.stack([np.interp(t, t_src, values[:, j]) for j in range(values.shape[1])], axis=1)
+
+        start = at(sol.states, np.array([shift_s]))[0]
+        dx = x0[0:6] - start[0:6]
+        blocks = {"T": np.array([[duration]]), "H": np.full((1, self.n), duration / self.n)}
+        for name in self._blocks:
+            if name in blocks:
+                continue
+            if name.startswith("X"):
+                x = at(sol.states, shift_s + times[name])
+                x[:, 6:10] /= np.linalg.norm(x[:, 6:10], axis=1, keepdims=True)
+                x[:, 0:6] += (1.0 - times[name] / duration)[:, None] * dx[None, :]
+                blocks[name] = x.T
+            else:
+                blocks[name] = at(sol.controls, shift_s + times[name]).T
+        return self._pack(blocks)
 
     def _shifted_previous(self, x0: np.ndarray) -> np.ndarray:
         """The previous solution, its positions and velocities shifted by the difference of the launch
@@ -537,6 +628,9 @@ def planning_model_vehicle(vehicle: Vehicle, motor_time_constant_s: float) -> Ve
 class CollocationTrajectory(KnotReferences, PiecewisePolynomialTrajectory):
     """A plan through points t_0 = 0 < ... < t_M = T whose derivatives are those of the model.
 
+    ``warm_start`` (set by the planner): the NLP solution it came from (decision vector, multipliers,
+    :class:`Solution`), from which a replan of the same flight starts.
+
     Given at every point the model's acceleration, jerk and snap (each an array, or a pair of left and
     right limits where the controls have a kink or a jump), the acceleration on each segment is the
     quintic Hermite polynomial matching (a, j, s) from the right at its start and from the left at its
@@ -554,6 +648,8 @@ class CollocationTrajectory(KnotReferences, PiecewisePolynomialTrajectory):
     Attitude, body-rate and thrust references at the points are interpolated linearly (the attitude
     re-projected onto SO(3)), as in :class:`perchbench.trajectory.SampledTrajectory`.
     """
+
+    warm_start: dict | None = None
 
     def __init__(self, t_s, position_m, velocity_mps, acceleration_mps2, jerk_mps3, snap_mps4=None,
                  attitude=None, body_rate_radps=None, thrust_n=None, yaw_rad: float = 0.0):

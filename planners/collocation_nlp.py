@@ -429,8 +429,8 @@ def ipopt_options(config: Mapping[str, Any], extra: Mapping[str, Any]) -> tuple[
     acceptable_iter, mu_strategy, mu_init) and ``extra`` (further IPOPT options, applied last).
 
     Returns (options, warm options): the second puts IPOPT in its warm-start mode (initial point and
-    multipliers from a previous solution, bound pushes 1e-6), or is None unless ``config`` has both
-    ``warm_start`` and ``warm_start_multipliers``.
+    multipliers from a previous solution, bound pushes 1e-6, no MUMPS scaling), or is None unless ``config`` has
+    ``warm_start`` and ``warm_start_multipliers``, or ``replan_warm_start``.
     """
     c = config
     opts = {
@@ -451,11 +451,14 @@ def ipopt_options(config: Mapping[str, Any], extra: Mapping[str, Any]) -> tuple[
         },
     }
     opts["ipopt"].update(extra)
-    if not (c["warm_start"] and c["warm_start_multipliers"]):
+    if not ((c["warm_start"] and c["warm_start_multipliers"]) or c.get("replan_warm_start", False)):
         return opts, None
     warm_opts = {**opts, "ipopt": {**opts["ipopt"], "warm_start_init_point": "yes",
                                    "warm_start_bound_push": 1e-6, "warm_start_mult_bound_push": 1e-6,
-                                   "warm_start_slack_bound_push": 1e-6}}
+                                   "warm_start_slack_bound_push": 1e-6,
+                                   # near the solution MUMPS's own scaling costs more than it saves
+                                   "mumps_permuting_scaling": 0, "mumps_scaling": 0}}
+    warm_opts["ipopt"].update(extra)
     return opts, warm_opts
 
 

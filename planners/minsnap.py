@@ -78,6 +78,7 @@ class MinSnapSettings:
     feasibility_margin: float = setting(Range(0.0, 0.5, high_open=True))
     body_rate_max_radps: float = setting(POSITIVE)
     feasibility_dt_s: float = setting(POSITIVE)
+    replan_keeps_arrival: bool = setting()
     duration_min_s: float = setting(POSITIVE)
     duration_max_s: float = setting(POSITIVE)
     search_growth: float = setting(Range(1.0, None, low_open=True))
@@ -291,7 +292,43 @@ class MinSnapPlanner(Planner):
         """The min-snap plan of the shortest feasible duration (see ``docs/minsnap.md``)."""
         if not self._ready:
             self.setup()
-        start, end = self.boundary_conditions(launch)
+        return self._plan_between(*self.boundary_conditions(launch))
+
+    def replan(self, state: np.ndarray, t_s: float, previous) -> PiecewisePolynomialTrajectory:
+        """The min-snap plan from ``state`` during a flight: position and velocity from ``state``,
+        acceleration and jerk from the plan in effect at ``t_s`` (the state holds no acceleration; the
+        attitude of a measured state lags the tracker's command, so the acceleration it implies would
+        move the tracker's attitude reference onto the attitude flown).
+
+        With ``replan_keeps_arrival`` (default) the plan keeps the arrival time of ``previous`` (the QP
+        at the remaining duration) and must pass the feasibility check, else the replan fails and the
+        flight keeps its plan; with ``false`` the shortest feasible duration is searched as for a launch.
+        With less than ``duration_min_s`` to go there is no replan (PlanFailed)."""
+        if not self._ready:
+            self.setup()
+        start, end = self.boundary_conditions(Launch.from_state(-1, state))
+        ref = previous.sample(t_s)
+        start[2] = ref.acceleration_mps2
+        start[3] = ref.jerk_mps3
+        remaining = previous.duration - t_s
+        if remaining < float(self.config["duration_min_s"]):
+            raise PlanFailed(f"{remaining:.3g} s to go, under duration_min_s = {self.config['duration_min_s']:g} s")
+        if not self.config["replan_keeps_arrival"]:
+            return self._plan_between(start, end)
+        self._check_endpoints(start, end)
+        prob = self._problem(start, end)
+        closed, inactive = self._closed_form(prob, [remaining])
+        coef = closed[0]
+        if not inactive[0]:
+            coef, _ = self._qp.osqp_solve(prob, remaining, coef if self.config["osqp_warm_start"] else None)
+        if coef is None:
+            raise PlanFailed(f"QP infeasible at the remaining {remaining:.4g} s (wall/floor constraints)")
+        if self._slack(coef[None], [remaining])[0] < 0:
+            raise PlanFailed(f"the plan that keeps the arrival ({remaining:.4g} s to go) fails the feasibility check")
+        return self._trajectory(coef, remaining)
+
+    def _plan_between(self, start: np.ndarray, end: np.ndarray) -> PiecewisePolynomialTrajectory:
+        """The shortest feasible min-snap plan between boundary conditions start (4, 3), end (3, 3)."""
         self._check_endpoints(start, end)
         prob = self._problem(start, end)
         t_lb, source, t_ref = self.lower_bound(prob, start, end)

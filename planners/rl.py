@@ -173,9 +173,24 @@ class RLPlanner(Planner):
     def plan(self, launch: Launch) -> SampledTrajectory:
         """The policy's rollout from ``launch``, re-aimed ``aim_corrections`` times (see rl.toml)."""
         self._ensure()
-        x0 = launch.state(self.model_vehicle)
+        return self._plan_from(launch.state(self.model_vehicle), np.asarray(self.target.point_m, dtype=float))
+
+    def replan(self, state: np.ndarray, t_s: float, previous) -> SampledTrajectory:
+        """The policy's rollout from ``state`` during a flight, first aimed where ``previous`` was aimed
+        (then re-aimed as for a launch), so that from a state on the plan it continues the plan. With a
+        motor lag in the planning model the motors start at the state's motor entries (the commanded
+        thrusts, for a measured state)."""
+        self._ensure()
+        x0 = np.array(state, dtype=float)
+        if self.model_vehicle.motor_time_constant_s <= 0:
+            x0[18:22] = self.model_vehicle.hover_thrust_n / 4
+        aim = previous.aim_point_m if previous.aim_point_m is not None else self.target.point_m
+        return self._plan_from(x0, np.asarray(aim, dtype=float))
+
+    def _plan_from(self, x0: np.ndarray, aim: np.ndarray) -> SampledTrajectory:
+        """The rollout from x0 (22,) first aimed at ``aim``, re-aimed and checked (see :meth:`plan`)."""
         perch = np.asarray(self.target.point_m, dtype=float)
-        aim = perch.copy()
+        aim = aim.copy()
         outcome, xc, build = self._rollout_one(x0, aim)
         if xc is None:
             raise PlanFailed(f"policy rollout ended with {outcome} before reaching the wall")

@@ -51,7 +51,7 @@ def test_fly_gives_the_row_of_run():
     for column in ("contact_y_cm", "contact_z_cm", "pitch_deg", "time_to_contact_s", "x0"):
         if column in flight.metrics:
             assert flight.metrics[column] == pytest.approx(row[column], abs=1e-6), column
-    assert flight.log.shape[1] == 25 and len(flight.log) > 100
+    assert flight.log.shape[1] == 26 and len(flight.log) > 100
 
 
 def test_bad_settings_are_input_errors():

@@ -98,7 +98,7 @@ def test_compare_every_combination_on_the_same_launches(tmp_path: Path, capsys):
     assert len(flights) == 12
     header = flights[0].read_text().splitlines()[0].split(",")
     assert header == ["t", "x", "y", "z", "vx", "vy", "vz", "qw", "qx", "qy", "qz", "wx", "wy", "wz",
-                      "T1", "T2", "T3", "T4", "ref_x", "ref_y", "ref_z", "cmd1", "cmd2", "cmd3", "cmd4"]
+                      "T1", "T2", "T3", "T4", "ref_x", "ref_y", "ref_z", "cmd1", "cmd2", "cmd3", "cmd4", "plan"]
 
 
 def test_set_overrides_reach_the_components(tmp_path: Path):

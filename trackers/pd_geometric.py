@@ -6,7 +6,8 @@ Every control tick (``rate_hz``, default 500 Hz) and for every flight, with the 
 
 **Trajectory tracking (position loop, PD with acceleration feed-forward)**::
 
-    a_c   = K_x (x_ref - x) + K_v (v_ref - v) + a_ref                    (m/s^2, world)
+    a_c   = K_x (x_ref - x) + K_v (v_ref - v) + a_ref [+ o]              (m/s^2, world; o: after a replan,
+                                                                         perchbench.staged_tracking)
     f     = m (a_c - g)                                                  thrust vector (N)
     T_c   = m |a_c - g|                                                  collective thrust (N)
     b_zc  = f / |f|,   (R_c)_Traj = rotation_from_thrust_axis(b_zc, psi_ref)
@@ -169,6 +170,9 @@ class PDGeometricTracker(StagedReferenceTracker):
         self._alpha = h / (tau_f + h)  # discrete first-order low-pass coefficient
         self._reset_state(0)
 
+    def position_gains(self) -> tuple[np.ndarray, np.ndarray]:
+        return self.k_x, self.k_v
+
     def _reset_state(self, n: int) -> None:
         self._integral = np.zeros((n, 3))
         self._prev_error = np.zeros((n, 3))
@@ -186,8 +190,8 @@ class PDGeometricTracker(StagedReferenceTracker):
         yaw_ref, r_ref = tab.yaw_rad[:, k], tab.attitude[:, k]
         omega_ref = tab.body_rate_radps[:, k] if self.use_rate_feedforward else np.zeros_like(x)
 
-        # position loop
-        a_c = self.k_x * (x_ref - x) + self.k_v * (v_ref - v) + a_ref
+        # position loop (plus the offset that keeps the command continuous across plan switches)
+        a_c = self.k_x * (x_ref - x) + self.k_v * (v_ref - v) + a_ref + self.acceleration_offset(t_s)
         f = veh.mass_kg * numpy_backend.specific_thrust(veh.gravity_vector, a_c)
         thrust = np.linalg.norm(f, axis=-1)
         if self.attitude_from_plan:

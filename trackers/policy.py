@@ -58,6 +58,11 @@ class PolicyTracker(Tracker):
         self._aims = np.array([tr.aim_point_m if (use_aim and tr is not None and tr.aim_point_m is not None) else perch
                                for tr in trajectories]).reshape(-1, 3)
 
+    def switch_plan(self, index: int, trajectory, from_t_s: float, until_t_s: float) -> None:
+        """A replan changes only the aim point the policy is told (the policy ignores the plan itself)."""
+        if bool(self.config["use_plan_aim"]) and trajectory.aim_point_m is not None:
+            self._aims[index] = trajectory.aim_point_m
+
     def command(self, t_s: float, state: State) -> np.ndarray:
         u = self._net.thrust(state.array, self._aims, self.vehicle.thrust_min_n, self.vehicle.thrust_max_n)
         if self._limits.active:

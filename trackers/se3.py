@@ -101,6 +101,9 @@ class SE3Tracker(StagedReferenceTracker):
         self.reexpress = bool(c["reexpress_reference_rate"])
         self.use_rate_feedforward = bool(c["rate_feedforward"])
 
+    def position_gains(self) -> tuple[np.ndarray, np.ndarray]:
+        return self.k_x / self.vehicle.mass_kg, self.k_v / self.vehicle.mass_kg
+
     def command(self, t_s: float, state: State) -> np.ndarray:
         k = self._reference(t_s)
         tab = self.table
@@ -115,6 +118,7 @@ class SE3Tracker(StagedReferenceTracker):
             omega_d, domega_d = np.zeros_like(x), np.zeros_like(x)
 
         # translational part
+        a_d = a_d + self.acceleration_offset(t_s)  # keeps the command continuous across plan switches
         f_des = -self.k_x * (x - x_d) - self.k_v * (v - v_d) + veh.mass_kg * numpy_backend.specific_thrust(veh.gravity_vector, a_d)
         thrust = np.sum(f_des * r[:, :, 2], axis=-1)
         r_d = thrust_attitude(veh, f_des, yaw_d, r_ref)

@@ -10,8 +10,8 @@ error or disturbance drifts it away. That makes it a useful yardstick for how mu
 is doing. It shows what a tracker implements: a ``config_file`` with ``rate_hz`` and the settings
 schema that declares its keys (``config_schema``, a dataclass extending
 :class:`~perchbench.tracking.TrackerSettings`), ``reset`` (tabulate the references once with
-:class:`~perchbench.reference.ReferenceTable`) and ``command`` (batched: N states in, (N, 4) thrusts
-out). Register a copy in your package with::
+:class:`~perchbench.reference.ReferenceTable`), ``command`` (batched: N states in, (N, 4) thrusts
+out) and, for replanning, ``switch_plan`` (re-tabulate one flight from a control tick on). Register a copy in your package with::
 
     [project.entry-points."perchbench.trackers"]
     open-loop = "mypkg.template:OpenLoopTracker"
@@ -50,6 +50,17 @@ class OpenLoopTracker(Tracker):
         wrench = np.concatenate([torque, ref.thrust_n[..., None]], axis=-1)
         self._motors = numpy_backend.motor_commands(self.vehicle.inverse_allocation_matrix, wrench)  # (N, K, 4)
         self._ref = ref
+
+    def switch_plan(self, index: int, trajectory, from_t_s: float, until_t_s: float) -> None:
+        # a replan takes over: re-tabulate this flight from the switch on (needed for --replan)
+        ref = self._ref
+        k0, k1 = ref.index(from_t_s), int(np.ceil(until_t_s / ref.dt_s)) + 2
+        ref.splice(index, trajectory, k0, k1, self.vehicle)
+        k1 = min(k1, len(ref.t_s) - 1)
+        torque = numpy_backend.body_torque(self.vehicle.inertia_kgm2, ref.body_rate_radps[index, k0:k1 + 1],
+                                           ref.body_accel_radps2[index, k0:k1 + 1])
+        wrench = np.concatenate([torque, ref.thrust_n[index, k0:k1 + 1, None]], axis=-1)
+        self._motors[index, k0:k1 + 1] = numpy_backend.motor_commands(self.vehicle.inverse_allocation_matrix, wrench)
 
     def command(self, t_s: float, state: State) -> np.ndarray:
         # the plan's thrust at the middle of the hold interval (second-order accurate feed-forward)
