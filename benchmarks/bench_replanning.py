@@ -8,7 +8,8 @@ Runs ``perchbench compare --replan HZ`` once per rate (every planner, tracker an
 same launches), then prints a Markdown table and writes ``replanning.png`` (success with its Wilson 95 %
 interval, and the median contact error, against the rate; one panel per scenario) and ``table.md`` into
 ``--out``. ``--start measured,reference`` repeats the whole grid for each start state. Timings are only
-comparable at ``--workers 1``.
+comparable at ``--workers 1`` on an otherwise idle machine; the launch plan median is the cold planning
+time of the same run (``plan_time_ms``), the replan median that of the warm replans.
 """
 
 from __future__ import annotations
@@ -76,6 +77,7 @@ def summarize(rows):
         out.append({**dict(zip(keys, key)), "n": n, "perched": k, "ci_low": 100 * low, "ci_high": 100 * high,
                     "error_median_cm": float(perched["contact_error_cm"].median()) if len(perched) else np.nan,
                     "replans_mean": float(replans.mean()),
+                    "plan_ms_median": float(g["plan_time_ms"].median()),
                     "replan_ms_median": float(g["replan_ms_median"].median()) if g["replan_ms_median"].notna().any() else np.nan,
                     "overruns": int(g["replan_overruns"].fillna(0).sum()),
                     "failures": int(g["replan_failures"].fillna(0).sum()),
@@ -87,12 +89,13 @@ def summarize(rows):
 
 def markdown(table) -> str:
     lines = ["| start | planner | tracker | scenario | replan Hz | perched [95 % CI] | contact error median (cm) | "
-             "replans / flight | replan median (ms) | overruns | failed replans | failures |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+             "replans / flight | launch plan median (ms) | replan median (ms) | overruns | failed replans | failures |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in table.itertuples():
         lines.append(f"| {r.start} | {r.planner} | {r.tracker} | {r.scenario} | {r.replan_hz:g} | "
                      f"{r.perched}/{r.n} [{r.ci_low:.1f}, {r.ci_high:.1f}] % | {r.error_median_cm:.2f} | "
-                     f"{r.replans_mean:.1f} | {r.replan_ms_median:.2f} | {r.overruns} | {r.failures} | {r.reasons or '-'} |")
+                     f"{r.replans_mean:.1f} | {r.plan_ms_median:.2f} | {r.replan_ms_median:.2f} | {r.overruns} | "
+                     f"{r.failures} | {r.reasons or '-'} |")
     return "\n".join(lines) + "\n"
 
 

@@ -89,7 +89,8 @@ class Flight:
 def fly(planner: str, tracker: str = "pd-geometric", launch: Launch | int | None = None, scenario: str = "nominal",
         vehicle: str = "default", seed: int = 0, *, launches: str = "paper", **settings) -> Flight:
     """Plan and fly one launch. ``launch``: a :class:`Launch`, an index into the ``launches`` set drawn
-    with ``seed``, or None for its first launch. Settings as in :func:`run`."""
+    with ``seed``, or None for its first launch. Settings as in :func:`run` (``replan={"hz": 25}``
+    replans during the flight, ``docs/replanning.md``)."""
     import numpy as np
     import pandas as pd
 
@@ -98,11 +99,13 @@ def fly(planner: str, tracker: str = "pd-geometric", launch: Launch | int | None
     from perchbench.launches import load_launch_set
     from perchbench.metrics import SuccessCriteria, flight_metrics
     from perchbench.registry import planner_class, tracker_class
+    from perchbench.replanning import Replanner, ReplanSettings
     from perchbench.results import FLIGHT_COLUMNS, flight_table
     from perchbench.scenario import load_scenario
     from perchbench.simulation import SimulationConfig
     from perchbench.simulation import fly as fly_batch
     from perchbench.vehicle import load_vehicle
+    from perchbench.work_units import replan_function
 
     overrides = _settings(settings)
     veh = load_vehicle(vehicle)
@@ -123,8 +126,11 @@ def fly(planner: str, tracker: str = "pd-geometric", launch: Launch | int | None
     base = base_row(planner, tracker, sc.name, seed, record)
     if record.trajectory is None:
         return Flight(launch, None, {**base, "success": False, "reason": "plan_failed"}, None, None)
+    replanning = ReplanSettings.from_overrides(overrides.get("replan"))
+    replanner = (Replanner(replanning, replan_function(plan_obj, veh, None), veh, float(target.point_m[0]))
+                 if replanning.enabled else None)
     result = fly_batch(track, sc.plant_vehicle(veh), sc, target, [record.trajectory], [launch], sim, record=[0],
-                       seed=seed)[0]
+                       seed=seed, replanner=replanner)[0]
     metrics = {**base, **flight_metrics(result, target, criteria)}
     log = pd.DataFrame(flight_table(result.log), columns=list(FLIGHT_COLUMNS))
     return Flight(launch, record.trajectory, metrics, log, result)

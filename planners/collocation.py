@@ -91,6 +91,7 @@ class CollocationSettings:
     warm_start_multipliers: bool = setting()
     replan_warm_start: bool = setting()
     replan_keeps_arrival: bool = setting()
+    replan_ipopt_max_iter: int = setting(Range(1, 1_000_000))
     guess_terminal_jerk_zero: bool = setting()
     guess_segments: int = setting(Range(1, 50))
     guess_normal_speed_mps: float = setting(POSITIVE)
@@ -384,7 +385,8 @@ class CollocationPlanner(Planner):
         plan's acceleration does not jump where it takes over (the commands are free controls of the NLP). With ``replan_keeps_arrival`` (default) the final time
         is fixed to the arrival time of ``previous`` (the free-final-time problem is flat in T, so a free
         replan drifts in its arrival); when no plan keeps it, the replan fails and the flight keeps its
-        plan. With
+        plan. A warm replan stops after ``replan_ipopt_max_iter`` iterations (a failure, not a cold
+        retry: the flight has a plan). With
         ``replan_warm_start`` (default) and a previous plan of this planner, IPOPT starts from that plan's solution shifted in time: the plan's states and
         commands at ``t - t_s`` later (interpolated), its remaining duration, the difference between
         ``state`` and the shifted start faded out along the plan, and its multipliers, in IPOPT's
@@ -408,18 +410,19 @@ class CollocationPlanner(Planner):
         else:
             first = np.asarray(state[18:22], float)
         first = np.clip(first, self.u_lo, self.u_hi)
-        if not c["replan_keeps_arrival"]:
-            return self._solve_from(launch, x0, warm, first_command=first)
-        if not float(c["duration_min_s"]) <= remaining <= float(c["duration_max_s"]):
+        duration = remaining if c["replan_keeps_arrival"] else None
+        if duration is not None and not float(c["duration_min_s"]) <= remaining <= float(c["duration_max_s"]):
             raise PlanFailed(f"{remaining:.3g} s to the previous arrival, outside [duration_min_s, duration_max_s]")
-        return self._solve_from(launch, x0, warm, duration_s=remaining, first_command=first)
+        # a replan that fails leaves the flight on its plan: no second, cold solve
+        return self._solve_from(launch, x0, warm, duration_s=duration, first_command=first, fallback=False)
 
     def _solve_from(self, launch: Launch, x0: np.ndarray, warm, duration_s: float | None = None,
-                    first_command: np.ndarray | None = None) -> "CollocationTrajectory":
+                    first_command: np.ndarray | None = None, fallback: bool = True) -> "CollocationTrajectory":
         """Solve from launch state ``x0``; ``warm`` = (initial point, multipliers (lam_x, lam_g) or None),
         or None for the minsnap guess; ``duration_s``: the final time fixed (None: free);
-        ``first_command``: (4,) the commands at t = 0 fixed (None: free). The trajectory carries its
-        solution (``warm_start``)."""
+        ``first_command``: (4,) the commands at t = 0 fixed (None: free); ``fallback``: a failed warm
+        solve is repeated from the minsnap guess (with ``warm_start_fallback``). The trajectory carries
+        its solution (``warm_start``)."""
         if launch.position_m[0] >= self.target.point_m[0]:
             raise PlanFailed(f"launch x = {launch.position_m[0]:.3g} m is not in front of the wall")
         psi0 = self.launch_heading(launch)
@@ -446,7 +449,7 @@ class CollocationPlanner(Planner):
         else:
             args["x0"], source = self.flatness_guess(launch)
         sol, status, iters, ok = self._solve(solver, args)
-        if not ok and source == "warm" and self.config["warm_start_fallback"]:
+        if not ok and source == "warm" and fallback and self.config["warm_start_fallback"]:
             first = f"{status} after {iters} iterations"
             args = {k: a for k, a in args.items() if k not in ("lam_x0", "lam_g0")}
             args["x0"], source = self.flatness_guess(launch)

@@ -429,7 +429,8 @@ def ipopt_options(config: Mapping[str, Any], extra: Mapping[str, Any]) -> tuple[
     acceptable_iter, mu_strategy, mu_init) and ``extra`` (further IPOPT options, applied last).
 
     Returns (options, warm options): the second puts IPOPT in its warm-start mode (initial point and
-    multipliers from a previous solution, bound pushes 1e-6, no MUMPS scaling), or is None unless ``config`` has
+    multipliers from a previous solution, bound pushes 1e-6, no MUMPS scaling, at most
+    ``replan_ipopt_max_iter`` iterations), or is None unless ``config`` has
     ``warm_start`` and ``warm_start_multipliers``, or ``replan_warm_start``.
     """
     c = config
@@ -457,7 +458,9 @@ def ipopt_options(config: Mapping[str, Any], extra: Mapping[str, Any]) -> tuple[
                                    "warm_start_bound_push": 1e-6, "warm_start_mult_bound_push": 1e-6,
                                    "warm_start_slack_bound_push": 1e-6,
                                    # near the solution MUMPS's own scaling costs more than it saves
-                                   "mumps_permuting_scaling": 0, "mumps_scaling": 0}}
+                                   "mumps_permuting_scaling": 0, "mumps_scaling": 0,
+                                   "max_iter": min(int(c["ipopt_max_iter"]),
+                                                   int(c.get("replan_ipopt_max_iter", c["ipopt_max_iter"])))}}
     warm_opts["ipopt"].update(extra)
     return opts, warm_opts
 

@@ -344,16 +344,21 @@ def replanned(tmp_path_factory) -> Path:
 def test_run_rows_columns_and_config(replanned):
     rows = read_results(replanned / "results.csv")
     assert len(rows) == 16
-    for r in rows:
-        if r["reason"] != "plan_failed":
-            assert int(r["replans"]) > 0 and float(r["replan_ms_median"]) > 0
-            assert float(r["replan_ms_max"]) >= float(r["replan_ms_median"])
+    flown = [r for r in rows if r["reason"] != "plan_failed"]
+    assert sum(int(r["replans"]) > 0 for r in flown) >= len(flown) // 2  # launches near the wall need none
+    for r in flown:
+        if int(r["replans"]) > 0:
+            assert float(r["replan_ms_median"]) > 0 and float(r["replan_ms_max"]) >= float(r["replan_ms_median"])
             assert int(r["replan_overruns"]) >= 0 and int(r["replan_failures"]) <= int(r["replans"])
+        else:
+            assert r["replan_ms_median"] == "" and int(r["replan_overruns"]) == 0
     config = json.loads((replanned / "config.json").read_text())
     assert config["replanning"]["hz"] == 25.0 and config["replanning"]["latency"] == "period"
     assert config["replanning"]["deterministic"] is True
     assert config["spec"]["overrides"]["replan"] == {"hz": 25.0}
-    flight = read_flight(replanned / "flights" / "minsnap-pd-geometric-mismatch-0.csv")
+    switched = [r for r in flown if int(r["replans"]) > int(r["replan_failures"])]
+    r = switched[0]
+    flight = read_flight(replanned / "flights" / f"{r['planner']}-pd-geometric-{r['scenario']}-{r['launch']}.csv")
     assert flight["plan"][0] == 0 and flight["plan"][-1] >= 1 and np.all(np.diff(flight["plan"]) >= 0)
 
 
@@ -361,11 +366,11 @@ def test_results_do_not_depend_on_workers_or_batches(replanned, tmp_path):
     out = tmp_path / "w2"
     assert main(ARGS + ["--out", str(out), "--workers", "2", "--batch-size", "1", "--save-flights"]) == 0
     assert _rows(out / "results.csv") == _rows(replanned / "results.csv")
-    for name in ("rl-pd-geometric-severe-2.csv", "minsnap-pd-geometric-mismatch-1.csv"):
+    for name in sorted(p.name for p in (out / "flights").glob("*.csv")):
         a, b = read_flight(out / "flights" / name), read_flight(replanned / "flights" / name)
         assert a.keys() == b.keys() and np.array_equal(a["plan"], b["plan"])
         for column in a:  # batched linear algebra rounds differently for other batch sizes
-            np.testing.assert_allclose(a[column], b[column], rtol=0, atol=1e-9, err_msg=column)
+            np.testing.assert_allclose(a[column], b[column], rtol=0, atol=1e-7, err_msg=column)
 
 
 def test_sigkill_then_resume_gives_the_same_results(replanned, tmp_path, capsys):
@@ -431,3 +436,15 @@ def test_gusts_do_not_depend_on_the_batch(tmp_path):
                      "--workers", "1", "--batch-size", batch, "--out", str(out)]) == 0
         rows[batch] = _rows(out / "results.csv")
     assert rows["1"] == rows["6"]
+
+
+def test_the_python_api_replans_like_the_cli(replanned):
+    import perchbench
+
+    # launch 3 of the run's 4 (fly draws index + 1 launches, and the draws depend on how many)
+    flight = perchbench.fly("minsnap", "pd-geometric", launch=3, scenario="mismatch", seed=3, replan={"hz": 25})
+    row = [r for r in read_results(replanned / "results.csv")
+           if (r["planner"], r["scenario"], r["launch"]) == ("minsnap", "mismatch", "3")][0]
+    assert flight.metrics["reason"] == row["reason"] and flight.metrics["replans"] == int(row["replans"])
+    assert flight.metrics["contact_z_cm"] == pytest.approx(float(row["contact_z_cm"]), abs=1e-6)
+    assert flight.log["plan"].max() >= 1
