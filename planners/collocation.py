@@ -92,6 +92,7 @@ class CollocationSettings:
     replan_warm_start: bool = setting()
     replan_keeps_arrival: bool = setting()
     replan_ipopt_max_iter: int = setting(Range(1, 1_000_000))
+    replan_fix_first_command: bool = setting()
     guess_terminal_jerk_zero: bool = setting()
     guess_segments: int = setting(Range(1, 50))
     guess_normal_speed_mps: float = setting(POSITIVE)
@@ -380,9 +381,11 @@ class CollocationPlanner(Planner):
         return traj
 
     def replan(self, state: np.ndarray, t_s: float, previous) -> "CollocationTrajectory":
-        """The NLP from ``state`` during a flight. The first command is fixed to the previous plan's
-        command at ``t_s`` (the state's motor entries when ``previous`` is not this planner's), so that the
-        plan's acceleration does not jump where it takes over (the commands are free controls of the NLP). With ``replan_keeps_arrival`` (default) the final time
+        """The NLP from ``state`` during a flight. With ``replan_fix_first_command`` the first command is
+        fixed to the previous plan's command at ``t_s`` (the state's motor entries when ``previous`` is
+        not this planner's), so that the plan's acceleration does not jump where it takes over; off by
+        default: from a state off the plan the NLP then rarely converges, and the trackers' switch offset
+        keeps the command continuous anyway. With ``replan_keeps_arrival`` (default) the final time
         is fixed to the arrival time of ``previous`` (the free-final-time problem is flat in T, so a free
         replan drifts in its arrival); when no plan keeps it, the replan fails and the flight keeps its
         plan. A warm replan stops after ``replan_ipopt_max_iter`` iterations (a failure, not a cold
@@ -405,11 +408,13 @@ class CollocationPlanner(Planner):
             shift = t_s - float(getattr(previous, "start_s", 0.0))
             warm = (self._time_shifted(own, shift, x0), (own["lam_x"], own["lam_g"]))
         c = self.config
-        if own is not None:  # the previous plan's own commands there: its acceleration carries on
-            first = own["solution"].control(np.array([t_s - float(getattr(previous, "start_s", 0.0))]))[0]
-        else:
-            first = np.asarray(state[18:22], float)
-        first = np.clip(first, self.u_lo, self.u_hi)
+        first = None
+        if c["replan_fix_first_command"]:
+            if own is not None:  # the previous plan's own commands there: its acceleration carries on
+                first = own["solution"].control(np.array([t_s - float(getattr(previous, "start_s", 0.0))]))[0]
+            else:
+                first = np.asarray(state[18:22], float)
+            first = np.clip(first, self.u_lo, self.u_hi)
         duration = remaining if c["replan_keeps_arrival"] else None
         if duration is not None and not float(c["duration_min_s"]) <= remaining <= float(c["duration_max_s"]):
             raise PlanFailed(f"{remaining:.3g} s to the previous arrival, outside [duration_min_s, duration_max_s]")

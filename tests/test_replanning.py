@@ -146,7 +146,7 @@ def test_the_default_replan_plans_from_the_state_as_from_a_launch():
 def test_collocation_replans_warm_start_fast_and_keep_their_first_command():
     """The warm start (the previous solution shifted in time, its multipliers) needs a few iterations; the
     first command of a replan is the previous plan's command there, so its acceleration carries on."""
-    planner = _setup("collocation")
+    planner = _setup("collocation", {"replan_fix_first_command": True})
     launch = LAUNCHES.generate(2, 11)[1]
     plan = ShiftedTrajectory(planner.plan(launch), 0.0)
     cold_iterations = planner.last_solution.iterations
