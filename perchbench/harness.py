@@ -93,6 +93,7 @@ class Harness:
         self._resolve_components()
         self._resolve_flight_settings()
         compiling = self._build_every_component()
+        self._check_replanning()
         self.notes: list[str] = ["compiling kernels (first run only)..."] if compiling else []
         """One-line notes for the user (kernels to compile, pairs skipped); the CLI prints them."""
         self._check_planner_tracker_pairs()
@@ -161,7 +162,6 @@ class Harness:
         self.replan_settings = ReplanSettings.from_overrides(overrides.get("replan"))
         self.replan_points = {name: ReplanSettings.from_overrides(merge_overrides(overrides, table).get("replan"))
                               for name, table in self.spec.point_overrides.items() if "replan" in table}
-        self._check_replanning()
 
     def _check_replanning(self) -> None:
         """With replanning anywhere in the run: every tracker must switch plans, at a rate at least the
@@ -174,7 +174,7 @@ class Harness:
             if not cls.can_switch_plans():
                 raise UserInputError(f"tracker '{name}' cannot switch plans during a flight (no switch_plan), so it "
                                      "cannot fly with --replan; leave it out or replan at 0 Hz")
-            rate = cls(self.vehicle, self.target, self.spec.overrides.get(name)).rate_hz
+            rate = float(self.tracker_configs[name]["rate_hz"])
             if fastest > rate:
                 raise UserInputError(f"replan rate {fastest:g} Hz is above tracker '{name}''s control rate {rate:g} Hz; "
                                      f"allowed: at most {rate:g} Hz")
@@ -336,7 +336,8 @@ class Harness:
                 sim_config=self.sim_config, criteria=self.criteria, seed=spec.seed,
                 feasibility_margin=spec.feasibility_margin, save_flights=spec.save_flights,
                 retime=self.retime_config,
-                tracker_overrides=tracker_overrides))
+                tracker_overrides=tracker_overrides,
+                replan=tuple(self.replan_points.get(name, self.replan_settings) for name in names)))
         return tasks
 
     def expected_keys(self) -> list[tuple]:

@@ -124,8 +124,10 @@ class StagedReferenceTracker(Tracker):
         self._reset_state(len(trajectories))
 
     def position_gains(self) -> tuple[np.ndarray, np.ndarray]:
-        """(K_x, K_v), each (3,), of the position loop in acceleration units (1/s^2, 1/s)."""
-        raise NotImplementedError
+        """(K_x, K_v), each (3,), of the position loop in acceleration units (1/s^2, 1/s): what the switch
+        offset needs. A subclass implements it."""
+        raise NotImplementedError(f"tracker '{self.name}': position_gains() is needed to switch plans "
+                                  "(or set switch_offset_decay_s = 0)")
 
     def switch_plan(self, index: int, trajectory: Trajectory, from_t_s: float, until_t_s: float) -> None:
         """Re-tabulate flight ``index``'s reference from the tick at ``from_t_s`` to ``until_t_s``; the

@@ -70,6 +70,7 @@ class Task:
     save_flights: bool
     retime: RetimeConfig | None = None
     tracker_overrides: tuple[tuple[int, dict], ...] = ()  # (scenario index, overrides) where they differ
+    replan: tuple[ReplanSettings, ...] = ()  # per scenario index (empty: no replanning)
 
     def overrides_for(self, scenario_index: int) -> dict:
         """The overrides the trackers get on scenario ``scenario_index``."""
@@ -228,9 +229,9 @@ def _fly_plans(task: Task, tracker_name: str, scenario: Scenario, scenario_index
     overrides = task.overrides_for(scenario_index)
     tracker = tracker_class(tracker_name)(task.vehicle, task.target, overrides.get(tracker_name))
     record = [i for i, r in enumerate(planned) if task.save_flights or r.launch.index < FIGURE_LAUNCHES]
-    settings = ReplanSettings.from_overrides(overrides.get("replan"))
+    settings = task.replan[scenario_index] if task.replan else None
     replanner = (Replanner(settings, replan_function(planner, task.vehicle, task.retime), task.vehicle,
-                           float(task.target.point_m[0])) if settings.enabled else None)
+                           float(task.target.point_m[0])) if settings is not None and settings.enabled else None)
     flown = fly(tracker, scenario.plant_vehicle(task.vehicle), scenario, task.target,
                 [r.trajectory for r in planned], [r.launch for r in planned], task.sim_config, record=record,
                 seed=task.seed, replanner=replanner)
