@@ -5,12 +5,14 @@
 
 Each measurement runs in a fresh process with one thread (``OMP_NUM_THREADS=1``, torch one thread; the
 environment's compiled transition uses numba's threads as in training), alternating baseline and this
-tree, ``--repeats`` times; the best of each side is compared (the machine is shared: the best run is
-the one least disturbed). Printed: each side's best, the ratio this/baseline as a speed (> 1: faster),
-and the load average before and after.
+tree, ``--repeats`` times. Printed: each side's best (the machine is shared: the best run is the one
+least disturbed) and median, the ratio this/baseline as a speed (> 1: faster) of the bests and the
+median of the ratios of neighbouring runs (which share the machine's state), and the load average
+before and after.
 
 * ``env-4096``, ``env-1024``: vehicle-steps per second of the batched environment with the policy in
-  the loop (actor sample, transition, resets), 100 steps after 20 of warm-up;
+  the loop (actor sample, transition, resets), 300 steps after 100 of warm-up (the first steps after
+  the environment's start run slower than its steady state: first allocations, synchronised episode ends);
 * ``plant-step-1``, ``plant-step-50``: one plant step (RK4, 1 ms) of a batch of 1 and 50 vehicles;
 * ``rl-plan``: median ``RLPlanner.plan`` over 50 paper launches (one compiled rollout and its re-aim);
 * ``minsnap-plan``: median ``MinSnapPlanner.plan`` over 50 paper launches;
@@ -22,6 +24,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -40,13 +43,13 @@ actor = Actor(action_from_thrust(v.hover_thrust_n / 4, 0.0, v.thrust_max_n))
 gen = torch.Generator().manual_seed(0)
 with torch.inference_mode():
     obs = env.reset()
-    for _ in range(20):
+    for _ in range(100):
         obs, *_ = env.step(actor.sample(obs, gen)[0])
     t = time.perf_counter()
-    for _ in range(100):
+    for _ in range(300):
         z, _ = actor.sample(obs, gen)
         obs, *_ = env.step(z)
-    print(n * 100 / (time.perf_counter() - t))
+    print(n * 300 / (time.perf_counter() - t))
 """
 
 PLAN = """
@@ -159,17 +162,19 @@ def main() -> None:
     for case in cases:  # warm the compiled caches of both trees
         for tree in (args.baseline, here):
             measure(tree, CASES[case])
-    best = {(case, side): 0.0 for case in cases for side in ("baseline", "this")}
+    rates = {(case, side): [] for case in cases for side in ("baseline", "this")}
     for _ in range(args.repeats):
         for case in cases:
             for side, tree in (("baseline", args.baseline), ("this", here)):
-                best[case, side] = max(best[case, side], measure(tree, CASES[case]))
+                rates[case, side].append(measure(tree, CASES[case]))
     print(f"load average after: {os.getloadavg()}")
-    print(f"{'case':14s} {'baseline':>26s} {'this tree':>26s}  speed (this / baseline)")
+    print(f"{'case':14s} {'baseline best':>26s} {'this tree best':>26s}  {'best / best':>11s}  "
+          f"{'baseline median':>26s} {'this tree median':>26s}  paired ratio median")
     for case in cases:
-        b, t = best[case, "baseline"], best[case, "this"]
-        print(f"{case:14s} {shown(case, b):>26s} {shown(case, t):>26s}  {t / b:.2f}x")
-
+        b, t = rates[case, "baseline"], rates[case, "this"]
+        paired = statistics.median(y / x for x, y in zip(b, t))  # neighbours in time share the machine's state
+        print(f"{case:14s} {shown(case, max(b)):>26s} {shown(case, max(t)):>26s}  {max(t) / max(b):10.2f}x  "
+              f"{shown(case, statistics.median(b)):>26s} {shown(case, statistics.median(t)):>26s}  {paired:.2f}x")
 
 if __name__ == "__main__":
     main()

@@ -11,7 +11,9 @@ theirs: the policy's forward pass, the order of one control step, the reward. Co
 * :func:`rollout_one`: the deterministic policy rolled out from one state until the wall, the floor,
   the box or the time limit (:class:`perchbench.task.Outcome` codes);
 * :func:`crossing_one`: the state on the wall inside the crossing step, integrated with the model;
-* :func:`transition_kernel`: ``PerchEnv.transition`` for N vehicles, each on its own plant.
+* :func:`transition_kernel`: ``PerchEnv.transition`` for N vehicles, each on its own plant;
+* :func:`launch_states`, :func:`restart_episodes`: launch states from uniform draws, and the training
+  environment's restart of the vehicles whose episode ended, in place.
 """
 
 from __future__ import annotations
@@ -29,7 +31,8 @@ from perchbench.task import (OBS_SIZE, Bounds, classify_step, crosses_wall, cros
                              pitch_deg_of, thrust_axis_error_rad, thrust_from_action)
 
 __all__ = ["AVAILABLE", "is_cached", "limit_commands_one", "limit_commands_batch", "policy_thrust", "rollout_one",
-           "crossing_one", "transition_kernel", "TransitionOutputs", "TransitionWork", "launch_states", "PLANT_COLUMNS"]
+           "crossing_one", "transition_kernel", "TransitionOutputs", "TransitionWork", "launch_states", "restart_episodes",
+           "PLANT_COLUMNS"]
 
 @jitable
 def policy_thrust(x, aim, weights, lo, hi, out):
@@ -165,9 +168,15 @@ class TransitionOutputs(NamedTuple):
                    np.empty((n, 4)), np.empty((n, OBS_SIZE)))
 
 
+TRANSITION_CHUNKS = 32
+"""The vehicles of one :func:`transition_kernel` call are split into at most this many contiguous chunks,
+each with its own work rows (fewer work arrays than vehicles keep the step's memory in the caches)."""
+
+
 class TransitionWork(NamedTuple):
-    """Work arrays of :func:`transition_kernel`, N rows each: commands (N, 4), integrator stages
-    (N, 5, 22), per-plant allocation (N, 4, 4), the state at the end of an actuation delay (N, 22)."""
+    """Work arrays of :func:`transition_kernel`, one row per chunk of vehicles (C = min(N,
+    :data:`TRANSITION_CHUNKS`) rows): commands (C, 4), integrator stages (C, 5, 22), per-plant allocation
+    (C, 4, 4), the state at the end of an actuation delay (C, 22)."""
 
     commands: np.ndarray
     stages: np.ndarray
@@ -176,7 +185,9 @@ class TransitionWork(NamedTuple):
 
     @classmethod
     def empty(cls, n: int) -> "TransitionWork":
-        return cls(np.empty((n, 4)), np.empty((n, 5, 22)), np.empty((n, 4, 4)), np.empty((n, 22)))
+        """Work arrays for N vehicles."""
+        c = max(1, min(int(n), TRANSITION_CHUNKS))
+        return cls(np.empty((c, 4)), np.empty((c, 5, 22)), np.empty((c, 4, 4)), np.empty((c, 22)))
 
 
 PLANT_COLUMNS = ("mass_scale", "inertia_scale", "motor_time_constant_s", "actuation_delay_s", "thrust_scale")
@@ -217,85 +228,108 @@ def transition_kernel(x_all, z_all, t_all, perch, env, p, plant, prev_applied, o
     accel_bound = env.action_angular_acceleration_max_radps2 if env.action_angular_acceleration_max_radps2 > 0 else math.inf
     lo_m, hi_m = lo + env.action_thrust_margin * (hi - lo), hi - env.action_thrust_margin * (hi - lo)
     n = x_all.shape[0]
+    chunks = u_buf.shape[0]
     wall = perch[0]
-    for i in prange(n):
-        nominal = ModelParameters(mass, inertia, inertia_inv, alloc, alloc_inv, gravity, tau_nominal)
-        bounds = Bounds(floor_z, x_min, yz_half, rate_max)
-        x = x_all[i]
-        xn = x_out[i]
-        u = u_buf[i]
-        a2 = 0.0
-        du2 = 0.0
-        for k in range(4):
-            u[k] = thrust_from_action(z_all[i, k], lo, hi)
-        if limited:
-            limit_commands_one(x, u, dt, lo_m, hi_m, rate_bound, accel_bound, nominal)
-        for k in range(4):
-            a2 += ((u[k] - hover) / (hi - lo)) ** 2
-        if plant[i, 1] == 1.0:
-            alloc_i = alloc
-        else:
-            alloc_i = alloc_buf[i]
-            for r in range(4):
-                for c in range(4):
-                    alloc_i[r, c] = alloc[r, c] / plant[i, 1] if r < 3 else alloc[r, c]
-        plant_i = ModelParameters(mass * plant[i, 0], inertia, inertia_inv, alloc_i, alloc_inv, gravity, plant[i, 2])
-        delay_i = plant[i, 3]
-        held = prev_applied[i]
-        for k in range(4):
-            applied_out[i, k] = plant[i, 4] * u[k]
-        if math.isnan(held[0]):  # no previous thrust given: as if it were this step's
-            held = applied_out[i]
-        for k in range(4):
-            du2 += ((applied_out[i, k] - held[k]) / (hi - lo)) ** 2
-        if delay_i > 0:
-            mid = mid_buf[i]
-            step_one(x, held, delay_i, rk4, plant_i, NO_FORCE, mid, scratch[i])
-            step_one(mid, applied_out[i], dt - delay_i, rk4, plant_i, NO_FORCE, xn, scratch[i])
-        else:
-            step_one(x, applied_out[i], dt, rk4, plant_i, NO_FORCE, xn, scratch[i])
-        # the paper's running cost, the smoothness terms and the progress shaping
-        r0, r1, r2 = x[0] - perch[0], x[1] - perch[1], x[2] - perch[2]
-        dist = math.sqrt(r0 * r0 + r1 * r1 + r2 * r2)
-        d_x = max(-r0, 0.0)
-        reward = -dt * (w1 * math.exp(-d_x) * thrust_axis_error_rad(x[8], x[11], x[14]) + w2 * dist
-                        + w3 * math.sqrt(a2))
-        reward -= w_action_rate * math.sqrt(du2)
-        reward -= dt * w_body_rate * math.sqrt(xn[15] ** 2 + xn[16] ** 2 + xn[17] ** 2) / 10.0
-        dist_new = math.sqrt((xn[0] - perch[0]) ** 2 + (xn[1] - perch[1]) ** 2 + (xn[2] - perch[2]) ** 2)
-        reward += k_progress * (dist - gamma_shaping * dist_new)
-        # contact: the state interpolated linearly to the wall, xc = x + s (xn - x)
-        crossed = crosses_wall(x[0], xn[0], wall)
-        success = False
-        if crossed:
-            s = crossing_fraction(x[0], xn[0], wall)
-            c1, c2, c3 = x[1] + s * (xn[1] - x[1]), x[2] + s * (xn[2] - x[2]), x[3] + s * (xn[3] - x[3])
-            c4, c5 = x[4] + s * (xn[4] - x[4]), x[5] + s * (xn[5] - x[5])
-            c8, c11, c14 = x[8] + s * (xn[8] - x[8]), x[11] + s * (xn[11] - x[11]), x[14] + s * (xn[14] - x[14])
-            c15, c16, c17 = x[15] + s * (xn[15] - x[15]), x[16] + s * (xn[16] - x[16]), x[17] + s * (xn[17] - x[17])
-            err = math.sqrt((c1 - perch[1]) ** 2 + (c2 - perch[2]) ** 2)
-            vt = math.sqrt(c4 * c4 + c5 * c5)
-            rate_c = math.sqrt(c15 * c15 + c16 * c16 + c17 * c17)
-            reward += (contact_bonus - k_e * min(err / 0.1, 3.0) - k_att * thrust_axis_error_rad(c8, c11, c14) / 0.35
-                       - k_vn * min(abs(c3 - v_star), 2.0) - k_vt * min(vt, 2.0) - k_rate * min(rate_c / 10.0, 2.0))
-            success = judge_contact(err, pitch_deg_of(c8, c14), c3, error_max, pitch_max, normal_max) == 0
-        code = classify_step(xn, perch, bounds, crossed)
-        if code == 0 and t_all[i] + dt >= max_time - 1e-9:
-            code = 5
-        if code >= 2:
-            reward -= crash_penalty
-        if code == 3:
-            finite = True
-            for k in range(22):
-                if not math.isfinite(xn[k]):
-                    finite = False
-            if not finite:
+    for chunk in prange(chunks):
+        for i in range(chunk * n // chunks, (chunk + 1) * n // chunks):
+            nominal = ModelParameters(mass, inertia, inertia_inv, alloc, alloc_inv, gravity, tau_nominal)
+            bounds = Bounds(floor_z, x_min, yz_half, rate_max)
+            x = x_all[i]
+            xn = x_out[i]
+            u = u_buf[chunk]
+            a2 = 0.0
+            du2 = 0.0
+            for k in range(4):
+                u[k] = thrust_from_action(z_all[i, k], lo, hi)
+            if limited:
+                limit_commands_one(x, u, dt, lo_m, hi_m, rate_bound, accel_bound, nominal)
+            for k in range(4):
+                a2 += ((u[k] - hover) / (hi - lo)) ** 2
+            if plant[i, 1] == 1.0:
+                alloc_i = alloc
+            else:
+                alloc_i = alloc_buf[chunk]
+                for r in range(4):
+                    for c in range(4):
+                        alloc_i[r, c] = alloc[r, c] / plant[i, 1] if r < 3 else alloc[r, c]
+            plant_i = ModelParameters(mass * plant[i, 0], inertia, inertia_inv, alloc_i, alloc_inv, gravity, plant[i, 2])
+            delay_i = plant[i, 3]
+            held = prev_applied[i]
+            for k in range(4):
+                applied_out[i, k] = plant[i, 4] * u[k]
+            if math.isnan(held[0]):  # no previous thrust given: as if it were this step's
+                held = applied_out[i]
+            for k in range(4):
+                du2 += ((applied_out[i, k] - held[k]) / (hi - lo)) ** 2
+            if delay_i > 0:
+                mid = mid_buf[chunk]
+                step_one(x, held, delay_i, rk4, plant_i, NO_FORCE, mid, scratch[chunk])
+                step_one(mid, applied_out[i], dt - delay_i, rk4, plant_i, NO_FORCE, xn, scratch[chunk])
+            else:
+                step_one(x, applied_out[i], dt, rk4, plant_i, NO_FORCE, xn, scratch[chunk])
+            # the paper's running cost, the smoothness terms and the progress shaping
+            r0, r1, r2 = x[0] - perch[0], x[1] - perch[1], x[2] - perch[2]
+            dist = math.sqrt(r0 * r0 + r1 * r1 + r2 * r2)
+            d_x = max(-r0, 0.0)
+            reward = -dt * (w1 * math.exp(-d_x) * thrust_axis_error_rad(x[8], x[11], x[14]) + w2 * dist
+                            + w3 * math.sqrt(a2))
+            reward -= w_action_rate * math.sqrt(du2)
+            reward -= dt * w_body_rate * math.sqrt(xn[15] ** 2 + xn[16] ** 2 + xn[17] ** 2) / 10.0
+            dist_new = math.sqrt((xn[0] - perch[0]) ** 2 + (xn[1] - perch[1]) ** 2 + (xn[2] - perch[2]) ** 2)
+            reward += k_progress * (dist - gamma_shaping * dist_new)
+            # contact: the state interpolated linearly to the wall, xc = x + s (xn - x)
+            crossed = crosses_wall(x[0], xn[0], wall)
+            success = False
+            if crossed:
+                s = crossing_fraction(x[0], xn[0], wall)
+                c1, c2, c3 = x[1] + s * (xn[1] - x[1]), x[2] + s * (xn[2] - x[2]), x[3] + s * (xn[3] - x[3])
+                c4, c5 = x[4] + s * (xn[4] - x[4]), x[5] + s * (xn[5] - x[5])
+                c8, c11, c14 = x[8] + s * (xn[8] - x[8]), x[11] + s * (xn[11] - x[11]), x[14] + s * (xn[14] - x[14])
+                c15, c16, c17 = x[15] + s * (xn[15] - x[15]), x[16] + s * (xn[16] - x[16]), x[17] + s * (xn[17] - x[17])
+                err = math.sqrt((c1 - perch[1]) ** 2 + (c2 - perch[2]) ** 2)
+                vt = math.sqrt(c4 * c4 + c5 * c5)
+                rate_c = math.sqrt(c15 * c15 + c16 * c16 + c17 * c17)
+                reward += (contact_bonus - k_e * min(err / 0.1, 3.0) - k_att * thrust_axis_error_rad(c8, c11, c14) / 0.35
+                           - k_vn * min(abs(c3 - v_star), 2.0) - k_vt * min(vt, 2.0) - k_rate * min(rate_c / 10.0, 2.0))
+                success = judge_contact(err, pitch_deg_of(c8, c14), c3, error_max, pitch_max, normal_max) == 0
+            code = classify_step(xn, perch, bounds, crossed)
+            if code == 0 and t_all[i] + dt >= max_time - 1e-9:
+                code = 5
+            if code >= 2:
+                reward -= crash_penalty
+            if code == 3:
+                finite = True
                 for k in range(22):
-                    xn[k] = x[k]
-        reward_out[i] = reward
-        outcome_out[i] = code
-        success_out[i] = success
-        observe_one(xn, perch, obs_out[i])
+                    if not math.isfinite(xn[k]):
+                        finite = False
+                if not finite:
+                    for k in range(22):
+                        xn[k] = x[k]
+            reward_out[i] = reward
+            outcome_out[i] = code
+            success_out[i] = success
+            observe_one(xn, perch, obs_out[i])
+
+
+@jitable
+def launch_one(u, position_min, position_max, velocity_min, velocity_max, perch, tilt_max_rad, hover_n, x, obs):
+    """One launch state x (22,) and its observation obs (18,) from eight uniform draws ``u`` in [0, 1)
+    (see :func:`launch_states`)."""
+    for k in range(3):
+        x[k] = perch[k] + position_min[k] + (position_max[k] - position_min[k]) * u[k]
+        x[3 + k] = velocity_min[k] + (velocity_max[k] - velocity_min[k]) * u[3 + k]
+    tilt, az = tilt_max_rad * u[6], 2.0 * math.pi * u[7]
+    ax, ay = math.cos(az), math.sin(az)
+    sn, cs = math.sin(tilt), 1.0 - math.cos(tilt)
+    # K = hat((ax, ay, 0)); K^2 = a a^T - I
+    x[6], x[7], x[8] = 1.0 + cs * (ax * ax - 1.0), cs * ax * ay, sn * ay
+    x[9], x[10], x[11] = cs * ax * ay, 1.0 + cs * (ay * ay - 1.0), -sn * ax
+    x[12], x[13], x[14] = -sn * ay, sn * ax, 1.0 - cs
+    for k in range(15, 18):
+        x[k] = 0.0
+    for k in range(18, 22):
+        x[k] = hover_n
+    observe_one(x, perch, obs)
 
 
 @compiled
@@ -306,20 +340,30 @@ def launch_states(uniforms, position_min, position_max, velocity_min, velocity_m
     horizontal axis at azimuth ``2 pi u`` (Rodrigues: ``R = I + sin a K + (1 - cos a) K^2``), no body
     rates, motors at ``hover_n``."""
     for i in range(uniforms.shape[0]):
-        x = x_out[i]
-        u = uniforms[i]
-        for k in range(3):
-            x[k] = perch[k] + position_min[k] + (position_max[k] - position_min[k]) * u[k]
-            x[3 + k] = velocity_min[k] + (velocity_max[k] - velocity_min[k]) * u[3 + k]
-        tilt, az = tilt_max_rad * u[6], 2.0 * math.pi * u[7]
-        ax, ay = math.cos(az), math.sin(az)
-        sn, cs = math.sin(tilt), 1.0 - math.cos(tilt)
-        # K = hat((ax, ay, 0)); K^2 = a a^T - I
-        x[6], x[7], x[8] = 1.0 + cs * (ax * ax - 1.0), cs * ax * ay, sn * ay
-        x[9], x[10], x[11] = cs * ax * ay, 1.0 + cs * (ay * ay - 1.0), -sn * ax
-        x[12], x[13], x[14] = -sn * ay, sn * ax, 1.0 - cs
-        for k in range(15, 18):
-            x[k] = 0.0
-        for k in range(18, 22):
-            x[k] = hover_n
-        observe_one(x, perch, obs_out[i])
+        launch_one(uniforms[i], position_min, position_max, velocity_min, velocity_max, perch, tilt_max_rad, hover_n,
+                   x_out[i], obs_out[i])
+
+
+@compiled
+def restart_episodes(done, uniforms, plants, position_min, position_max, velocity_min, velocity_max, perch,
+                     tilt_max_rad, hover_n, x, obs, plant, prev_applied, t, ep_return):
+    """Start new episodes in place in the rows where ``done`` (N,) is true, the j-th such row from
+    ``uniforms[j]`` (k, 8) (a launch as :func:`launch_states`) on the plant ``plants[j]`` (k, 5)
+    (:data:`PLANT_COLUMNS`): the state x (N, 22) with its motors at the plant's hover thrust
+    ``hover_n * mass_scale``, which is also the thrust held before the launch ``prev_applied`` (N, 4);
+    its observation into ``obs`` (N, 18, any float dtype), ``t`` and ``ep_return`` (N,) zeroed."""
+    j = 0
+    for i in range(done.shape[0]):
+        if not done[i]:
+            continue
+        launch_one(uniforms[j], position_min, position_max, velocity_min, velocity_max, perch, tilt_max_rad, hover_n,
+                   x[i], obs[i])
+        hover = hover_n * plants[j, 0]
+        for k in range(4):
+            x[i, 18 + k] = hover
+            prev_applied[i, k] = hover
+        for k in range(plant.shape[1]):
+            plant[i, k] = plants[j, k]
+        t[i] = 0.0
+        ep_return[i] = 0.0
+        j += 1

@@ -84,6 +84,59 @@ def test_compiled_transition_follows_the_model_and_the_task_rules(integrator, mo
     assert success.any() and np.all(np.isfinite(reward[fin]))
 
 
+RANDOM_PLANTS = {"domain_randomization": True, "mass_scale_range": [0.9, 1.25], "inertia_scale_range": [0.8, 1.4],
+                 "motor_time_constant_range_s": [0.0, 0.04], "actuation_delay_range_s": [0.0, 0.01],
+                 "thrust_scale_range": [0.9, 1.1]}
+
+
+def test_transition_of_a_vehicle_does_not_depend_on_its_batch():
+    """The compiled transition shares work rows among the vehicles of a chunk: each of 77 vehicles on
+    randomised plants (delays, inertia and mass scales, lags) gets bit for bit the step it gets alone."""
+    vehicle = load_vehicle("default")
+    env = PerchEnv(vehicle, 77, EnvConfig.from_dict(RANDOM_PLANTS), seed=2, dtype=torch.float64)
+    plant = env.sample_plant(77)
+    assert (plant[:, 3] > 0).any() and (plant[:, 1] != 1.0).all()
+    x, rng = _random_states(77, 8)
+    x, z, t = torch.tensor(x), torch.tensor(rng.normal(size=(77, 4))), torch.tensor(rng.uniform(0, 1, 77))
+    prev = torch.tensor(rng.uniform(1.0, 5.0, (77, 4)))
+    together = env.transition_full(x, z, t, plant, prev)
+    for i in range(77):
+        alone = env.transition_full(x[i:i + 1], z[i:i + 1], t[i:i + 1], plant[i:i + 1], prev[i:i + 1])
+        for a, b in zip(together, alone):
+            assert torch.equal(a[i:i + 1], b), i
+
+
+def test_step_restarts_ended_episodes_as_start_episodes_draws_them():
+    """``step`` restarts the vehicles whose episode ended in place; replaying it with the public pieces
+    (``transition_full``, then ``start_episodes`` for the ended rows, from the same generator) gives the
+    same states, plants, held thrusts, times, returns and observations, bit for bit."""
+    vehicle = load_vehicle("default")
+    cfg = EnvConfig.from_dict({**RANDOM_PLANTS, "max_time_s": 0.3})
+    env, replay = PerchEnv(vehicle, 96, cfg, seed=4), PerchEnv(vehicle, 96, cfg, seed=4)
+    env.reset(), replay.reset()
+    x, plant, prev, t, ret = (a.clone() for a in (replay.state, replay.plant, replay.prev_applied, replay.t,
+                                                  replay.ep_return))
+    rng, restarted = np.random.default_rng(0), 0
+    for _ in range(60):
+        z = torch.tensor(rng.normal(size=(96, 4)), dtype=torch.float32)
+        obs, reward, done, info = env.step(z)
+        x_new, r, outcome, success, applied = replay.transition_full(x, z.double(), t, plant, prev)
+        ended = outcome > 0
+        assert torch.equal(done, ended) and torch.equal(reward, r.float())
+        ret, t, prev = ret + r.double(), t + cfg.dt_s, applied
+        assert torch.equal(info["episode_return"], ret[ended].float())
+        k = int(ended.sum())
+        if k:
+            x_new[ended], plant[ended], prev[ended] = replay.start_episodes(k)
+            t[ended], ret[ended] = 0.0, 0.0
+            restarted += k
+        x = x_new
+        for a, b in ((env.state, x), (env.plant, plant), (env.prev_applied, prev), (env.t, t), (env.ep_return, ret)):
+            assert torch.equal(a, b)
+        assert torch.equal(obs, torch.from_numpy(task.observation(x.numpy(), np.asarray(cfg.perch_point, dtype=float))).float())
+    assert restarted > 96
+
+
 def test_env_runs_on_the_cpu():
     with pytest.raises(UserInputError, match="runs on the CPU"):
         PerchEnv(load_vehicle("default"), 2, device="meta")
@@ -109,6 +162,29 @@ def test_numpy_forward_matches_torch():
         z_t = actor.double()(torch.from_numpy(obs)).numpy()
     np.testing.assert_allclose(net.mean_action(obs), z_t, atol=1e-6)
     np.testing.assert_allclose(net.thrust(x, perch, 0.0, 6.5), task.thrust_from_action(z_t, 0.0, 6.5), atol=1e-6)
+
+
+def test_actor_forward_is_its_network_bit_for_bit():
+    """Without autograd the actor runs its layers on transposed activations, fused with the ReLU: the same
+    means as its ``nn.Sequential`` on the rows, bit for bit, at every batch size tried; with autograd
+    the network itself (the same gradients)."""
+    torch.manual_seed(5)
+    actor = Actor(hover_action=-0.3)
+    with torch.no_grad():
+        for p in actor.parameters():
+            p.add_(0.3 * torch.randn_like(p))
+    for n in (1, 7, 256, 1000, 1024, 4096, 16384):
+        obs = torch.randn(n, tenv.OBS_SIZE)
+        with torch.no_grad():
+            assert torch.equal(actor(obs), actor.net(obs)), n
+        with torch.inference_mode():
+            assert torch.equal(actor(obs), actor.net(obs)), n
+    obs = torch.randn(512, tenv.OBS_SIZE)
+    actor(obs).square().sum().backward()
+    grads = [p.grad.clone() for p in actor.net.parameters()]
+    actor.zero_grad()
+    actor.net(obs).square().sum().backward()
+    assert all(torch.equal(a, p.grad) for a, p in zip(grads, actor.net.parameters()))
 
 
 def test_action_mapping_inside_motor_limits_and_hover():

@@ -72,7 +72,7 @@ import torch
 
 from perchbench.config import merge_config
 from perchbench.errors import UserInputError
-from perchbench.kernels import TransitionOutputs, TransitionWork, launch_states
+from perchbench.kernels import TransitionOutputs, TransitionWork, launch_states, restart_episodes
 from perchbench.learning import env_kernel
 from perchbench.task import OBS_SIZE, TRAINING_BOUNDS, Outcome  # noqa: F401 (OBS_SIZE: the networks read it here)
 from perchbench.task import observation as task_observation
@@ -231,7 +231,8 @@ class PerchEnv:
         self._kernel_perch = np.asarray(self.config.perch_point, dtype=float)
         self._launch_box = tuple(np.asarray(v, dtype=float) for v in (c.position_min, c.position_max, c.velocity_min,
                                                                        c.velocity_max))
-        self._kernel_work: TransitionWork | None = None
+        self._tilt_max_rad = math.radians(c.tilt_max_deg)
+        self._kernel_work = TransitionWork.empty(self.n)
 
     # -------------------------------------------------------------------- the episode state
     # float64 arrays inside (the compiled transition reads and writes them in place); the properties give
@@ -314,13 +315,16 @@ class PerchEnv:
     def _start_arrays(self, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """:meth:`start_episodes` as arrays, with the launch observations: (x, observation, plant, hover)."""
         x, obs = self._launch_arrays(k)
-        if self.config.domain_randomization:
-            plant = self.sample_plant(k).numpy()
-        else:
-            plant = np.repeat(self._nominal_row.numpy(), k, axis=0)
+        plant = self._episode_plants(k)
         hover = np.repeat(self.hover_motor * plant[:, 0:1], 4, axis=1)
         x[:, 18:22] = hover
         return x, obs, plant, hover
+
+    def _episode_plants(self, k: int) -> np.ndarray:
+        """The plants (k, 5) of ``k`` new episodes: sampled with domain randomisation, else nominal."""
+        if self.config.domain_randomization:
+            return self.sample_plant(k).numpy()
+        return np.repeat(self._nominal_row.numpy(), k, axis=0)
 
     # -------------------------------------------------------------------- launches
     def sample_launch(self, k: int) -> torch.Tensor:
@@ -330,16 +334,18 @@ class PerchEnv:
 
     def _launch_arrays(self, k: int) -> tuple[np.ndarray, np.ndarray]:
         """Launch states (k, 22) and their observations (k, 18), float64."""
-        c = self.config
+        x, obs = np.empty((k, 22)), np.empty((k, OBS_SIZE))
+        launch_states(self._launch_uniforms(k), *self._launch_box, self._kernel_perch, self._tilt_max_rad,
+                      float(self.hover_motor), x, obs)
+        return x, obs
+
+    def _launch_uniforms(self, k: int) -> np.ndarray:
+        """The uniform draws (k, 8) of ``k`` launches (:func:`perchbench.kernels.launch_states`), float64."""
         g, kw = self.generator, dict(dtype=self.dtype, device=self.device)
         # drawn as position (3), velocity (3), tilt, azimuth, each in the env's dtype
         u = torch.cat([torch.rand(k, 3, generator=g, **kw), torch.rand(k, 3, generator=g, **kw),
                        torch.rand(k, 1, generator=g, **kw), torch.rand(k, 1, generator=g, **kw)], dim=1)
-        u = u.to(torch.float64).numpy()
-        x, obs = np.empty((k, 22)), np.empty((k, OBS_SIZE))
-        launch_states(u, self._launch_box[0], self._launch_box[1], self._launch_box[2], self._launch_box[3],
-                      self._kernel_perch, math.radians(c.tilt_max_deg), float(self.hover_motor), x, obs)
-        return x, obs
+        return u.to(torch.float64).numpy()
 
     def reset(self, state: torch.Tensor | None = None) -> torch.Tensor:
         """Start all N episodes (from ``state`` (N, 22) if given, on the nominal plant, else from the launch
@@ -393,46 +399,34 @@ class PerchEnv:
             prev_np = np.full((n, 4), np.nan)
         else:
             prev_np = np.ascontiguousarray(prev_applied.detach().to(f64).numpy())
-        if self._kernel_work is None or self._kernel_work.commands.shape[0] != n:
-            self._kernel_work = TransitionWork.empty(n)
         out = TransitionOutputs.empty(n)
         env_kernel.transition_kernel(xs, zs, ts, self._kernel_perch, self._kernel_params, self._kernel_model,
-                                     plant_np, prev_np, out, self._kernel_work)
+                                     plant_np, prev_np, out, TransitionWork.empty(n))
         return out
 
     def step(self, z: torch.Tensor):
         """Advance every vehicle by one control step with pre-squash actions ``z`` (N, 4)."""
-        n = self.n
-        if self._kernel_work is None or self._kernel_work.commands.shape[0] != n:
-            self._kernel_work = TransitionWork.empty(n)
-        out = TransitionOutputs.empty(n)
-        zs = np.ascontiguousarray(z.detach().to(torch.float64).numpy())
+        out = TransitionOutputs.empty(self.n)
+        zs = z.detach().to(torch.float64, memory_format=torch.contiguous_format).numpy()
         env_kernel.transition_kernel(self._x, zs, self._t, self._kernel_perch, self._kernel_params, self._kernel_model,
                                      self._plant, self._prev, out, self._kernel_work)
         dtype = self.dtype
         self._prev = out.applied
         self._return = self._return + out.reward
         self._t = self._t + self.config.dt_s
+        self._x = out.state
         done = out.outcome > 0
-        outcome, success = torch.from_numpy(out.outcome), torch.from_numpy(out.success)
         final_obs = torch.from_numpy(out.observation).to(dtype)
-        info = {"outcome": outcome, "success": success, "final_obs": final_obs,
-                "episode_return": torch.from_numpy(self._return[done]).to(dtype),
+        episode_return = torch.from_numpy(self._return[done]).to(dtype)
+        info = {"outcome": torch.from_numpy(out.outcome), "success": torch.from_numpy(out.success),
+                "final_obs": final_obs, "episode_return": episode_return,
                 "episode_outcome": torch.from_numpy(out.outcome[done]), "episode_success": torch.from_numpy(out.success[done])}
-        x = out.state
-        n_done = int(np.count_nonzero(done))
+        next_obs = final_obs.clone()
+        n_done = episode_return.shape[0]
         if n_done:  # finished vehicles start again: new launch, plant and held thrust, the new launch's observation
-            x_start, obs_start, plant, hover = self._start_arrays(n_done)
-            x[done] = x_start
-            obs = out.observation.copy()
-            obs[done] = obs_start
-            self._plant[done], self._prev[done] = plant, hover
-            self._t[done] = 0.0
-            self._return[done] = 0.0
-            next_obs = torch.from_numpy(obs).to(dtype)
-        else:
-            next_obs = final_obs.clone()
-        self._x = x
+            restart_episodes(done, self._launch_uniforms(n_done), self._episode_plants(n_done), *self._launch_box,
+                             self._kernel_perch, self._tilt_max_rad, float(self.hover_motor), self._x,
+                             next_obs.numpy(), self._plant, self._prev, self._t, self._return)
         return next_obs, torch.from_numpy(out.reward).to(dtype), torch.from_numpy(done), info
 
 

@@ -36,6 +36,33 @@ def mlp(sizes: tuple[int, ...]) -> nn.Sequential:
     return nn.Sequential(*layers)
 
 
+def transposed_forward(net: nn.Sequential, x: torch.Tensor) -> torch.Tensor:
+    """``net(x)`` (N, out) for inputs x (N, in). Without autograd (the environment's rollouts) it runs on
+    the transposed activations (features, N): each linear layer is ``addmm(b, W, h)``, fused with the
+    ReLU after it into one ``torch._addmm_activation`` call, which on the CPU is faster inside the rollout
+    loop (``docs/benchmarks.md``). For the actor's layers this gives the outputs of ``net(x)`` bit for bit
+    at every batch size tested (a layer of one output, the critic's, does not). With autograd (the
+    learning step) the layers run as they are: ``_addmm_activation`` has no backward, and the
+    transposed products give other round-off in the gradients."""
+    if torch.is_grad_enabled():
+        return net(x)
+    modules = list(net)
+    h, i = x.t(), 0
+    while i < len(modules):
+        layer = modules[i]
+        if isinstance(layer, nn.Linear):
+            bias = layer.bias.unsqueeze(1)
+            if i + 1 < len(modules) and isinstance(modules[i + 1], nn.ReLU):
+                h = torch._addmm_activation(bias, layer.weight, h)
+                i += 2
+                continue
+            h = torch.addmm(bias, layer.weight, h)
+        else:
+            h = layer(h)
+        i += 1
+    return h.t()
+
+
 class Actor(nn.Module):
     """Gaussian policy over the pre-squash action z (see :mod:`perchbench.learning.env`)."""
 
@@ -50,7 +77,7 @@ class Actor(nn.Module):
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
         """Mean of z (N, 4)."""
-        return self.net(obs)
+        return transposed_forward(self.net, obs)
 
     def std(self) -> torch.Tensor:
         return torch.exp(torch.clamp(self.log_std, LOG_STD_MIN, LOG_STD_MAX))
@@ -65,9 +92,10 @@ class Actor(nn.Module):
         """(z, log mu(z|obs)) for a batch of observations."""
         mean = self.forward(obs)
         log_std = torch.clamp(self.log_std, LOG_STD_MIN, LOG_STD_MAX)
+        std = torch.exp(log_std)
         noise = torch.randn(mean.shape, generator=generator, dtype=mean.dtype, device=mean.device)
-        z = mean + torch.exp(log_std) * noise
-        return z, gaussian_log_prob(z, mean, log_std)
+        z = noise.mul_(std).add_(mean)  # mean + std * noise
+        return z, gaussian_log_prob(z, mean, log_std, std)
 
 
 class Critic(nn.Module):
@@ -81,6 +109,14 @@ class Critic(nn.Module):
         return self.net(obs).squeeze(-1)
 
 
-def gaussian_log_prob(z: torch.Tensor, mean: torch.Tensor, log_std: torch.Tensor) -> torch.Tensor:
-    """Sum over the last axis of the diagonal Gaussian log density."""
-    return (-0.5 * ((z - mean) / torch.exp(log_std)) ** 2 - log_std - 0.5 * math.log(2 * math.pi)).sum(-1)
+def gaussian_log_prob(z: torch.Tensor, mean: torch.Tensor, log_std: torch.Tensor,
+                      std: torch.Tensor | None = None) -> torch.Tensor:
+    """Sum over the last axis of the diagonal Gaussian log density,
+    ``sum(-(z - mean)^2 / (2 std^2) - log std - log(2 pi) / 2)``; ``std = exp(log_std)`` if not given."""
+    if std is None:
+        std = torch.exp(log_std)
+    if torch.is_grad_enabled():
+        return (-0.5 * ((z - mean) / std) ** 2 - log_std - 0.5 * math.log(2 * math.pi)).sum(-1)
+    # the same operations in place on one buffer (no gradient to keep)
+    d = (z - mean).div_(std).square_().mul_(-0.5).sub_(log_std).sub_(0.5 * math.log(2 * math.pi))
+    return d.sum(-1)
