@@ -93,6 +93,8 @@ class CollocationSettings:
     replan_keeps_arrival: bool = setting()
     replan_ipopt_max_iter: int = setting(Range(1, 1_000_000))
     replan_fix_first_command: bool = setting()
+    replan_accept_feasible: bool = setting()
+    replan_solution_tolerance: float = setting(POSITIVE)
     guess_terminal_jerk_zero: bool = setting()
     guess_segments: int = setting(Range(1, 50))
     guess_normal_speed_mps: float = setting(POSITIVE)
@@ -251,11 +253,14 @@ class CollocationPlanner(Planner):
         self._lbw, self._ubw, self._lbg, self._ubg = nlp.lbw, nlp.ubw, nlp.lbg, nlp.ubg
         self.n_variables = int(nlp.w.shape[0])
         self.n_constraints = int(nlp.g.shape[0])
-        opts, warm_opts = nlp_parts.ipopt_options(c, self.extra_ipopt_options)
+        opts, launch_warm, replan_warm = nlp_parts.ipopt_options(c, self.extra_ipopt_options)
         problem = {"x": nlp.w, "f": cost, "g": nlp.g, "p": nlp.p}
         self.solver = ca.nlpsol("collocation", "ipopt", problem, opts)
-        # IPOPT's warm-start mode, for the solves that start from a previous solution
-        self._warm_solver = None if warm_opts is None else ca.nlpsol("collocation_warm", "ipopt", problem, warm_opts)
+        # IPOPT's warm-start mode, for the solves that start from a previous solution: a launch from the
+        # previous launch's, a replan (with its iteration cap) from the flight's plan
+        self._warm_solver = None if launch_warm is None else ca.nlpsol("collocation_warm", "ipopt", problem, launch_warm)
+        self._replan_solver = (None if replan_warm is None
+                               else ca.nlpsol("collocation_replan", "ipopt", problem, replan_warm))
         self._g_fun = ca.Function("g", [nlp.w, nlp.p], [nlp.g])
         self._mid_fun = ca.Function("xm", [nlp.w, nlp.p], [tr.mid_states])
         self._guess_planner = None
@@ -388,8 +393,11 @@ class CollocationPlanner(Planner):
         keeps the command continuous anyway. With ``replan_keeps_arrival`` (default) the final time
         is fixed to the arrival time of ``previous`` (the free-final-time problem is flat in T, so a free
         replan drifts in its arrival); when no plan keeps it, the replan fails and the flight keeps its
-        plan. A warm replan stops after ``replan_ipopt_max_iter`` iterations (a failure, not a cold
-        retry: the flight has a plan). With
+        plan. A warm replan stops after ``replan_ipopt_max_iter`` iterations; with
+        ``replan_accept_feasible`` (default) its iterate there is the new plan when it meets every
+        constraint to ``replan_solution_tolerance`` (a feasible plan that is not yet optimal: the next replan
+        continues from it, as in a real-time iteration scheme), else the replan fails (no cold retry:
+        the flight has a plan). With
         ``replan_warm_start`` (default) and a previous plan of this planner, IPOPT starts from that plan's solution shifted in time: the plan's states and
         commands at ``t - t_s`` later (interpolated), its remaining duration, the difference between
         ``state`` and the shifted start faded out along the plan, and its multipliers, in IPOPT's
@@ -419,15 +427,23 @@ class CollocationPlanner(Planner):
         if duration is not None and not float(c["duration_min_s"]) <= remaining <= float(c["duration_max_s"]):
             raise PlanFailed(f"{remaining:.3g} s to the previous arrival, outside [duration_min_s, duration_max_s]")
         # a replan that fails leaves the flight on its plan: no second, cold solve
-        return self._solve_from(launch, x0, warm, duration_s=duration, first_command=first, fallback=False)
+        return self._solve_from(launch, x0, warm, duration_s=duration, first_command=first, fallback=False,
+                                accept_feasible=bool(c["replan_accept_feasible"]),
+                                tolerance=float(c["replan_solution_tolerance"]), replanning=True)
 
     def _solve_from(self, launch: Launch, x0: np.ndarray, warm, duration_s: float | None = None,
-                    first_command: np.ndarray | None = None, fallback: bool = True) -> "CollocationTrajectory":
+                    first_command: np.ndarray | None = None, fallback: bool = True,
+                    accept_feasible: bool = False, tolerance: float | None = None,
+                    replanning: bool = False) -> "CollocationTrajectory":
         """Solve from launch state ``x0``; ``warm`` = (initial point, multipliers (lam_x, lam_g) or None),
         or None for the minsnap guess; ``duration_s``: the final time fixed (None: free);
         ``first_command``: (4,) the commands at t = 0 fixed (None: free); ``fallback``: a failed warm
-        solve is repeated from the minsnap guess (with ``warm_start_fallback``). The trajectory carries
-        its solution (``warm_start``)."""
+        solve is repeated from the minsnap guess (with ``warm_start_fallback``); ``accept_feasible``: a
+        solve stopped at its iteration cap returns its iterate when that meets every constraint to
+        the tolerance (the Solution's status says so); ``tolerance``: the largest constraint violation
+        accepted on re-evaluation (None: ``solution_tolerance``); ``replanning``: a warm start uses the
+        replans' solver (its iteration cap). The trajectory carries its solution
+        (``warm_start``)."""
         if launch.position_m[0] >= self.target.point_m[0]:
             raise PlanFailed(f"launch x = {launch.position_m[0]:.3g} m is not in front of the wall")
         psi0 = self.launch_heading(launch)
@@ -447,9 +463,10 @@ class CollocationPlanner(Planner):
         solver = self.solver
         if warm is not None:
             args["x0"] = warm[0]
-            if warm[1] is not None and self._warm_solver is not None:
+            warm_solver = self._replan_solver if replanning else self._warm_solver
+            if warm[1] is not None and warm_solver is not None:
                 args.update(lam_x0=warm[1][0], lam_g0=warm[1][1])
-                solver = self._warm_solver
+                solver = warm_solver
             source = "warm"
         else:
             args["x0"], source = self.flatness_guess(launch)
@@ -460,7 +477,8 @@ class CollocationPlanner(Planner):
             args["x0"], source = self.flatness_guess(launch)
             source = f"{source} (warm start: {first})"
             sol, status, iters, ok = self._solve(self.solver, args)
-        if not ok:
+        at_cap = accept_feasible and status == "Maximum_Iterations_Exceeded"
+        if not ok and not at_cap:
             raise PlanFailed(f"IPOPT {status} after {iters} iterations (guess: {source})")
         w = np.asarray(sol["x"], float).ravel()
         g = np.asarray(self._g_fun(w, params), float).ravel()
@@ -468,9 +486,11 @@ class CollocationPlanner(Planner):
                          np.max(np.maximum(g - self._ubg, 0.0), initial=0.0),
                          np.max(np.maximum(lbw - w, 0.0), initial=0.0),
                          np.max(np.maximum(w - ubw, 0.0), initial=0.0)))
-        tol = float(self.config["solution_tolerance"])
+        tol = float(self.config["solution_tolerance"] if tolerance is None else tolerance)
         if not np.isfinite(viol) or viol > tol:
             raise PlanFailed(f"IPOPT {status} after {iters} iterations but constraint violation {viol:.3g} > {tol:g}")
+        if not ok:  # stopped at the cap on a feasible iterate
+            status = f"{status} (feasible iterate)"
         blocks = self._unpack(w)
         if self._compressed:
             blocks["Xm"] = np.asarray(self._mid_fun(w, params), float)

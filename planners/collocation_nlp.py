@@ -12,7 +12,7 @@ Each part is one function over an :class:`NlpBuilder`, called in this order by
    indices of the wall and floor bounds that ``plan`` sets per launch;
 4. :func:`add_terminal_constraints` - the perch: p(T), attitude, contact speeds, body rate and thrust;
 5. :func:`collocation_cost` - effort, body-rate (and heading) integral plus the time price;
-6. :func:`ipopt_options` - the ``nlpsol`` options of the solver and of its warm-start variant.
+6. :func:`ipopt_options` - the ``nlpsol`` options of the solver and of its warm-start variants.
 
 Notation: nx the state size (13: p (3, m), v (3, m/s), q (4, homogeneous quaternion w, x, y, z),
 Omega (3, rad/s); 17 with motor states T_1..T_4 (N)), controls u the four motor commands (N), N the
@@ -423,15 +423,16 @@ def collocation_cost(nlp: NlpBuilder, tr: Transcription, model: PlanningModel, t
     return tr.quadrature(integrand_map) + weight_time * t_final
 
 
-def ipopt_options(config: Mapping[str, Any], extra: Mapping[str, Any]) -> tuple[dict, dict | None]:
+def ipopt_options(config: Mapping[str, Any], extra: Mapping[str, Any]) -> tuple[dict, dict | None, dict | None]:
     """``nlpsol`` options: IPOPT with MUMPS on the expanded (SX) graph, from the ``ipopt_*`` settings of
     ``config`` (print_level, max_iter, tol, constr_viol_tol, compl_inf_tol, acceptable_tol,
     acceptable_iter, mu_strategy, mu_init) and ``extra`` (further IPOPT options, applied last).
 
-    Returns (options, warm options): the second puts IPOPT in its warm-start mode (initial point and
-    multipliers from a previous solution, bound pushes 1e-6, no MUMPS scaling, at most
-    ``replan_ipopt_max_iter`` iterations), or is None unless ``config`` has
-    ``warm_start`` and ``warm_start_multipliers``, or ``replan_warm_start``.
+    Returns (options, launch warm options, replan warm options). The warm ones put IPOPT in its
+    warm-start mode (initial point and multipliers from a previous solution, bound pushes 1e-6, no MUMPS
+    scaling): for a launch that starts from the previous launch's solution (None unless ``config`` has
+    ``warm_start`` and ``warm_start_multipliers``), and for a replan, which also stops after
+    ``replan_ipopt_max_iter`` iterations (None unless ``config`` has ``replan_warm_start``).
     """
     c = config
     opts = {
@@ -452,17 +453,20 @@ def ipopt_options(config: Mapping[str, Any], extra: Mapping[str, Any]) -> tuple[
         },
     }
     opts["ipopt"].update(extra)
-    if not ((c["warm_start"] and c["warm_start_multipliers"]) or c.get("replan_warm_start", False)):
-        return opts, None
-    warm_opts = {**opts, "ipopt": {**opts["ipopt"], "warm_start_init_point": "yes",
-                                   "warm_start_bound_push": 1e-6, "warm_start_mult_bound_push": 1e-6,
-                                   "warm_start_slack_bound_push": 1e-6,
-                                   # near the solution MUMPS's own scaling costs more than it saves
-                                   "mumps_permuting_scaling": 0, "mumps_scaling": 0,
-                                   "max_iter": min(int(c["ipopt_max_iter"]),
-                                                   int(c.get("replan_ipopt_max_iter", c["ipopt_max_iter"])))}}
-    warm_opts["ipopt"].update(extra)
-    return opts, warm_opts
+
+    def warm(max_iter: int) -> dict:
+        w = {**opts, "ipopt": {**opts["ipopt"], "warm_start_init_point": "yes",
+                               "warm_start_bound_push": 1e-6, "warm_start_mult_bound_push": 1e-6,
+                               "warm_start_slack_bound_push": 1e-6,
+                               # near the solution MUMPS's own scaling costs more than it saves
+                               "mumps_permuting_scaling": 0, "mumps_scaling": 0, "max_iter": max_iter}}
+        w["ipopt"].update(extra)
+        return w
+
+    launch_warm = warm(int(c["ipopt_max_iter"])) if c["warm_start"] and c["warm_start_multipliers"] else None
+    replan_warm = (warm(min(int(c["ipopt_max_iter"]), int(c.get("replan_ipopt_max_iter", c["ipopt_max_iter"]))))
+                   if c.get("replan_warm_start", False) else None)
+    return opts, launch_warm, replan_warm
 
 
 def _collocation_coefficients(tau: np.ndarray):

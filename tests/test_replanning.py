@@ -109,16 +109,18 @@ def _setup(name: str, config: dict | None = None):
     ("minsnap", None, 1e-9),
     ("rl", {"aim_corrections": 0}, 5e-6),
     ("rl", None, 2e-3),
-    ("collocation", {"ipopt_tol": 1e-10}, 1.5e-2),
+    ("collocation", {"ipopt_tol": 1e-10, "replan_ipopt_max_iter": 50}, 1.5e-2),
+    ("collocation", None, 3.5e-2),
 ])
 def test_a_replan_from_the_reference_reproduces_the_remainder(name, config, tol_m):
     """From the plan's own state at a replan time (a knot of the rl rollout), each planner's replan is the
     rest of its plan. minsnap exactly (same arrival, same boundary values); rl, when the rollout is not
     re-aimed, on its knots exactly and to 1e-6 m inside its first 10 ms (a rollout's first knot takes
     its command as the thrust, not the mean over both sides; re-aiming from the new start may improve
-    the aim a little); collocation to the error
-    of its transcription on a grid of the same number of intervals over the shorter horizon (with a tight
-    solver tolerance: at IPOPT's default the flat final-time direction alone moves the plan by cm)."""
+    the aim a little); collocation, solved to a tight tolerance, to the error of its transcription on
+    a grid of the same number of intervals over the shorter horizon, and at its defaults (tolerance
+    1e-3, where the flat final-time direction alone moves the plan by cm; at most 3 iterations) to
+    3.5 cm."""
     planner = _setup(name, config)
     for launch in LAUNCHES.generate(3, 11):
         plan = ShiftedTrajectory(planner.plan(launch), 0.0)
@@ -157,6 +159,29 @@ def test_collocation_replans_warm_start_fast_and_keep_their_first_command():
     old_u = plan.plan.warm_start["solution"].control(np.array([t0]))[0]
     np.testing.assert_allclose(new.plan.warm_start["solution"].controls[0], old_u, atol=1e-9)
     np.testing.assert_allclose(new.sample(t0).acceleration_mps2, plan.sample(t0).acceleration_mps2, atol=5e-3)
+
+
+def test_collocation_replan_at_its_iteration_cap_is_used_when_feasible():
+    """A warm replan from a state off the plan, stopped after one IPOPT iteration: with
+    ``replan_accept_feasible`` its iterate is the plan when it meets every constraint to
+    ``replan_solution_tolerance`` (re-evaluated: the Solution's violation), and the plan starts at the
+    state; without it, or with a tolerance the iterate misses, the replan fails."""
+    config = {"replan_ipopt_max_iter": 1, "replan_solution_tolerance": 1e-2}
+    planner = _setup("collocation", config)
+    plan = ShiftedTrajectory(planner.plan(LAUNCHES.generate(2, 11)[1]), 0.0)
+    x = reference_state(VEHICLE, plan, 0.3)
+    x[0:3] += [0.0, 0.01, -0.01]
+    x[3:6] += [0.02, 0.0, 0.0]
+    new = planner.replan(x, 0.3, plan)
+    solution = planner.last_solution
+    assert solution.status == "Maximum_Iterations_Exceeded (feasible iterate)" and solution.iterations == 1
+    assert 0.0 < solution.max_violation <= 1e-2
+    np.testing.assert_allclose(new.sample(0.0).position_m, x[0:3], atol=1e-2)
+    for strict in ({**config, "replan_accept_feasible": False}, {**config, "replan_solution_tolerance": 1e-9}):
+        planner = _setup("collocation", strict)
+        plan = ShiftedTrajectory(planner.plan(LAUNCHES.generate(2, 11)[1]), 0.0)
+        with pytest.raises(PlanFailed, match="Maximum_Iterations_Exceeded"):
+            planner.replan(x, 0.3, plan)
 
 
 def test_minsnap_replan_keeps_the_arrival_or_fails():
