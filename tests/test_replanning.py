@@ -7,9 +7,6 @@ from __future__ import annotations
 
 import csv
 import json
-import os
-import signal
-import subprocess
 import sys
 import time
 from pathlib import Path
@@ -18,11 +15,11 @@ import numpy as np
 import pytest
 
 from perchbench.cli import main
-from perchbench.launches import Target, load_launch_set
+from perchbench.launches import load_launch_set
 from perchbench.model import State
 from perchbench.planning import PlanFailed, Planner
 from perchbench.registry import planner_class, tracker_class
-from perchbench.replanning import (ReplanRecord, ReplanSettings, Replanner, parse_latency, predicted_state,
+from perchbench.replanning import (ReplanSettings, Replanner, parse_latency, predicted_state,
                                    reference_state)
 from perchbench.results import TIMING_COLUMNS, read_flight, read_results
 from perchbench.scenario import load_scenario
@@ -30,6 +27,7 @@ from perchbench.simulation import SimulationConfig, fly
 from perchbench.trajectory import ShiftedTrajectory
 from perchbench.vehicle import load_vehicle
 from perchbench.errors import UserInputError
+from run_helpers import kill_after_lines
 
 VEHICLE = load_vehicle("default")
 LAUNCHES = load_launch_set("paper")
@@ -402,17 +400,8 @@ def test_sigkill_then_resume_gives_the_same_results(replanned, tmp_path, capsys)
     out = tmp_path / "killed"
     cmd = [sys.executable, "-m", "perchbench.cli", *ARGS, "--out", str(out), "--workers", "1", "--batch-size", "1",
            "--save-flights"]
-    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     results = out / "results.csv"
-    deadline = time.monotonic() + 300
-    while time.monotonic() < deadline:
-        if results.is_file() and len(results.read_text().splitlines()) >= 3:
-            break
-        if proc.poll() is not None:
-            break
-        time.sleep(0.05)
-    os.kill(proc.pid, signal.SIGKILL)
-    proc.wait()
+    kill_after_lines(cmd, results, 3, timeout_s=300)
     assert 0 < len(_rows(results)) < 16, "the run must have been killed half way"
     assert main(["compare", "--resume", str(out), "--replan", "10", "--quiet"]) == 2
     assert "overrides" in capsys.readouterr().err

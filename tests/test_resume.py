@@ -6,17 +6,14 @@ from __future__ import annotations
 
 import csv
 import json
-import os
-import signal
-import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
 
 from perchbench.cli import main
 from perchbench.results import TIMING_COLUMNS, read_results
+from run_helpers import kill_after_lines
 
 ARGS = ["compare", "--planners", "minsnap", "--trackers", "pd-geometric", "--scenarios", "nominal,noise",
         "--n", "6", "--seed", "3", "--quiet"]
@@ -44,17 +41,8 @@ def test_workers_give_the_serial_results(reference, tmp_path):
 def test_sigkill_then_resume_gives_the_same_file(reference, tmp_path, capsys):
     out = tmp_path / "killed"
     cmd = [sys.executable, "-m", "perchbench.cli", *ARGS, "--out", str(out), "--workers", "1", "--batch-size", "2"]
-    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     results = out / "results.csv"
-    deadline = time.monotonic() + 120
-    while time.monotonic() < deadline:
-        if results.is_file() and len(results.read_text().splitlines()) >= 2:  # header + a task's rows
-            break
-        if proc.poll() is not None:
-            break
-        time.sleep(0.05)
-    os.kill(proc.pid, signal.SIGKILL)
-    proc.wait()
+    kill_after_lines(cmd, results, 2, timeout_s=120)  # header + a task's rows
     partial = _rows(results)
     assert 0 < len(partial) < 12, "the run must have been killed half way"
     read_results(results)  # commits are atomic: what a kill leaves passes the strict reader
