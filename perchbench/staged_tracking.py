@@ -4,6 +4,11 @@ Both fly the plan in two stages (the paper's Section IV): stage II follows the r
 once per batch on the control clock (:class:`perchbench.reference.ReferenceTable`); at the first tick
 where the distance to the wall along x, ``d_x = x*_x - x_x``, is below ``epsilon_m`` (eq.
 switching_condition) a flight switches to stage III, the perch attitude ``R_P``, and stays there.
+With ``switch_window_s > 0`` the switch also waits until the flight time is within that window of the
+plan's end (or past it): a plan may come close to the wall and leave it again (a trained policy that
+reaches the wall too slowly turns back and comes round for a second approach), and latching the perch
+attitude at the first close pass would fly the vehicle into the floor. ``0`` is eq.
+switching_condition alone.
 :class:`StagedReferenceTracker` holds the table and the switch; a subclass implements ``command``
 with the batched rotation helpers below.
 
@@ -87,11 +92,14 @@ class StagedTrackerSettings(TrackerSettings):
             (else flatness).
         switch_offset_decay_s: time constant (s) of the acceleration offset that keeps the command
             continuous across a plan switch (module docstring); 0 = none.
+        switch_window_s: stage III only within this time (s) of the plan's end or after it (module
+            docstring); 0 = at any time.
     """
 
     epsilon_m: float = setting(NON_NEGATIVE)
     use_plan_attitude: bool = setting()
     switch_offset_decay_s: float = setting(NON_NEGATIVE)
+    switch_window_s: float = setting(NON_NEGATIVE)
 
 
 class StagedReferenceTracker(Tracker):
@@ -161,10 +169,15 @@ class StagedReferenceTracker(Tracker):
         """Stage per flight (N,): 2 = path following, 3 = perch attitude."""
         return self._stage.copy()
 
-    def _update_stage(self, position_m: np.ndarray) -> np.ndarray:
-        """Apply eq. switching_condition; returns the (N,) mask of flights in stage III."""
+    def _update_stage(self, position_m: np.ndarray, t_s: float) -> np.ndarray:
+        """Apply eq. switching_condition at flight time ``t_s`` (within ``switch_window_s`` of each plan's
+        end where that is > 0); returns the (N,) mask of flights in stage III."""
         d_x = self.target.point_m[0] - position_m[:, 0]
-        self._stage = np.where((self._stage == STAGE_PERCH) | (d_x < self.epsilon_m), STAGE_PERCH, STAGE_PATH)
+        close = d_x < self.epsilon_m
+        window = float(self.config["switch_window_s"])
+        if window > 0:
+            close &= t_s >= self.table.duration_s - window
+        self._stage = np.where((self._stage == STAGE_PERCH) | close, STAGE_PERCH, STAGE_PATH)
         return self._stage == STAGE_PERCH
 
     def _reference(self, t_s: float):

@@ -188,11 +188,29 @@ def test_stage_three_is_sticky_and_per_flight(name):
     eps = tracker.epsilon_m
     tracker.reset([hover, hover], [launch_on(hover, 0), launch_on(hover, 1)], 1.0)
     near = State.hover(VEHICLE, np.array([[-0.5 * eps, 0.0, 0.0], [-1.0, 0.0, 0.0]]))
-    tracker.command(0.0, near)
+    tracker.command(0.9, near)
     np.testing.assert_array_equal(tracker.stage(), [3, 2])
     far = State.hover(VEHICLE, np.array([[-1.0, 0.0, 0.0], [-2.0 * eps, 0.0, 0.0]]))
-    tracker.command(0.002, far)
+    tracker.command(0.902, far)
     np.testing.assert_array_equal(tracker.stage(), [3, 2])
+
+
+@pytest.mark.parametrize("name", sorted(TRACKERS))
+def test_stage_three_waits_for_the_end_of_the_plan(name):
+    """Close to the wall early in a plan (a pass that turns back) keeps stage II; within switch_window_s of
+    the plan's end the same position switches, and with switch_window_s = 0 it switches at once."""
+    hover = PiecewisePolynomialTrajectory(np.array([0.0, 2.0]), np.array([[[-1.0, 0], [0.0, 0], [0.0, 0]]]))
+    windowed = TRACKERS[name](VEHICLE, TARGET, {"switch_window_s": 0.5})
+    at_once = TRACKERS[name](VEHICLE, TARGET, {"switch_window_s": 0.0})
+    for tracker in (windowed, at_once):
+        tracker.reset([hover], [launch_on(hover, 0)], 2.0)
+    near = State.hover(VEHICLE, np.array([[-0.5 * windowed.epsilon_m, 0.0, 0.0]]))
+    windowed.command(1.49, near)
+    at_once.command(1.49, near)
+    np.testing.assert_array_equal(windowed.stage(), [2])
+    np.testing.assert_array_equal(at_once.stage(), [3])
+    windowed.command(1.5, near)
+    np.testing.assert_array_equal(windowed.stage(), [3])
 
 
 @pytest.mark.parametrize("name", sorted(TRACKERS))

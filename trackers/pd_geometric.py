@@ -202,7 +202,7 @@ class PDGeometricTracker(StagedReferenceTracker):
             omega_ref = matvec(transpose(r_c) @ r_ref, omega_ref)
 
         # stage II -> III
-        perch = self._update_stage(x)
+        perch = self._update_stage(x, t_s)
         if np.any(perch):
             r_p = (tilt_to_thrust_axis(r_ref, np.broadcast_to([-1.0, 0.0, 0.0], f.shape)) if self.attitude_from_plan
                    else perch_attitudes(yaw_ref))

@@ -127,7 +127,7 @@ class SE3Tracker(StagedReferenceTracker):
             omega_d, domega_d = matvec(rel, omega_d), matvec(rel, domega_d)
 
         # stage II -> III
-        perch = self._update_stage(x)
+        perch = self._update_stage(x, t_s)
         if np.any(perch):
             r_d = np.where(perch[:, None, None], perch_attitudes(yaw_d), r_d)
             omega_d = np.where(perch[:, None], 0.0, omega_d)
