@@ -258,6 +258,8 @@ class MinSnapQP:
             eps_abs=settings.eps_abs, eps_rel=settings.eps_rel, max_iter=settings.max_iter,
             polishing=settings.polish, check_termination=settings.check_termination, verbose=False,
         )
+        self._rho0 = float(self._osqp.settings.rho)
+        """OSQP's step size at set-up; adaptive rho changes it during a solve, and each solve starts from it."""
         self._status_solved = int(osqp.SolverStatus.OSQP_SOLVED)
         self._status_infeasible = {int(osqp.SolverStatus.OSQP_PRIMAL_INFEASIBLE),
                                    int(osqp.SolverStatus.OSQP_PRIMAL_INFEASIBLE_INACCURATE)}
@@ -316,8 +318,11 @@ class MinSnapQP:
         """OSQP at ``duration`` (s): (coefficients (n,) or None when the QP is infeasible, OSQP result).
 
         ``warm``: closed-form coefficients (n,) to start from (with their KKT multipliers), or None to
-        start from OSQP's previous solution. Raises PlanFailed when OSQP does not converge or its
-        solution misses the equality rows by more than 1e-6 (relative)."""
+        start from OSQP's previous solution. Every solve starts at the set-up step size rho (adaptive
+        rho leaves the last solve's value behind), so with ``warm`` a solve depends on nothing but its
+        problem: a flight's plans do not depend on what the same planner solved before. Raises
+        PlanFailed when OSQP does not converge or its solution misses the equality rows by more than
+        1e-6 (relative)."""
         pw = np.array([1.0, duration, duration * duration, duration ** 3])
         m_eq = self.m_eq
         b = pw @ prob.rhs_pow
@@ -325,6 +330,7 @@ class MinSnapQP:
         l[:m_eq] = b
         u[:m_eq] = b
         self._osqp.update(l=l, u=u)
+        self._osqp.update_settings(rho=self._rho0)
         if warm is not None:
             y = np.zeros(len(l))
             y[:m_eq] = pw @ prob.dual_pow

@@ -333,6 +333,32 @@ def test_floor_rows_are_real_qp_inequalities(vehicle, launch_set, launches):
         np.testing.assert_allclose(traj.derivative(T, order)[0], end[order], atol=1e-6)
 
 
+def test_an_osqp_solve_does_not_depend_on_the_solves_before_it(vehicle, launch_set, launches):
+    """With active floor rows OSQP iterates and adapts its step size; a solve after others on the same
+    planner takes the same iterations to the same bits as on a fresh one (a replan's result must not
+    depend on which flights its worker planned before)."""
+    config = {"floor_clearance_m": 0.6}
+
+    def solve(planner, launch, duration):
+        prob = planner._problem(*planner.boundary_conditions(launch))
+        closed, inactive = planner._closed_form(prob, [duration])
+        assert not inactive[0]
+        x, res = planner._qp.osqp_solve(prob, duration, closed[0])
+        return x, res.info.iter
+
+    fresh = MinSnapPlanner(vehicle, launch_set.target, config)
+    fresh.setup()
+    x_fresh, iters_fresh = solve(fresh, launches[0], 3.0)
+    used = MinSnapPlanner(vehicle, launch_set.target, config)
+    used.setup()
+    for la, duration in ((launches[1], 3.4), (launches[2], 2.8), (launches[3], 3.2)):
+        solve(used, la, duration)
+    x_used, iters_used = solve(used, launches[0], 3.0)
+    assert iters_fresh > 1
+    assert iters_used == iters_fresh
+    np.testing.assert_array_equal(x_used, x_fresh)
+
+
 def test_without_inequalities_the_plan_is_the_closed_form(vehicle, launch_set, launches):
     p = MinSnapPlanner(vehicle, launch_set.target, {"wall_constraint": False, "floor_constraint": False})
     p.setup()
