@@ -17,9 +17,9 @@ from pathlib import Path
 from perchbench.cli import main
 from perchbench.reports.tables import wilson_interval
 
-FACTORS = {
-    "mass+15%": "mass_scale = 1.15\n",
-    "inertia+20%": "inertia_scale = 1.20\n",
+FACTORS = {  # scenario names: letters, digits and _ . + = ; : , @ - (perchbench.scenario)
+    "mass+15pct": "mass_scale = 1.15\n",
+    "inertia+20pct": "inertia_scale = 1.20\n",
     "lag-30ms": "motor_time_constant_s = 0.03\n",
     "delay-10ms": "actuation_delay_s = 0.01\n",
 }

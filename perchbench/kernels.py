@@ -219,6 +219,7 @@ def transition_kernel(x_all, z_all, t_all, perch, env, p, plant, prev_applied, o
     floor_z, x_min, yz_half, rate_max = env.bounds
     w1, w2, w3, w_action_rate, w_body_rate = env.w1, env.w2, env.w3, env.w_action_rate, env.w_body_rate
     contact_bonus, k_e, k_att, k_vn, k_vt, k_rate = env.contact_bonus, env.k_e, env.k_att, env.k_vn, env.k_vt, env.k_rate
+    success_bonus = env.success_bonus
     v_star, crash_penalty, k_progress, gamma_shaping = (env.target_normal_speed_mps, env.crash_penalty, env.k_progress,
                                                          env.gamma_shaping)
     error_max, pitch_max, normal_max = env.contact_error_max_m, env.pitch_error_max_deg, env.normal_speed_max_mps
@@ -292,6 +293,8 @@ def transition_kernel(x_all, z_all, t_all, perch, env, p, plant, prev_applied, o
                 reward += (contact_bonus - k_e * min(err / 0.1, 3.0) - k_att * thrust_axis_error_rad(c8, c11, c14) / 0.35
                            - k_vn * min(abs(c3 - v_star), 2.0) - k_vt * min(vt, 2.0) - k_rate * min(rate_c / 10.0, 2.0))
                 success = judge_contact(err, pitch_deg_of(c8, c14), c3, error_max, pitch_max, normal_max) == 0
+                if success:
+                    reward += success_bonus
             code = classify_step(xn, perch, bounds, crossed)
             if code == 0 and t_all[i] + dt >= max_time - 1e-9:
                 code = 5

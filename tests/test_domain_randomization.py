@@ -116,11 +116,36 @@ def test_smoothness_terms_of_the_reward():
                                atol=1e-12)
 
 
+def test_success_bonus_is_paid_exactly_on_contacts_that_meet_the_criteria():
+    """success_bonus adds itself to the reward of the steps whose contact the task rules judge a success and
+    to no other step; states just before the wall, pitched from 0 to 90 degrees, give both kinds."""
+    vehicle = load_vehicle("default")
+    n = 40
+    pitch = np.radians(np.linspace(0.0, 90.0, n))
+    rot = np.zeros((n, 3, 3))
+    rot[:, 0, 0], rot[:, 0, 2], rot[:, 1, 1], rot[:, 2, 0], rot[:, 2, 2] = (np.cos(pitch), -np.sin(pitch), 1.0,
+                                                                            np.sin(pitch), np.cos(pitch))  # b_z -> -x
+    x = np.zeros((n, 22))
+    x[:, 0], x[:, 3] = -0.004, 1.0                     # 4 mm before the wall at 1 m/s: crosses in this step
+    x[:, 6:15] = rot.reshape(n, 9)
+    x[:, 18:22] = vehicle.hover_thrust_n / 4
+    z = torch.zeros(n, 4, dtype=torch.float64)
+    out = {}
+    for bonus in (0.0, 7.5):
+        env = PerchEnv(vehicle, n, EnvConfig.from_dict({"success_bonus": bonus}), dtype=torch.float64)
+        out[bonus] = env.transition_full(torch.tensor(x), z, torch.zeros(n, dtype=torch.float64))
+    success = out[0.0][3].numpy().astype(bool)
+    assert 0 < success.sum() < n                      # some contacts pitched too little, some perched
+    np.testing.assert_array_equal(out[7.5][3].numpy(), out[0.0][3].numpy())
+    np.testing.assert_allclose(out[7.5][1].numpy() - out[0.0][1].numpy(), 7.5 * success, atol=1e-12)
+
+
 @pytest.mark.parametrize("key, value, needle", [
     ("mass_scale_range", [0.0, 1.2], "mass_scale_range must be"),
     ("inertia_scale_range", [1.3, 1.1], "low <= high"),
     ("actuation_delay_range_s", [0.0, 0.02], "at most one control period"),
     ("w_action_rate", -1.0, "w_action_rate must be >= 0"),
+    ("success_bonus", -1.0, "success_bonus must be >= 0"),
 ])
 def test_bad_ranges_are_one_line_errors(key, value, needle):
     with pytest.raises(UserInputError, match=needle):

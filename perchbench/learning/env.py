@@ -35,7 +35,11 @@ Terminal terms (additions to the paper, each for a reason):
   ``+contact_bonus`` minus penalties on the contact error (``k_e min(e / 0.1, 3)``), the
   thrust-axis error (``k_att att / 0.35``, not saturated so that it pulls from any attitude), the
   deviation of the normal speed from
-  ``target_normal_speed_mps`` (``k_vn min(|v_n - v*|, 2)``), the tangential speed and the body rates.
+  ``target_normal_speed_mps`` (``k_vn min(|v_n - v*|, 2)``), the tangential speed and the body rates,
+  plus ``success_bonus`` (0 by default) when the contact meets the success criteria of
+  ``perchbench.task.judge_contact``: the graded terms pull towards a good contact, the bonus makes the
+  criteria themselves worth reaching (a contact 9 degrees short of upright otherwise earns almost
+  as much as a perfect one).
   Without it the reward has no notion of perching (the paper's running cost alone is minimised by any
   fast crossing); the saturations keep every contact better than a crash, so the gradient always points
   to the wall.
@@ -121,6 +125,7 @@ class EnvConfig:
     w3: float = 0.1
     # terminal terms (see the module docstring)
     contact_bonus: float = 10.0
+    success_bonus: float = 0.0
     k_e: float = 4.0
     k_att: float = 2.0
     k_vn: float = 2.0
@@ -157,7 +162,7 @@ class EnvConfig:
         if float(cfg.actuation_delay_range_s[1]) > cfg.dt_s:
             raise UserInputError(f"{where}: actuation_delay_range_s may reach at most one control period dt_s = "
                                  f"{cfg.dt_s:g} s, got {cfg.actuation_delay_range_s}")
-        for key in ("w_action_rate", "w_body_rate", "action_body_rate_max_radps", "action_angular_acceleration_max_radps2"):
+        for key in ("success_bonus", "w_action_rate", "w_body_rate", "action_body_rate_max_radps", "action_angular_acceleration_max_radps2"):
             if getattr(cfg, key) < 0:
                 raise UserInputError(f"{where}: {key} must be >= 0, got {getattr(cfg, key)}")
         if not 0 <= cfg.action_thrust_margin < 0.5:

@@ -30,6 +30,7 @@ class EnvParameters(NamedTuple):
     w2: float
     w3: float
     contact_bonus: float
+    success_bonus: float
     k_e: float
     k_att: float
     k_vn: float
@@ -56,7 +57,7 @@ def env_parameters(vehicle, config, hover_motor: float, criteria: SuccessCriteri
     bounds = Bounds(f(c.floor_z), f(c.box_x_min), f(c.box_yz_max), f(c.max_body_rate_radps))
     return EnvParameters(
         f(vehicle.thrust_min_n), f(vehicle.thrust_max_n), f(hover_motor), f(c.dt_s), c.integrator == "rk4",
-        f(c.max_time_s), bounds, f(c.w1), f(c.w2), f(c.w3), f(c.contact_bonus), f(c.k_e), f(c.k_att), f(c.k_vn),
+        f(c.max_time_s), bounds, f(c.w1), f(c.w2), f(c.w3), f(c.contact_bonus), f(c.success_bonus), f(c.k_e), f(c.k_att), f(c.k_vn),
         f(c.k_vt), f(c.k_rate), f(c.target_normal_speed_mps), f(c.crash_penalty), f(c.k_progress),
         f(c.gamma_shaping), f(c.w_action_rate), f(c.w_body_rate), f(c.action_thrust_margin),
         f(c.action_body_rate_max_radps), f(c.action_angular_acceleration_max_radps2),

@@ -1,0 +1,24 @@
+"""The benchmark scripts whose tables the docs quote still run: a tiny seeded run of each prints its table."""
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.mark.slow
+def test_hybrid_against_direct_prints_one_row_per_scenario(tmp_path):
+    """Every scenario the script writes (the four mismatch factors as TOML files, the presets) is accepted by
+    ``perchbench compare``, and the table has a row per scenario with its interval."""
+    out = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "bench_hybrid_vs_direct.py"), "--n", "2",
+                          "--seed", "3", "--vehicles", "default", "--trackers", "pd-geometric", "--workers", "1",
+                          "--out", str(tmp_path / "hybrid")], capture_output=True, text=True, timeout=600, cwd=ROOT)
+    assert out.returncode == 0, out.stderr[-2000:]
+    rows = [line for line in out.stdout.splitlines() if line.startswith("| default |")]
+    scenarios = {row.split("|")[2].strip() for row in rows}
+    assert scenarios == {"nominal", "mass+15pct", "inertia+20pct", "lag-30ms", "delay-10ms", "mismatch", "latency",
+                         "noise", "wind"}
+    assert all(row.rstrip().endswith("% |") and "/2 |" in row for row in rows)
