@@ -87,10 +87,13 @@ class Flight:
 
 
 def fly(planner: str, tracker: str = "pd-geometric", launch: Launch | int | None = None, scenario: str = "nominal",
-        vehicle: str = "default", seed: int = 0, *, launches: str = "paper", **settings) -> Flight:
-    """Plan and fly one launch. ``launch``: a :class:`Launch`, an index into the ``launches`` set drawn
-    with ``seed``, or None for its first launch. Settings as in :func:`run` (``replan={"hz": 25}``
-    replans during the flight, ``docs/replanning.md``)."""
+        vehicle: str = "default", seed: int = 0, *, launches: str = "paper", n: int | None = None,
+        **settings) -> Flight:
+    """Plan and fly one launch. ``launch``: a :class:`Launch`, an index into the ``launches`` set of ``n``
+    launches drawn with ``seed``, or None for its first launch. A launch depends on the size of the set
+    it is drawn in (:meth:`perchbench.launches.LaunchSet.generate`): pass a run's ``--n`` as ``n`` to fly
+    the launch of its row ``launch``; None draws a set of ``launch + 1``. Settings as in :func:`run`
+    (``replan={"hz": 25}`` replans during the flight, ``docs/replanning.md``)."""
     import numpy as np
     import pandas as pd
 
@@ -115,7 +118,10 @@ def fly(planner: str, tracker: str = "pd-geometric", launch: Launch | int | None
         index = 0 if launch is None else int(launch)
         if index < 0:
             raise UserInputError(f"launch index must be >= 0, got {index}")
-        launch = launch_set.generate(index + 1, seed)[index]
+        size = index + 1 if n is None else int(n)
+        if index >= size:
+            raise UserInputError(f"launch index {index} is not in a set of n = {size} launches; allowed: 0 to {size - 1}")
+        launch = launch_set.generate(size, seed)[index]
     sc = load_scenario(scenario)
     plan_obj = planner_class(planner)(veh, target, overrides.get(planner))
     track = tracker_class(tracker)(veh, target, overrides.get(tracker))

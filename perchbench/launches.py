@@ -18,7 +18,11 @@ A TOML file defines another set::
     floor_z = -1.5                      # default: 1.5 m below the perch point
 
 Draws use ``numpy.random.Generator(PCG64(seed))`` in a fixed order (positions, velocities, tilt angle,
-tilt axis azimuth), so the same seed gives the same launches on any machine.
+tilt axis azimuth), so the same seed gives the same launches on any machine. Each quantity is drawn
+for all n launches before the next, so launch i depends on n as well as on the seed: its position is
+the same in every set of the seed, its velocity and attitude are not (``--n 100`` is not the first 100
+launches of ``--n 1000``). A run's launches are those of its ``--n``; ``perchbench.fly(..., n=N)``
+draws the same set.
 """
 
 from __future__ import annotations

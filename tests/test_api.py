@@ -44,9 +44,17 @@ def test_run_gives_the_cli_rows(tmp_path):
 
 
 def test_fly_gives_the_row_of_run():
+    """Row 1 of a 3-launch run: its launch is drawn in a set of 3 (``n``), not of 2."""
     import perchbench
-    row = perchbench.run(planners="minsnap", scenarios="mismatch", n=3, seed=5).iloc[2]
-    flight = perchbench.fly("minsnap", "pd-geometric", launch=2, scenario="mismatch", seed=5)
+    row = perchbench.run(planners="minsnap", scenarios="mismatch", n=3, seed=5).iloc[1]
+    flight = perchbench.fly("minsnap", "pd-geometric", launch=1, scenario="mismatch", seed=5, n=3)
+    for column in ("vx0", "vy0", "vz0"):
+        assert flight.metrics[column] == pytest.approx(row[column], abs=1e-8), column
+    smaller = perchbench.fly("minsnap", "pd-geometric", launch=1, scenario="mismatch", seed=5)
+    assert smaller.metrics["x0"] == pytest.approx(row["x0"], abs=1e-8)
+    assert abs(smaller.metrics["vx0"] - row["vx0"]) > 1e-3
+    with pytest.raises(perchbench.errors.UserInputError, match="not in a set of n = 3"):
+        perchbench.fly("minsnap", launch=3, n=3)
     assert flight.metrics["reason"] == row["reason"]
     for column in ("contact_y_cm", "contact_z_cm", "pitch_deg", "time_to_contact_s", "x0"):
         if column in flight.metrics:
