@@ -49,6 +49,7 @@ from perchbench.config import merge_config
 from perchbench.errors import RunFault, UserInputError
 from perchbench.executors import (EXECUTORS, RAY_CONNECT_TIMEOUT_S, TaskError, WorkerDied, check_executor,
                                   check_ray_address, run_tasks)
+from perchbench.folder_lock import locked_folder
 from perchbench.launches import MAX_LAUNCHES, load_launch_set
 from perchbench.metrics import SuccessCriteria
 from perchbench.registry import planner_class, tracker_class
@@ -363,24 +364,26 @@ class Harness:
         Raises :class:`UserInputError` when a resumed folder's files fail their check (nothing is
         changed then), and :class:`RunFault` on a fault during the run (every row computed before it
         is in ``results.csv``)."""
-        existing = self._rows_to_keep()
         self._prepare_out()
-        writer = self._open_results(existing)
-        done = self._completed_keys(existing)
-        tasks = self.tasks(done)
-        bar = tqdm(total=sum(len(t.launches) for t in tasks), desc="launches", disable=not self.spec.progress,
-                   leave=False)
-        try:
-            with closing(run_tasks(tasks, self.spec)) as finished:
-                for count, (task, result) in enumerate(finished, start=1):
-                    self._commit(task, result, writer, done)
-                    bar.update(len(task.launches))
-                    bar.set_postfix_str(f"tasks {count}/{len(tasks)}")
-            self._finish(writer)
-        except (OSError, FlightWriteFault, WorkerDied, TaskError) as err:
-            raise RunFault(self._fault_message(err, len(writer))) from err
-        finally:
-            bar.close()
+        with locked_folder(self.out):  # one writer per folder (perchbench.folder_lock)
+            existing = self._rows_to_keep()
+            self._clear_old_flights()
+            writer = self._open_results(existing)
+            done = self._completed_keys(existing)
+            tasks = self.tasks(done)
+            bar = tqdm(total=sum(len(t.launches) for t in tasks), desc="launches", disable=not self.spec.progress,
+                       leave=False)
+            try:
+                with closing(run_tasks(tasks, self.spec)) as finished:
+                    for count, (task, result) in enumerate(finished, start=1):
+                        self._commit(task, result, writer, done)
+                        bar.update(len(task.launches))
+                        bar.set_postfix_str(f"tasks {count}/{len(tasks)}")
+                self._finish(writer)
+            except (OSError, FlightWriteFault, WorkerDied, TaskError) as err:
+                raise RunFault(self._fault_message(err, len(writer))) from err
+            finally:
+                bar.close()
         return self.out
 
     def _rows_to_keep(self) -> list[dict]:
@@ -398,11 +401,18 @@ class Harness:
         try:
             self.out.mkdir(parents=True, exist_ok=True)
             (self.out / "flights").mkdir(exist_ok=True)
-            if not self.spec.resume:
-                for old in (self.out / "flights").glob("*.csv"):
-                    old.unlink()
         except OSError as err:
             raise UserInputError(f"cannot create the results folder {self.out}: {err.strerror or err}") from None
+
+    def _clear_old_flights(self) -> None:
+        """A new run (not a resume) on a folder it may overwrite removes the flight files there."""
+        if self.spec.resume:
+            return
+        try:
+            for old in (self.out / "flights").glob("*.csv"):
+                old.unlink()
+        except OSError as err:
+            raise UserInputError(f"cannot clear the flight files of {self.out}: {err.strerror or err}") from None
 
     def _open_results(self, existing: list[dict]) -> ResultsWriter:
         """Commit ``results.csv`` with the kept rows and write ``config.json``; a fault here ends the run

@@ -67,3 +67,28 @@ def test_resume_flags_must_agree(reference, tmp_path, capsys):
     assert main(["compare", "--resume", str(reference), "--n", "6", "--seed", "3", "--quiet"]) == 0
     assert _rows(reference / "results.csv") == before
     assert main(["run", "--resume", str(tmp_path / "nothing"), "--quiet"]) == 2
+
+
+def test_a_folder_being_written_is_refused(reference, tmp_path, capsys):
+    """While another process holds a results folder (a run still writing it), --resume and --force on it
+    are one-line errors that leave it as it is; once the holder is gone the resume runs."""
+    import fcntl
+    import os
+    import shutil
+
+    out = tmp_path / "busy"
+    shutil.copytree(reference, out)
+    before = (out / "results.csv").read_bytes()
+    fd = os.open(out, os.O_RDONLY)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)  # what a live run holds
+        assert main(["compare", "--resume", str(out), "--quiet"]) == 2
+        err = capsys.readouterr().err
+        assert "is being written by another run" in err and err.count("\n") == 1
+        assert main(ARGS + ["--out", str(out), "--force", "--workers", "1"]) == 2
+        assert "is being written by another run" in capsys.readouterr().err
+        assert (out / "results.csv").read_bytes() == before
+    finally:
+        os.close(fd)
+    assert main(["compare", "--resume", str(out), "--quiet"]) == 0
+    assert _rows(out / "results.csv") == _rows(reference / "results.csv")
