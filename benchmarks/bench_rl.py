@@ -1,9 +1,10 @@
 """Planning time of the ``rl`` planner: one compiled rollout (and its re-aimed repeat) per launch.
 
-    python benchmarks/bench_rl.py [--n 50] [--seed 0]
+    python benchmarks/bench_rl.py [--n 50] [--seed 0] [--policy PATH ...] [--repeats 1]
 
-Prints the median and 90th percentile of ``RLPlanner.plan`` over ``--n`` paper launches. No torch is
-imported.
+Prints the median and 90th percentile of ``RLPlanner.plan`` over ``--n`` paper launches, per policy
+(``--policy``, repeatable; default the shipped one), the policies taking turns ``--repeats`` times in
+one process so that their times compare under the same load. No torch is imported.
 """
 
 from __future__ import annotations
@@ -20,15 +21,8 @@ from perchbench.vehicle import load_vehicle
 from perchbench.planners.rl import RLPlanner
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser()
-    ap.add_argument("--n", type=int, default=50)
-    ap.add_argument("--seed", type=int, default=0)
-    args = ap.parse_args()
-    ls = load_launch_set("paper")
-    planner = RLPlanner(load_vehicle("default"), ls.target)
-    planner.setup()
-    launches = ls.generate(args.n, args.seed)
+def time_plans(planner: RLPlanner, launches) -> tuple[list[float], int]:
+    """Wall time of ``planner.plan`` per launch (ms) and the number of plan_failed."""
     times, failed = [], 0
     for la in launches:
         t0 = time.perf_counter()
@@ -37,10 +31,28 @@ def main() -> None:
         except PlanFailed:
             failed += 1
         times.append(1e3 * (time.perf_counter() - t0))
-    print(f"rl plan (one launch): median {np.median(times):.2f} ms, p90 {np.percentile(times, 90):.2f} ms "
-          f"over {args.n} launches ({failed} plan_failed)")
-    assert "torch" not in sys.modules, "the rl planner imported torch"
+    return times, failed
 
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--n", type=int, default=50)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--policy", action="append", default=None, help="policy .npz (repeatable; default: shipped)")
+    ap.add_argument("--repeats", type=int, default=1)
+    args = ap.parse_args()
+    ls = load_launch_set("paper")
+    launches = ls.generate(args.n, args.seed)
+    planners = {}
+    for path in args.policy or [""]:
+        planners[path or "shipped"] = RLPlanner(load_vehicle("default"), ls.target, {"policy": path})
+        planners[path or "shipped"].setup()
+    for repeat in range(args.repeats):
+        for name, planner in planners.items():
+            times, failed = time_plans(planner, launches)
+            print(f"{name}: rl plan (one launch): median {np.median(times):.2f} ms, p90 "
+                  f"{np.percentile(times, 90):.2f} ms over {args.n} launches ({failed} plan_failed), repeat {repeat + 1}")
+    assert "torch" not in sys.modules, "the rl planner imported torch"
 
 if __name__ == "__main__":
     main()
