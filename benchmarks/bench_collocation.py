@@ -1,4 +1,4 @@
-"""Planning time of the ``collocation`` planner (issue 4 target: median <= 100 ms per launch at N = 40,
+"""Planning time of the ``collocation`` planner (the target: median <= 100 ms per launch at N = 40,
 cold start from the flatness guess), the warm-started figure beside it, and the one-off build time.
 
 The paper launch set, ``load_launch_set("paper").generate(N, seed)``, the default vehicle. For each mode

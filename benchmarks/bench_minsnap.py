@@ -1,4 +1,4 @@
-"""Planning time of the ``minsnap`` planner (issue 2 target: median <= 2 ms per launch).
+"""Planning time of the ``minsnap`` planner (the target: median <= 2 ms per launch).
 
 The paper launch set, ``load_launch_set("paper").generate(N, seed)``, the default vehicle; the planner's
 ``setup()`` is timed once (build time), then ``time.perf_counter`` around each ``plan(launch)`` alone.

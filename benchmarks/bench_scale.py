@@ -7,7 +7,7 @@ Each entry of ``--runs`` is ``workersK`` (local worker processes) or ``rayK`` (a
 CPUs, started by the run and included in its wall time). Every run writes its folder under ``--out``
 (default a temporary folder); the script prints the wall time of each, the speed-ups against the first,
 and checks that every ``results.csv`` equals the first one's outside the timing columns.
-Targets (issue 5): 1000 launches x 3 planners x 2 trackers in <= 15 min with ``--workers 2``;
+Targets: 1000 launches x 3 planners x 2 trackers in <= 15 min with ``--workers 2``;
 ``--workers 2`` >= 1.7x faster than ``--workers 1``; Ray with 2 CPUs within 15 % of ``--workers 2``.
 """
 

@@ -71,7 +71,7 @@ class ReplanSettings:
     hz: float = 0.0
     latency: str = "period"
     start: str = "measured"
-    stop_distance_m: float = 1.0
+    stop_distance_m: float = 1.5
 
     def __post_init__(self) -> None:
         if not (isinstance(self.hz, (int, float)) and 0.0 <= self.hz <= MAX_HZ):

@@ -92,6 +92,8 @@ class CollocationSettings:
     replan_warm_start: bool = setting()
     replan_keeps_arrival: bool = setting()
     replan_ipopt_max_iter: int = setting(Range(1, 1_000_000))
+    replan_intervals: int = setting(Range(0, 2000))
+    replan_first_ipopt_max_iter: int = setting(Range(1, 1_000_000))
     replan_fix_first_command: bool = setting()
     replan_accept_feasible: bool = setting()
     replan_solution_tolerance: float = setting(POSITIVE)
@@ -125,7 +127,8 @@ class Solution:
         controls: (K, 4) motor commands there (the control parametrisation, right limits at knots).
         status: IPOPT return_status; iterations: IPOPT iterations; solve_time_s: wall time of the IPOPT call.
         cost: objective value; max_violation: largest constraint violation (own re-check).
-        guess: "minsnap", "minsnap (fixed duration)", "warm" or "minsnap (warm start: ...)" (fallback).
+        guess: "minsnap", "minsnap (fixed duration)", "warm", "warm (from the launch grid)" (a replan's
+            first solve on the replans' grid) or "minsnap (warm start: ...)" (fallback).
     """
 
     duration_s: float
@@ -197,6 +200,8 @@ class CollocationPlanner(Planner):
         if not float(c["duration_min_s"]) < float(c["duration_max_s"]):
             raise UserInputError(f"{where}: parameter 'duration_max_s' must be > duration_min_s = "
                                  f"{c['duration_min_s']}, got {c['duration_max_s']!r}")
+        if int(c["replan_intervals"]) == 1:
+            raise UserInputError(f"{where}: parameter 'replan_intervals' must be 0 (as intervals) or 2 .. 2000, got 1")
         self.model_vehicle = planning_model_vehicle(vehicle, float(c["model_motor_time_constant_s"]))
         self._ready = False
         self.last_solution: Solution | None = None
@@ -204,24 +209,41 @@ class CollocationPlanner(Planner):
 
     # ------------------------------------------------------------------ build
     def setup(self) -> None:
-        """Build the NLP and the IPOPT solver once (launch state and target are NLP parameters): the
-        free final time, the transcription of ``method``, path and terminal constraints, the cost and
-        the solver options, each a function of :mod:`perchbench.planners.collocation_nlp`."""
+        """Build the NLP and its IPOPT solvers once (launch state and target are NLP parameters): the
+        launch grid on ``intervals`` and, when ``replan_intervals`` differs, the replans' grid beside it
+        (:meth:`build_grid`)."""
         c = self.config
         v = self.model_vehicle
         self.method = str(c["method"])
-        self.n = n = int(c["intervals"])
+        self.n = int(c["intervals"])
         self.nx = casadi_model.state_size(v)
         self.lag = v.motor_time_constant_s > 0
         self._outputs = casadi_model.outputs(v)
         self._outputs_maps = {}
         self._compressed = self.method == "hermite-simpson" and c["hermite_simpson_form"] == "compressed"
         self.u_lo, self.u_hi = nlp_parts.motor_command_bounds(v, float(c["thrust_margin"]))
+        self.grid = self.build_grid(self.n, launches=True)
+        n_replan = int(c["replan_intervals"]) or self.n
+        self.replan_grid = self.grid if n_replan == self.n else self.build_grid(n_replan, launches=False)
+        self.n_variables = self.grid.n_variables
+        self.n_constraints = self.grid.n_constraints
+        self._guess_planner = None
+        self._previous = None
+        self._ready = True
+        self._make_guess_planner()  # its setup (toppra import, OSQP build) belongs to the build time
+
+    def build_grid(self, n: int, launches: bool) -> nlp_parts.Grid:
+        """The NLP on ``n`` intervals and its solvers: the free final time, the transcription of
+        ``method``, path and terminal constraints, the cost and the solver options, each a function of
+        :mod:`perchbench.planners.collocation_nlp`; the launches' warm-start solver only with
+        ``launches``, the replans' one (iteration cap) on every grid, and on a replans' grid the solver
+        of a flight's first replan there (normal mode, ``replan_first_ipopt_max_iter``)."""
+        c = self.config
+        v = self.model_vehicle
         model = nlp_parts.PlanningModel(
             vehicle=v, nx=self.nx, motor_states=self.lag, rhs=casadi_model.quaternion_rhs(v),
             rotation=casadi_model.rotation_from_quaternion,
             angular_acceleration=functools.partial(casadi_model.angular_acceleration, v))
-
         builder = nlp_parts.NlpBuilder(self.nx)
         t_final, hvec = nlp_parts.add_free_final_time(builder, n, float(c["duration_min_s"]),
                                                       float(c["duration_max_s"]))
@@ -229,8 +251,7 @@ class CollocationPlanner(Planner):
             tr = nlp_parts.hermite_simpson(builder, model, hvec, compressed=self._compressed)
         else:
             tr = nlp_parts.legendre(builder, model, hvec, degree=int(c["legendre_degree"]))
-        self._tau = tr.tau
-        self._x_index, self._z_index = nlp_parts.add_path_constraints(
+        x_index, z_index = nlp_parts.add_path_constraints(
             builder, tr, model, command_bounds_n=(self.u_lo, self.u_hi),
             body_rate_max_radps=self.body_rate_limit_radps, angular_acceleration_max_radps2=float(c["angular_acceleration_max_radps2"]),
             heading_constraint=bool(c["heading_constraint"]))
@@ -246,27 +267,22 @@ class CollocationPlanner(Planner):
             weight_body_rate=float(c["weight_body_rate"]), weight_heading=float(c["weight_heading"]),
             weight_time=float(c["weight_time"]), heading_constraint=bool(c["heading_constraint"]))
         nlp = builder.finish()
-
-        self._blocks = tuple(nlp.offsets)
-        self._offsets = nlp.offsets
-        self._sizes = nlp.sizes
-        self._lbw, self._ubw, self._lbg, self._ubg = nlp.lbw, nlp.ubw, nlp.lbg, nlp.ubg
-        self.n_variables = int(nlp.w.shape[0])
-        self.n_constraints = int(nlp.g.shape[0])
         opts, launch_warm, replan_warm = nlp_parts.ipopt_options(c, self.extra_ipopt_options)
         problem = {"x": nlp.w, "f": cost, "g": nlp.g, "p": nlp.p}
-        self.solver = ca.nlpsol("collocation", "ipopt", problem, opts)
+        tag = f"collocation_{n}"
         # IPOPT's warm-start mode, for the solves that start from a previous solution: a launch from the
         # previous launch's, a replan (with its iteration cap) from the flight's plan
-        self._warm_solver = None if launch_warm is None else ca.nlpsol("collocation_warm", "ipopt", problem, launch_warm)
-        self._replan_solver = (None if replan_warm is None
-                               else ca.nlpsol("collocation_replan", "ipopt", problem, replan_warm))
-        self._g_fun = ca.Function("g", [nlp.w, nlp.p], [nlp.g])
-        self._mid_fun = ca.Function("xm", [nlp.w, nlp.p], [tr.mid_states])
-        self._guess_planner = None
-        self._previous = None
-        self._ready = True
-        self._make_guess_planner()  # its setup (toppra import, OSQP build) belongs to the build time
+        return nlp_parts.Grid(
+            n=n, method=self.method, tau=tr.tau, nx=self.nx, nlp=nlp, x_index=x_index, z_index=z_index,
+            solver=ca.nlpsol(tag, "ipopt", problem, opts),
+            warm_solver=(None if launch_warm is None or not launches
+                         else ca.nlpsol(tag + "_warm", "ipopt", problem, launch_warm)),
+            replan_solver=None if replan_warm is None else ca.nlpsol(tag + "_replan", "ipopt", problem, replan_warm),
+            first_replan_solver=(None if launches else ca.nlpsol(tag + "_first_replan", "ipopt", problem, {
+                **opts, "ipopt": {**opts["ipopt"], "max_iter": min(int(c["ipopt_max_iter"]),
+                                                                    int(c["replan_first_ipopt_max_iter"]))}})),
+            g_fun=ca.Function("g", [nlp.w, nlp.p], [nlp.g]),
+            mid_fun=ca.Function("xm", [nlp.w, nlp.p], [tr.mid_states]))
 
     # ------------------------------------------------------------------ helpers
     @property
@@ -275,19 +291,6 @@ class CollocationPlanner(Planner):
         c = self.config
         return (1 - float(c["body_rate_margin"])) * min(float(c["body_rate_max_radps"]),
                                                         self.vehicle.body_rate_max_radps)
-
-    def _unpack(self, w: np.ndarray) -> dict[str, np.ndarray]:
-        """Decision vector -> named blocks (matrices (rows, cols) as in setup)."""
-        out, i = {}, 0
-        rows = {"T": 1, "H": 1}
-        for name, size in zip(self._blocks, self._sizes):
-            r = rows.get(name, self.nx if name.startswith("X") else 4)
-            out[name] = np.asarray(w[i:i + size], float).reshape(-1, r).T
-            i += size
-        return out
-
-    def _pack(self, blocks: dict[str, np.ndarray]) -> np.ndarray:
-        return np.concatenate([np.asarray(blocks[name], float).T.ravel() for name in self._blocks])
 
     @staticmethod
     def launch_heading(launch: Launch) -> float:
@@ -306,15 +309,8 @@ class CollocationPlanner(Planner):
         return x0
 
     def point_times(self, duration: float) -> dict[str, np.ndarray]:
-        """Times of every block's columns for a final time ``duration``."""
-        n, h = self.n, duration / self.n
-        k = np.arange(n)
-        if self.method == "hermite-simpson":
-            return {"Xk": (k + 1) * h, "Xm": (k + 0.5) * h, "Uk": np.arange(n + 1) * h, "Um": (k + 0.5) * h}
-        out = {"Xk": (k + 1) * h, "U": (k + 0.5) * h}
-        for r in range(1, len(self._tau)):
-            out[f"Xc{r}"] = (k + self._tau[r]) * h
-        return out
+        """Times of every block's columns of the launch grid for a final time ``duration``."""
+        return self.grid.point_times(duration)
 
     # ------------------------------------------------------------------ initial guess
     def _make_guess_planner(self) -> None:
@@ -338,16 +334,18 @@ class CollocationPlanner(Planner):
             t_guess = min(max(1.5, float(self.config["duration_min_s"])), float(self.config["duration_max_s"]))
             return self._guess_planner.solve_for_duration(launch, t_guess), "minsnap (fixed duration)"
 
-    def flatness_guess(self, launch: Launch) -> tuple[np.ndarray, str]:
-        """The decision vector from the minsnap plan mapped through differential flatness."""
+    def flatness_guess(self, launch: Launch, grid: nlp_parts.Grid | None = None) -> tuple[np.ndarray, str]:
+        """The decision vector of ``grid`` (None: the launch grid) from the minsnap plan mapped through
+        differential flatness."""
+        grid = self.grid if grid is None else grid
         plan, source = self._minsnap_plan(launch)
         c = self.config
         t_plan = plan.duration
         duration = min(max(t_plan * float(c["guess_duration_scale"]), float(c["duration_min_s"])),
                        float(c["duration_max_s"]))
-        times = self.point_times(duration)
+        times = grid.point_times(duration)
         x0 = self.launch_state(launch)
-        blocks = {"T": np.array([[duration]]), "H": np.full((1, self.n), duration / self.n)}
+        blocks = {"T": np.array([[duration]]), "H": np.full((1, grid.n), duration / grid.n)}
         # one flatness pass over every time any block needs, sorted (the quaternion sign is made
         # continuous along it, from the launch)
         scale = t_plan / duration
@@ -363,11 +361,11 @@ class CollocationPlanner(Planner):
         if self.lag:
             states = np.concatenate([states, motors], axis=1)
         for k in times:
-            if k not in self._blocks:
+            if k not in grid.blocks:
                 continue
             idx = np.clip(np.searchsorted(t_all, times[k] - 1e-12), 0, len(t_all) - 1)
             blocks[k] = (states[idx] if k.startswith("X") else motors[idx]).T
-        return self._pack(blocks), source
+        return grid.pack(blocks), source
 
     # ------------------------------------------------------------------ plan
     def plan(self, launch: Launch) -> "CollocationTrajectory":
@@ -402,7 +400,14 @@ class CollocationPlanner(Planner):
         commands at ``t - t_s`` later (interpolated), its remaining duration, the difference between
         ``state`` and the shifted start faded out along the plan, and its multipliers, in IPOPT's
         warm-start mode. Without one it solves from the minsnap guess, as for a launch. Replans leave the
-        launch-to-launch warm start (``warm_start``) alone."""
+        launch-to-launch warm start (``warm_start``) alone.
+
+        Replans solve the NLP on ``replan_intervals`` intervals (default 20; 0: the launch NLP's), built in
+        :meth:`setup` beside the launch NLP: a replan's horizon is shorter than a launch's, and the KKT
+        system of each IPOPT iteration about half the size. A flight's first replan there starts from
+        the launch plan, whose multipliers belong to the other grid, so it runs IPOPT's normal mode from
+        the shifted plan, within ``replan_first_ipopt_max_iter`` iterations; the next ones warm-start
+        with their multipliers."""
         if not self._ready:
             self.setup()
         launch = Launch.from_state(-1, state)
@@ -412,9 +417,14 @@ class CollocationPlanner(Planner):
         own = getattr(getattr(previous, "plan", previous), "warm_start", None)
         warm = None
         remaining = previous.duration - t_s
+        grid = self.replan_grid
         if self.config["replan_warm_start"] and own is not None:
             shift = t_s - float(getattr(previous, "start_s", 0.0))
-            warm = (self._time_shifted(own, shift, x0), (own["lam_x"], own["lam_g"]))
+            # from a plan on this grid with its multipliers (warm-start mode, the replans' cap); from one on
+            # the launch grid (the flight's first replan) the multipliers do not carry over: IPOPT's normal
+            # mode from the shifted plan, up to replan_first_ipopt_max_iter iterations
+            same_grid = own.get("grid", self.n) == grid.n
+            warm = (self._time_shifted(own, shift, x0, grid), (own["lam_x"], own["lam_g"]) if same_grid else None)
         c = self.config
         first = None
         if c["replan_fix_first_command"]:
@@ -429,61 +439,65 @@ class CollocationPlanner(Planner):
         # a replan that fails leaves the flight on its plan: no second, cold solve
         return self._solve_from(launch, x0, warm, duration_s=duration, first_command=first, fallback=False,
                                 accept_feasible=bool(c["replan_accept_feasible"]),
-                                tolerance=float(c["replan_solution_tolerance"]), replanning=True)
+                                tolerance=float(c["replan_solution_tolerance"]), grid=grid, replanning=True)
 
     def _solve_from(self, launch: Launch, x0: np.ndarray, warm, duration_s: float | None = None,
                     first_command: np.ndarray | None = None, fallback: bool = True,
                     accept_feasible: bool = False, tolerance: float | None = None,
-                    replanning: bool = False) -> "CollocationTrajectory":
+                    grid: nlp_parts.Grid | None = None, replanning: bool = False) -> "CollocationTrajectory":
         """Solve from launch state ``x0``; ``warm`` = (initial point, multipliers (lam_x, lam_g) or None),
         or None for the minsnap guess; ``duration_s``: the final time fixed (None: free);
         ``first_command``: (4,) the commands at t = 0 fixed (None: free); ``fallback``: a failed warm
         solve is repeated from the minsnap guess (with ``warm_start_fallback``); ``accept_feasible``: a
         solve stopped at its iteration cap returns its iterate when that meets every constraint to
         the tolerance (the Solution's status says so); ``tolerance``: the largest constraint violation
-        accepted on re-evaluation (None: ``solution_tolerance``); ``replanning``: a warm start uses the
-        replans' solver (its iteration cap). The trajectory carries its solution
-        (``warm_start``)."""
+        accepted on re-evaluation (None: ``solution_tolerance``); ``grid``: the NLP to solve (None: the
+        launch grid); ``replanning``: a warm start uses the replans' solver (its iteration cap). The
+        trajectory carries its solution (``warm_start``)."""
+        grid = self.grid if grid is None else grid
         if launch.position_m[0] >= self.target.point_m[0]:
             raise PlanFailed(f"launch x = {launch.position_m[0]:.3g} m is not in front of the wall")
         psi0 = self.launch_heading(launch)
         params = np.concatenate([x0, self.target.point_m, [self.target.floor_z_m], [-np.sin(psi0), np.cos(psi0)]])
-        lbw, ubw = self._lbw.copy(), self._ubw.copy()
+        nlp = grid.nlp
+        lbw, ubw = nlp.lbw.copy(), nlp.ubw.copy()
         if self.config["wall_constraint"]:
-            ubw[self._x_index] = self.target.point_m[0]
-        lbw[self._z_index] = self.target.floor_z_m + float(self.config["floor_clearance_m"])
+            ubw[grid.x_index] = self.target.point_m[0]
+        lbw[grid.z_index] = self.target.floor_z_m + float(self.config["floor_clearance_m"])
         if duration_s is not None:
-            t_at, h_at = self._offsets["T"][0], self._offsets["H"][0]
+            t_at, h_at = nlp.offsets["T"][0], nlp.offsets["H"][0]
             lbw[t_at] = ubw[t_at] = duration_s
-            lbw[h_at:h_at + self.n] = ubw[h_at:h_at + self.n] = duration_s / self.n
+            lbw[h_at:h_at + grid.n] = ubw[h_at:h_at + grid.n] = duration_s / grid.n
         if first_command is not None:
-            u_at = self._offsets["Uk" if self.method == "hermite-simpson" else "U"][0]  # column 0: t = 0
+            u_at = nlp.offsets["Uk" if self.method == "hermite-simpson" else "U"][0]  # column 0: t = 0
             lbw[u_at:u_at + 4] = ubw[u_at:u_at + 4] = first_command
-        args = {"p": params, "lbx": lbw, "ubx": ubw, "lbg": self._lbg, "ubg": self._ubg}
-        solver = self.solver
+        args = {"p": params, "lbx": lbw, "ubx": ubw, "lbg": nlp.lbg, "ubg": nlp.ubg}
+        solver = grid.solver
         if warm is not None:
             args["x0"] = warm[0]
-            warm_solver = self._replan_solver if replanning else self._warm_solver
+            warm_solver = grid.replan_solver if replanning else grid.warm_solver
             if warm[1] is not None and warm_solver is not None:
                 args.update(lam_x0=warm[1][0], lam_g0=warm[1][1])
                 solver = warm_solver
             source = "warm"
+            if warm[1] is None and replanning and grid.first_replan_solver is not None:
+                solver, source = grid.first_replan_solver, "warm (from the launch grid)"
         else:
-            args["x0"], source = self.flatness_guess(launch)
+            args["x0"], source = self.flatness_guess(launch, grid)
         sol, status, iters, ok = self._solve(solver, args)
         if not ok and source == "warm" and fallback and self.config["warm_start_fallback"]:
             first = f"{status} after {iters} iterations"
             args = {k: a for k, a in args.items() if k not in ("lam_x0", "lam_g0")}
-            args["x0"], source = self.flatness_guess(launch)
+            args["x0"], source = self.flatness_guess(launch, grid)
             source = f"{source} (warm start: {first})"
-            sol, status, iters, ok = self._solve(self.solver, args)
+            sol, status, iters, ok = self._solve(grid.solver, args)
         at_cap = accept_feasible and status == "Maximum_Iterations_Exceeded"
         if not ok and not at_cap:
             raise PlanFailed(f"IPOPT {status} after {iters} iterations (guess: {source})")
         w = np.asarray(sol["x"], float).ravel()
-        g = np.asarray(self._g_fun(w, params), float).ravel()
-        viol = float(max(np.max(np.maximum(self._lbg - g, 0.0), initial=0.0),
-                         np.max(np.maximum(g - self._ubg, 0.0), initial=0.0),
+        g = np.asarray(grid.g_fun(w, params), float).ravel()
+        viol = float(max(np.max(np.maximum(nlp.lbg - g, 0.0), initial=0.0),
+                         np.max(np.maximum(g - nlp.ubg, 0.0), initial=0.0),
                          np.max(np.maximum(lbw - w, 0.0), initial=0.0),
                          np.max(np.maximum(w - ubw, 0.0), initial=0.0)))
         tol = float(self.config["solution_tolerance"] if tolerance is None else tolerance)
@@ -491,11 +505,11 @@ class CollocationPlanner(Planner):
             raise PlanFailed(f"IPOPT {status} after {iters} iterations but constraint violation {viol:.3g} > {tol:g}")
         if not ok:  # stopped at the cap on a feasible iterate
             status = f"{status} (feasible iterate)"
-        blocks = self._unpack(w)
+        blocks = grid.unpack(w)
         if self._compressed:
-            blocks["Xm"] = np.asarray(self._mid_fun(w, params), float)
+            blocks["Xm"] = np.asarray(grid.mid_fun(w, params), float)
         duration = float(blocks["T"][0, 0])
-        times = self.point_times(duration)
+        times = grid.point_times(duration)
         names = [k for k in times if k.startswith("X")]
         t_pts = np.concatenate([[0.0]] + [times[k] for k in names])
         x_pts = np.concatenate([x0[None]] + [blocks[k].T for k in names])
@@ -506,26 +520,26 @@ class CollocationPlanner(Planner):
         self.last_solution = Solution(
             duration_s=duration, t_s=t_pts, states=x_pts, controls=np.zeros((len(t_pts), 4)), status=status,
             iterations=iters, solve_time_s=self._solve_time_s,
-            cost=float(sol["f"]), max_violation=viol, guess=source, method=self.method, intervals=self.n,
+            cost=float(sol["f"]), max_violation=viol, guess=source, method=self.method, intervals=grid.n,
             knot_controls=knot_u, mid_controls=mid_u, heading_rad=psi0)
         order = np.argsort(t_pts, kind="stable")
         self.last_solution.t_s = t_pts[order]
         self.last_solution.states = x_pts[order]
         self.last_solution.controls = self.last_solution.control(self.last_solution.t_s)
         traj = self._trajectory(self.last_solution)
-        traj.warm_start = {"x": w, "x0": x0, "lam_x": np.asarray(sol["lam_x"], float).ravel(),
+        traj.warm_start = {"grid": grid.n, "x": w, "x0": x0, "lam_x": np.asarray(sol["lam_x"], float).ravel(),
                            "lam_g": np.asarray(sol["lam_g"], float).ravel(), "solution": self.last_solution}
         return traj
 
-    def _time_shifted(self, own: dict, shift_s: float, x0: np.ndarray) -> np.ndarray:
-        """A solution ``own`` (a trajectory's ``warm_start``) moved ``shift_s`` later in time: its
+    def _time_shifted(self, own: dict, shift_s: float, x0: np.ndarray, grid: nlp_parts.Grid) -> np.ndarray:
+        """A solution ``own`` (a trajectory's ``warm_start``) moved ``shift_s`` later in time, on ``grid``: its
         remaining duration (within the duration bounds), every block's states and commands interpolated
         at ``shift_s`` plus the new point times (quaternions re-normalised), and the difference between
         ``x0`` and the shifted start (positions, velocities) faded out linearly along the plan."""
         sol: Solution = own["solution"]
         c = self.config
         duration = float(np.clip(sol.duration_s - shift_s, float(c["duration_min_s"]), float(c["duration_max_s"])))
-        times = self.point_times(duration)
+        times = grid.point_times(duration)
         t_src = sol.t_s
 
         def at(values: np.ndarray, t: np.ndarray) -> np.ndarray:
@@ -534,8 +548,8 @@ class CollocationPlanner(Planner):
 
         start = at(sol.states, np.array([shift_s]))[0]
         dx = x0[0:6] - start[0:6]
-        blocks = {"T": np.array([[duration]]), "H": np.full((1, self.n), duration / self.n)}
-        for name in self._blocks:
+        blocks = {"T": np.array([[duration]]), "H": np.full((1, grid.n), duration / grid.n)}
+        for name in grid.blocks:
             if name in blocks:
                 continue
             if name.startswith("X"):
@@ -545,7 +559,7 @@ class CollocationPlanner(Planner):
                 blocks[name] = x.T
             else:
                 blocks[name] = at(sol.controls, shift_s + times[name]).T
-        return self._pack(blocks)
+        return grid.pack(blocks)
 
     def _shifted_previous(self, x0: np.ndarray) -> np.ndarray:
         """The previous solution, its positions and velocities shifted by the difference of the launch
@@ -554,8 +568,8 @@ class CollocationPlanner(Planner):
         w = self._previous["x"].copy()
         dx = x0[0:6] - self._previous["x0"][0:6]
         duration = float(w[0])
-        times = self.point_times(duration)
-        for name, (start, rows, cols) in self._offsets.items():
+        times = self.grid.point_times(duration)
+        for name, (start, rows, cols) in self.grid.nlp.offsets.items():
             if name.startswith("X"):
                 fade = 1.0 - times[name] / duration
                 idx = start + np.arange(cols)[:, None] * rows + np.arange(6)[None, :]

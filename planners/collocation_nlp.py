@@ -14,6 +14,9 @@ Each part is one function over an :class:`NlpBuilder`, called in this order by
 5. :func:`collocation_cost` - effort, body-rate (and heading) integral plus the time price;
 6. :func:`ipopt_options` - the ``nlpsol`` options of the solver and of its warm-start variants.
 
+The built NLP, its solvers and its layout are a :class:`Grid`: the planner builds one for launches and,
+with ``replan_intervals`` other than ``intervals``, a second, coarser one for replans.
+
 Notation: nx the state size (13: p (3, m), v (3, m/s), q (4, homogeneous quaternion w, x, y, z),
 Omega (3, rad/s); 17 with motor states T_1..T_4 (N)), controls u the four motor commands (N), N the
 number of intervals. Matrices of points are (rows, columns) with one column per point, as CasADi's
@@ -88,6 +91,69 @@ class Nlp:
     ubg: np.ndarray
     sizes: list[int]
     offsets: dict[str, tuple[int, int, int]]
+
+
+@dataclass
+class Grid:
+    """One transcription of the OCP on ``n`` intervals, built once, with its IPOPT solvers.
+
+    Attributes:
+        n: intervals N; method: "hermite-simpson" or "legendre"; tau: Legendre's local times (else None).
+        nx: state size; nlp: the assembled :class:`Nlp`; x_index, z_index: indices in w of the wall
+            and floor bounds (:func:`add_path_constraints`).
+        solver: IPOPT from a guess; warm_solver: IPOPT's warm-start mode for launches (or None);
+        replan_solver: warm-start mode with the replans' iteration cap (or None);
+        first_replan_solver: on a replans' grid, the normal mode with the cap of a flight's first
+            replan there, which starts from a plan of the launch grid and so has no multipliers (else None).
+        g_fun: ``g(w, p)``; mid_fun: the compressed midpoint states ``(w, p) -> (nx, N)``.
+    """
+
+    n: int
+    method: str
+    tau: np.ndarray | None
+    nx: int
+    nlp: Nlp
+    x_index: np.ndarray
+    z_index: np.ndarray
+    solver: Any
+    warm_solver: Any
+    replan_solver: Any
+    first_replan_solver: Any
+    g_fun: ca.Function
+    mid_fun: ca.Function
+
+    @property
+    def blocks(self) -> tuple[str, ...]:
+        """Block names of w, in order."""
+        return tuple(self.nlp.offsets)
+
+    @property
+    def n_variables(self) -> int:
+        return int(self.nlp.w.shape[0])
+
+    @property
+    def n_constraints(self) -> int:
+        return int(self.nlp.g.shape[0])
+
+    def point_times(self, duration: float) -> dict[str, np.ndarray]:
+        """Times (s) of every block's columns for a final time ``duration``."""
+        n, h = self.n, duration / self.n
+        k = np.arange(n)
+        if self.method == "hermite-simpson":
+            return {"Xk": (k + 1) * h, "Xm": (k + 0.5) * h, "Uk": np.arange(n + 1) * h, "Um": (k + 0.5) * h}
+        out = {"Xk": (k + 1) * h, "U": (k + 0.5) * h}
+        for r in range(1, len(self.tau)):
+            out[f"Xc{r}"] = (k + self.tau[r]) * h
+        return out
+
+    def unpack(self, w: np.ndarray) -> dict[str, np.ndarray]:
+        """Decision vector (n_w,) -> named blocks, each (rows, columns)."""
+        return {name: np.asarray(w[start:start + rows * cols], float).reshape(cols, rows).T
+                for name, (start, rows, cols) in self.nlp.offsets.items()}
+
+    def pack(self, blocks: dict[str, np.ndarray]) -> np.ndarray:
+        """Named blocks (rows, columns) -> decision vector (n_w,)."""
+        return np.concatenate([np.asarray(blocks[name], float).T.ravel() for name in self.blocks])
 
 
 class NlpBuilder:

@@ -22,3 +22,16 @@ def test_hybrid_against_direct_prints_one_row_per_scenario(tmp_path):
     assert scenarios == {"nominal", "mass+15pct", "inertia+20pct", "lag-30ms", "delay-10ms", "mismatch", "latency",
                          "noise", "wind"}
     assert all(row.rstrip().endswith("% |") and "/2 |" in row for row in rows)
+
+
+@pytest.mark.slow
+def test_collocation_replan_benchmark_prints_a_row_per_variant():
+    """The warm-against-cold replan benchmark runs its default pair (the replans' grid and the launch grid)
+    and prints a table row with a ratio for each."""
+    out = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "bench_collocation_replan.py"), "--n", "1",
+                          "--seed", "3"], capture_output=True, text=True, timeout=600, cwd=ROOT)
+    assert out.returncode == 0, out.stderr[-2000:]
+    rows = [line.split("|") for line in out.stdout.splitlines() if line.startswith("| replans-grid-20 |")
+            or line.startswith("| launch-grid-40 |")]
+    assert len(rows) == 2
+    assert all(0 < float(row[5]) < 1 and row[6].strip().endswith("of 29") for row in rows)

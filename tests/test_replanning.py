@@ -107,18 +107,21 @@ def _setup(name: str, config: dict | None = None):
     ("minsnap", None, 1e-9),
     ("rl", {"aim_corrections": 0}, 5e-6),
     ("rl", None, 2e-3),
-    ("collocation", {"ipopt_tol": 1e-10, "replan_ipopt_max_iter": 50}, 1.5e-2),
-    ("collocation", None, 3.5e-2),
+    ("collocation", {"replan_intervals": 0, "ipopt_tol": 1e-10, "replan_ipopt_max_iter": 50}, 1.5e-2),
+    ("collocation", {"replan_intervals": 0}, 3.5e-2),
+    ("collocation", None, 6e-2),
 ])
 def test_a_replan_from_the_reference_reproduces_the_remainder(name, config, tol_m):
     """From the plan's own state at a replan time (a knot of the rl rollout), each planner's replan is the
     rest of its plan. minsnap exactly (same arrival, same boundary values); rl, when the rollout is not
     re-aimed, on its knots exactly and to 1e-6 m inside its first 10 ms (a rollout's first knot takes
     its command as the thrust, not the mean over both sides; re-aiming from the new start may improve
-    the aim a little); collocation, solved to a tight tolerance, to the error of its transcription on
-    a grid of the same number of intervals over the shorter horizon, and at its defaults (tolerance
-    1e-3, where the flat final-time direction alone moves the plan by cm; at most 3 iterations) to
-    3.5 cm."""
+    the aim a little); collocation on the launch grid (``replan_intervals = 0``), solved to a tight
+    tolerance, to the error of its transcription on a grid of the same number of intervals over the
+    shorter horizon, and at its defaults (tolerance 1e-3, where the flat final-time direction alone moves
+    the plan by cm; at most 3 iterations) to 3.5 cm; on the replans' coarser grid (the default, 20
+    intervals) to the difference between the two transcriptions, largest early in the flight (5.6 cm at
+    a fifth of the plan, 0.6 cm at three fifths)."""
     planner = _setup(name, config)
     for launch in LAUNCHES.generate(3, 11):
         plan = ShiftedTrajectory(planner.plan(launch), 0.0)
@@ -146,7 +149,7 @@ def test_the_default_replan_plans_from_the_state_as_from_a_launch():
 def test_collocation_replans_warm_start_fast_and_keep_their_first_command():
     """The warm start (the previous solution shifted in time, its multipliers) needs a few iterations; the
     first command of a replan is the previous plan's command there, so its acceleration carries on."""
-    planner = _setup("collocation", {"replan_fix_first_command": True})
+    planner = _setup("collocation", {"replan_fix_first_command": True, "replan_intervals": 0})
     launch = LAUNCHES.generate(2, 11)[1]
     plan = ShiftedTrajectory(planner.plan(launch), 0.0)
     cold_iterations = planner.last_solution.iterations
@@ -159,12 +162,42 @@ def test_collocation_replans_warm_start_fast_and_keep_their_first_command():
     np.testing.assert_allclose(new.sample(t0).acceleration_mps2, plan.sample(t0).acceleration_mps2, atol=5e-3)
 
 
+def test_collocation_replans_on_their_own_coarser_grid():
+    """With ``replan_intervals`` (default 20) the replans solve a second NLP beside the launch NLP (40
+    intervals). A flight's first replan starts from the launch plan, whose multipliers belong to the
+    other grid: IPOPT's normal mode from the shifted plan, within ``replan_first_ipopt_max_iter``; the
+    next replan continues on the replans' grid in warm-start mode, in at most
+    ``replan_ipopt_max_iter`` iterations; both start where the state is and keep the arrival time."""
+    planner = _setup("collocation")
+    assert (planner.grid.n, planner.replan_grid.n) == (40, 20)
+    assert planner.replan_grid.n_variables < 0.55 * planner.grid.n_variables
+    plan = ShiftedTrajectory(planner.plan(LAUNCHES.generate(2, 11)[1]), 0.0)
+    assert plan.plan.warm_start["grid"] == 40 and planner.last_solution.intervals == 40
+    x = reference_state(VEHICLE, plan, 0.3)
+    x[0:3] += [0.0, 0.01, -0.01]
+    first = ShiftedTrajectory(planner.replan(x, 0.3, plan), 0.3)
+    assert planner.last_solution.guess == "warm (from the launch grid)"
+    assert planner.last_solution.intervals == 20 and first.plan.warm_start["grid"] == 20
+    assert 3 < planner.last_solution.iterations <= 10
+    np.testing.assert_allclose(first.sample(0.3).position_m, x[0:3], atol=1e-6)
+    assert first.duration == pytest.approx(plan.duration, abs=1e-9)
+    y = reference_state(VEHICLE, first, 0.4)
+    y[3:6] += [0.02, 0.0, 0.0]
+    second = ShiftedTrajectory(planner.replan(y, 0.4, first), 0.4)
+    assert planner.last_solution.guess == "warm" and planner.last_solution.intervals == 20
+    assert planner.last_solution.iterations <= 3
+    np.testing.assert_allclose(second.sample(0.4).velocity_mps, y[3:6], atol=1e-6)
+    assert second.duration == pytest.approx(plan.duration, abs=1e-9)
+    with pytest.raises(UserInputError, match="replan_intervals"):
+        planner_class("collocation")(VEHICLE, TARGET, {"replan_intervals": 1})
+
+
 def test_collocation_replan_at_its_iteration_cap_is_used_when_feasible():
     """A warm replan from a state off the plan, stopped after one IPOPT iteration: with
     ``replan_accept_feasible`` its iterate is the plan when it meets every constraint to
     ``replan_solution_tolerance`` (re-evaluated: the Solution's violation), and the plan starts at the
     state; without it, or with a tolerance the iterate misses, the replan fails."""
-    config = {"replan_ipopt_max_iter": 1, "replan_solution_tolerance": 1e-2}
+    config = {"replan_ipopt_max_iter": 1, "replan_solution_tolerance": 1e-2, "replan_intervals": 0}
     planner = _setup("collocation", config)
     plan = ShiftedTrajectory(planner.plan(LAUNCHES.generate(2, 11)[1]), 0.0)
     x = reference_state(VEHICLE, plan, 0.3)
@@ -248,7 +281,7 @@ def test_the_switch_is_delayed_by_exactly_the_latency(latency, expected_s):
         started.append(t0)
         return _ShiftedCopy(VEHICLE, TARGET).replan(state, t0, previous)
 
-    settings = ReplanSettings(hz=10.0, latency=latency)
+    settings = ReplanSettings(hz=10.0, latency=latency, stop_distance_m=1.0)  # replans from the first period on
     res, _ = _fly_with(plan_function, settings, n=1, record=[0])
     record = res[0].replans
     assert record.failures == 0 and len(record.times_ms) >= 10
@@ -282,7 +315,7 @@ def test_an_overrun_is_counted_when_the_planner_is_slow():
     def fast(state, t0, previous):
         return _ShiftedCopy(VEHICLE, TARGET).replan(state, t0, previous)
 
-    res, _ = _fly_with(fast, ReplanSettings(hz=100.0, latency="measured"), n=1, clock=lambda: next(ticks))
+    res, _ = _fly_with(fast, ReplanSettings(hz=100.0, latency="measured", stop_distance_m=1.0), n=1, clock=lambda: next(ticks))
     record = res[0].replans
     assert record.overruns == 0 and np.allclose(record.times_ms, 4.0)
     np.testing.assert_allclose(np.diff(record.switch_times_s), 0.01, atol=1e-12)  # 4 ms rounded up to 2 ticks
@@ -295,7 +328,7 @@ def test_a_failed_replan_keeps_the_plan_and_is_counted():
         calls.append(t0)
         raise PlanFailed("no plan from here")
 
-    res, _ = _fly_with(failing, ReplanSettings(hz=10.0), n=1)
+    res, _ = _fly_with(failing, ReplanSettings(hz=10.0, stop_distance_m=1.0), n=1)
     one_shot = _fly_with(failing, None, n=1)[0][0]
     record = res[0].replans
     assert record.failures == len(calls) > 0 and record.switch_times_s == []
