@@ -97,6 +97,7 @@ class CollocationSettings:
     replan_fix_first_command: bool = setting()
     replan_accept_feasible: bool = setting()
     replan_solution_tolerance: float = setting(POSITIVE)
+    replan_dual_tolerance: float = setting(NON_NEGATIVE)
     guess_terminal_jerk_zero: bool = setting()
     guess_segments: int = setting(Range(1, 50))
     guess_normal_speed_mps: float = setting(POSITIVE)
@@ -494,6 +495,11 @@ class CollocationPlanner(Planner):
         at_cap = accept_feasible and status == "Maximum_Iterations_Exceeded"
         if not ok and not at_cap:
             raise PlanFailed(f"IPOPT {status} after {iters} iterations (guess: {source})")
+        if at_cap and not ok:
+            dual = self._last_dual_infeasibility()
+            limit = float(self.config["replan_dual_tolerance"])
+            if limit > 0 and not dual <= limit:
+                raise PlanFailed(f"IPOPT {status} after {iters} iterations with dual infeasibility {dual:.3g} > {limit:g}")
         w = np.asarray(sol["x"], float).ravel()
         g = np.asarray(grid.g_fun(w, params), float).ravel()
         viol = float(max(np.max(np.maximum(nlp.lbg - g, 0.0), initial=0.0),
@@ -575,6 +581,11 @@ class CollocationPlanner(Planner):
                 idx = start + np.arange(cols)[:, None] * rows + np.arange(6)[None, :]
                 w[idx] += fade[:, None] * dx[None, :]
         return w
+
+    def _last_dual_infeasibility(self) -> float:
+        """IPOPT's (scaled) dual infeasibility at the last iterate of the last solve (inf if unknown)."""
+        values = (self.last_stats.get("iterations") or {}).get("inf_du") or []
+        return float(values[-1]) if len(values) else float("inf")
 
     def _solve(self, solver, args):
         """One IPOPT call: (solution, return_status, iterations, success)."""

@@ -195,9 +195,11 @@ def test_collocation_replans_on_their_own_coarser_grid():
 def test_collocation_replan_at_its_iteration_cap_is_used_when_feasible():
     """A warm replan from a state off the plan, stopped after one IPOPT iteration: with
     ``replan_accept_feasible`` its iterate is the plan when it meets every constraint to
-    ``replan_solution_tolerance`` (re-evaluated: the Solution's violation), and the plan starts at the
-    state; without it, or with a tolerance the iterate misses, the replan fails."""
-    config = {"replan_ipopt_max_iter": 1, "replan_solution_tolerance": 1e-2, "replan_intervals": 0}
+    ``replan_solution_tolerance`` (re-evaluated: the Solution's violation) and, with
+    ``replan_dual_tolerance > 0``, IPOPT's dual infeasibility there is within that; the plan starts at
+    the state. Without it, or with a tolerance the iterate misses, the replan fails."""
+    config = {"replan_ipopt_max_iter": 1, "replan_solution_tolerance": 1e-2, "replan_intervals": 0,
+              "replan_dual_tolerance": 0.0}
     planner = _setup("collocation", config)
     plan = ShiftedTrajectory(planner.plan(LAUNCHES.generate(2, 11)[1]), 0.0)
     x = reference_state(VEHICLE, plan, 0.3)
@@ -208,11 +210,18 @@ def test_collocation_replan_at_its_iteration_cap_is_used_when_feasible():
     assert solution.status == "Maximum_Iterations_Exceeded (feasible iterate)" and solution.iterations == 1
     assert 0.0 < solution.max_violation <= 1e-2
     np.testing.assert_allclose(new.sample(0.0).position_m, x[0:3], atol=1e-2)
-    for strict in ({**config, "replan_accept_feasible": False}, {**config, "replan_solution_tolerance": 1e-9}):
+    dual = planner._last_dual_infeasibility()
+    assert 0.0 < dual < np.inf
+    for strict, words in (({**config, "replan_accept_feasible": False}, "Maximum_Iterations_Exceeded"),
+                          ({**config, "replan_solution_tolerance": 1e-9}, "constraint violation"),
+                          ({**config, "replan_dual_tolerance": 0.5 * dual}, "dual infeasibility")):
         planner = _setup("collocation", strict)
         plan = ShiftedTrajectory(planner.plan(LAUNCHES.generate(2, 11)[1]), 0.0)
-        with pytest.raises(PlanFailed, match="Maximum_Iterations_Exceeded"):
+        with pytest.raises(PlanFailed, match=words):
             planner.replan(x, 0.3, plan)
+    planner = _setup("collocation", {**config, "replan_dual_tolerance": 2.0 * dual})  # within the limit: used
+    plan = ShiftedTrajectory(planner.plan(LAUNCHES.generate(2, 11)[1]), 0.0)
+    assert planner.replan(x, 0.3, plan) is not None and planner.last_solution.iterations == 1
 
 
 def test_minsnap_replan_keeps_the_arrival_or_fails():
