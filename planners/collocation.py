@@ -309,10 +309,6 @@ class CollocationPlanner(Planner):
             x0 = np.concatenate([x0, np.full(4, self.model_vehicle.hover_thrust_n / 4)])
         return x0
 
-    def point_times(self, duration: float) -> dict[str, np.ndarray]:
-        """Times of every block's columns of the launch grid for a final time ``duration``."""
-        return self.grid.point_times(duration)
-
     # ------------------------------------------------------------------ initial guess
     def _make_guess_planner(self) -> None:
         from perchbench.planners.minsnap import MinSnapPlanner
