@@ -3,7 +3,8 @@ plan takes over after a simulated planning latency.
 
 Every ``1 / hz`` seconds of flight (``hz`` replans per second; on the tracker's clock, the first one
 period after launch), every flight that is still farther than ``stop_distance_m`` from the wall along x
-(measured) and has no replan under way starts one at the control tick ``t``:
+(measured), whose plan in effect reaches the wall ``stop_time_s`` or more after ``t``, and that has no
+replan under way starts one at the control tick ``t``:
 
 1. the start state, at ``t0 = t + L_0`` (when the plan is expected to take over): with
    ``start = "measured"`` the state the tracker sees at ``t``, carried to ``t0`` along the plan in effect
@@ -43,7 +44,7 @@ import numpy as np
 
 from perchbench.config import load_defaults, merge_config
 from perchbench.errors import UserInputError
-from perchbench.flatness import flat_state
+from perchbench.flatness import attitude_and_rates, flat_state
 from perchbench.trajectory import ShiftedTrajectory, Trajectory
 from perchbench.vehicle import Vehicle
 
@@ -66,12 +67,14 @@ class ReplanSettings:
         latency: ``"period"``, ``"measured"`` or a time in seconds written as a string (``"0.02"``).
         start: ``"measured"`` or ``"reference"`` (see the module docstring).
         stop_distance_m: no replan starts once the measured distance to the wall along x is below this.
+        stop_time_s: no replan starts once the plan in effect reaches the wall in less than this (s).
     """
 
     hz: float = 0.0
     latency: str = "period"
     start: str = "measured"
     stop_distance_m: float = 1.5
+    stop_time_s: float = 0.8
 
     def __post_init__(self) -> None:
         if not (isinstance(self.hz, (int, float)) and 0.0 <= self.hz <= MAX_HZ):
@@ -87,6 +90,9 @@ class ReplanSettings:
         if not (isinstance(self.stop_distance_m, (int, float)) and 0.0 <= self.stop_distance_m <= 1e3):
             raise UserInputError(f"replan: 'stop_distance_m' must be a number in [0, 1000] (m), "
                                  f"got {self.stop_distance_m!r:.40}")
+        if not (isinstance(self.stop_time_s, (int, float)) and 0.0 <= self.stop_time_s <= 1e3):
+            raise UserInputError(f"replan: 'stop_time_s' must be a number in [0, 1000] (s), "
+                                 f"got {self.stop_time_s!r:.40}")
 
     @classmethod
     def from_overrides(cls, overrides: dict | None = None) -> "ReplanSettings":
@@ -235,10 +241,15 @@ class Replanner:
         if tick > 0 and tick % self.every == 0:
             t = tick * self.dt
             for i in np.flatnonzero(active):
-                if self.pending[i] is None and self.wall_x_m - measured[i, 0] >= self.settings.stop_distance_m:
+                if self.pending[i] is None and self._may_start(int(i), t, measured[i]):
                     self._start(int(i), t, measured[i])
             switched.update(self._take_over(tick, active))  # latencies under one control tick
         return sorted(switched.items())
+
+    def _may_start(self, i: int, t: float, measured: np.ndarray) -> bool:
+        """Whether flight ``i`` is still far enough from the wall, in distance and in time, to replan."""
+        far = self.wall_x_m - measured[0] >= self.settings.stop_distance_m
+        return far and self.newest[i].duration - t >= self.settings.stop_time_s
 
     def _take_over(self, tick: int, active: np.ndarray) -> dict[int, Trajectory]:
         out = {}
@@ -301,9 +312,23 @@ def predicted_state(vehicle: Vehicle, trajectory: Trajectory, measured: np.ndarr
     x = np.array(measured, dtype=float)
     if t0_s == t_s:
         return x
-    now, then = reference_state(vehicle, trajectory, t_s), reference_state(vehicle, trajectory, t0_s)
-    x[0:6] += then[0:6] - now[0:6]
-    turn = then[6:15].reshape(3, 3) @ now[6:15].reshape(3, 3).T
-    x[6:15] = (turn @ x[6:15].reshape(3, 3)).reshape(9)
-    x[15:18] += then[15:18] - now[15:18]
+    p, v, r, w = reference_kinematics(vehicle, trajectory, np.array([t_s, t0_s]))
+    x[0:3] += p[1] - p[0]
+    x[3:6] += v[1] - v[0]
+    x[6:15] = (r[1] @ r[0].T @ x[6:15].reshape(3, 3)).reshape(9)
+    x[15:18] += w[1] - w[0]
     return x
+
+
+def reference_kinematics(vehicle: Vehicle, trajectory: Trajectory, t_s: np.ndarray):
+    """Position (K, 3), velocity (K, 3), attitude (K, 3, 3) and body rates (K, 3) the plan assumes at the
+    times ``t_s`` (K,), from one sample of it: its own attitude and body rates where it has them, else
+    flatness's (the same values as :func:`reference_state`, without the motor thrusts)."""
+    s = trajectory.sample(np.asarray(t_s, dtype=float))
+    r, w = s.attitude, s.body_rate_radps
+    if r is None or w is None:
+        flat_r, _, _, flat_w = attitude_and_rates(vehicle, s.acceleration_mps2, s.jerk_mps3, s.yaw_rad,
+                                                  s.yaw_rate_radps)
+        r = flat_r if r is None else r
+        w = flat_w if w is None else w
+    return s.position_m, s.velocity_mps, r, w

@@ -25,6 +25,7 @@ Both save to and load from CSV (:func:`save_csv`, :func:`load_csv`).
 
 from __future__ import annotations
 
+import functools
 import math
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, fields, replace
@@ -227,6 +228,7 @@ class PiecewisePolynomialTrajectory(Trajectory):
                           yaw_accel_radps2=yaw_accel)
 
 
+@functools.lru_cache(maxsize=None)
 def hermite_matrix(n_derivatives: int) -> np.ndarray:
     """Map from endpoint derivatives to the coefficients of one Hermite polynomial on s in [0, 1].
 
@@ -241,7 +243,9 @@ def hermite_matrix(n_derivatives: int) -> np.ndarray:
             f = _derivative_factors(size - 1, order)
             p = np.arange(size) - order
             rows.append(np.where(p >= 0, f * (s ** np.maximum(p, 0) if s else (p == 0)), 0.0))
-    return np.linalg.inv(np.array(rows, dtype=float))
+    m = np.linalg.inv(np.array(rows, dtype=float))
+    m.setflags(write=False)  # cached: one matrix per size, shared by every caller
+    return m
 
 
 class KnotReferences:

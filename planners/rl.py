@@ -49,6 +49,7 @@ class RLSettings:
     policy: str = setting()
     rollout_vehicle: str = setting(choices=("policy", "run"))
     aim_corrections: int = setting(Range(0, 100))
+    aim_tolerance_cm: float = setting(Range(0.0, 100.0))
     max_time_s: float = setting(Range(1e-3, 1e3))
     contact_error_max_cm: float = setting(POSITIVE)
     pitch_error_max_deg: float = setting(Range(0.0, 180.0, low_open=True))
@@ -196,6 +197,8 @@ class RLPlanner(Planner):
             raise PlanFailed(f"policy rollout ended with {outcome} before reaching the wall")
         best_aim, miss = aim.copy(), xc[1:3] - perch[1:3]
         for _ in range(int(self.config["aim_corrections"])):
+            if 100 * np.hypot(*miss) <= self.config["aim_tolerance_cm"]:
+                break  # close enough: a replan from a state on its plan, aimed where the plan was, lands here
             aim[1:3] -= miss
             _, x2, build2 = self._rollout_one(x0, aim)
             if x2 is None or np.hypot(*(x2[1:3] - perch[1:3])) >= np.hypot(*miss):

@@ -20,7 +20,7 @@ from perchbench.model import State
 from perchbench.planning import PlanFailed, Planner
 from perchbench.registry import planner_class, tracker_class
 from perchbench.replanning import (ReplanSettings, Replanner, parse_latency, predicted_state,
-                                   reference_state)
+                                   reference_kinematics, reference_state)
 from perchbench.results import TIMING_COLUMNS, read_flight, read_results
 from perchbench.scenario import load_scenario
 from perchbench.simulation import SimulationConfig, fly
@@ -49,7 +49,7 @@ def test_settings_defaults_and_checks():
     assert not ReplanSettings.from_overrides({"hz": 20, "latency": "measured"}).deterministic
     assert parse_latency("0.020") == "0.02" and parse_latency("period") == "period"
     for bad in ({"hz": -1}, {"hz": 1e4}, {"latency": "soon"}, {"latency": "-0.1"}, {"start": "guess"},
-                {"stop_distance_m": -1}, {"rate": 3}):
+                {"stop_distance_m": -1}, {"stop_time_s": -0.1}, {"stop_time_s": "soon"}, {"rate": 3}):
         with pytest.raises(UserInputError):
             ReplanSettings.from_overrides(bad)
 
@@ -236,10 +236,15 @@ def test_minsnap_replan_keeps_the_arrival_or_fails():
     np.testing.assert_allclose(new.sample(0.0).position_m, x[0:3], atol=1e-9)
 
 
-def test_predicted_state_carries_the_measurement_along_the_plan():
-    planner = _setup("minsnap")
+@pytest.mark.parametrize("name", ["minsnap", "rl"])  # attitude from flatness; the plan's own attitude
+def test_predicted_state_carries_the_measurement_along_the_plan(name):
+    planner = _setup(name)
     plan = ShiftedTrajectory(planner.plan(LAUNCHES.generate(1, 11)[0]), 0.0)
     x = reference_state(VEHICLE, plan, 0.4)
+    p, v, r, w = reference_kinematics(VEHICLE, plan, np.array([0.4, 0.5]))
+    for k, t in enumerate((0.4, 0.5)):
+        y = reference_state(VEHICLE, plan, t)
+        np.testing.assert_allclose(np.concatenate([p[k], v[k], r[k].ravel(), w[k]]), y[0:18], atol=1e-12)
     assert np.array_equal(predicted_state(VEHICLE, plan, x, 0.4, 0.4), x)
     np.testing.assert_allclose(predicted_state(VEHICLE, plan, x, 0.4, 0.5)[0:18],
                                reference_state(VEHICLE, plan, 0.5)[0:18], atol=1e-9)  # motors: kept
@@ -290,7 +295,7 @@ def test_the_switch_is_delayed_by_exactly_the_latency(latency, expected_s):
         started.append(t0)
         return _ShiftedCopy(VEHICLE, TARGET).replan(state, t0, previous)
 
-    settings = ReplanSettings(hz=10.0, latency=latency, stop_distance_m=1.0)  # replans from the first period on
+    settings = ReplanSettings(hz=10.0, latency=latency, stop_distance_m=1.0, stop_time_s=0.0)  # replans from the first period on
     res, _ = _fly_with(plan_function, settings, n=1, record=[0])
     record = res[0].replans
     assert record.failures == 0 and len(record.times_ms) >= 10
@@ -314,7 +319,7 @@ def test_an_overrun_is_counted_when_the_planner_is_slow():
         time.sleep(0.012)  # the period is 10 ms
         return _ShiftedCopy(VEHICLE, TARGET).replan(state, t0, previous)
 
-    res, _ = _fly_with(slow, ReplanSettings(hz=100.0, stop_distance_m=1.2), n=1)
+    res, _ = _fly_with(slow, ReplanSettings(hz=100.0, stop_distance_m=1.2, stop_time_s=0.0), n=1)
     record = res[0].replans
     assert record.overruns == len(record.times_ms) > 0
     assert min(record.times_ms) >= 12.0
@@ -324,7 +329,7 @@ def test_an_overrun_is_counted_when_the_planner_is_slow():
     def fast(state, t0, previous):
         return _ShiftedCopy(VEHICLE, TARGET).replan(state, t0, previous)
 
-    res, _ = _fly_with(fast, ReplanSettings(hz=100.0, latency="measured", stop_distance_m=1.0), n=1, clock=lambda: next(ticks))
+    res, _ = _fly_with(fast, ReplanSettings(hz=100.0, latency="measured", stop_distance_m=1.0, stop_time_s=0.0), n=1, clock=lambda: next(ticks))
     record = res[0].replans
     assert record.overruns == 0 and np.allclose(record.times_ms, 4.0)
     np.testing.assert_allclose(np.diff(record.switch_times_s), 0.01, atol=1e-12)  # 4 ms rounded up to 2 ticks
@@ -337,7 +342,7 @@ def test_a_failed_replan_keeps_the_plan_and_is_counted():
         calls.append(t0)
         raise PlanFailed("no plan from here")
 
-    res, _ = _fly_with(failing, ReplanSettings(hz=10.0, stop_distance_m=1.0), n=1)
+    res, _ = _fly_with(failing, ReplanSettings(hz=10.0, stop_distance_m=1.0, stop_time_s=0.0), n=1)
     one_shot = _fly_with(failing, None, n=1)[0][0]
     record = res[0].replans
     assert record.failures == len(calls) > 0 and record.switch_times_s == []
@@ -347,13 +352,32 @@ def test_a_failed_replan_keeps_the_plan_and_is_counted():
 
 def test_replans_stop_near_the_wall():
     res, _ = _fly_with(lambda s, t, p: _ShiftedCopy(VEHICLE, TARGET).replan(s, t, p),
-                       ReplanSettings(hz=50.0, stop_distance_m=0.4), n=2, record=[0, 1])
+                       ReplanSettings(hz=50.0, stop_distance_m=0.4, stop_time_s=0.0), n=2, record=[0, 1])
     for r in res:
         log = r.log
         for switch in r.replans.switch_times_s:  # each replan started one period before its switch
             k = int(np.searchsorted(log.t_s, switch - 0.02 - 1e-9))
             assert TARGET.point_m[0] - log.state[k, 0] >= 0.4
         assert TARGET.point_m[0] - log.state[-1, 0] < 0.4
+
+
+@pytest.mark.parametrize("stop_time_s", [0.3, 0.8])
+def test_replans_stop_before_the_plan_reaches_the_wall(stop_time_s):
+    """No replan starts once the plan in effect ends (reaches the wall) in less than ``stop_time_s``;
+    until then every replan tick starts one (the copy planner keeps the arrival time)."""
+    started = []
+
+    def plan_function(state, t0, previous):
+        started.append((t0 - 0.02, previous.duration))  # the tick it started at, the arrival of the plan in effect
+        return _ShiftedCopy(VEHICLE, TARGET).replan(state, t0, previous)
+
+    res, plans = _fly_with(plan_function, ReplanSettings(hz=50.0, stop_distance_m=0.0, stop_time_s=stop_time_s), n=1)
+    arrival = plans[0].duration
+    ticks = 0.02 * np.arange(1, 1000)
+    due = ticks[arrival - ticks >= stop_time_s - 1e-9]
+    t_started = np.array([t for t, _ in started])
+    np.testing.assert_allclose(t_started, due, atol=1e-9)
+    assert all(end - t >= stop_time_s - 1e-9 for t, end in started)
 
 
 # ------------------------------------------------------------------------------------ the tracker's command

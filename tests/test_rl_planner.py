@@ -205,6 +205,37 @@ def test_aim_correction_shrinks_the_contact_miss():
     assert traj.aim_point_m[0] == 0.0 and np.hypot(*traj.aim_point_m[1:]) > 0
 
 
+def test_a_rollout_within_the_aim_tolerance_is_not_re_aimed():
+    """A replan from a state on its plan, first aimed where the plan was aimed, lands within
+    ``aim_tolerance_cm`` of the perch point and takes one rollout; with a zero tolerance it is re-aimed (a
+    second rollout). A launch plan, whose first rollout misses by about a centimetre, is re-aimed either way."""
+    from perchbench.replanning import reference_state
+    from perchbench.trajectory import ShiftedTrajectory
+
+    calls = {}
+    for tol in (0.1, 0.0):
+        planner, ls = _planner(aim_tolerance_cm=tol)
+        planner.setup()
+        rollout = planner._rollout_one
+        count = [0]
+
+        def counted(x0, aim, rollout=rollout, count=count):
+            count[0] += 1
+            return rollout(x0, aim)
+
+        planner._rollout_one = counted
+        launch = ls.generate(1, 4242)[0]
+        plan = ShiftedTrajectory(planner.plan(launch), 0.0)
+        at_launch = count[0]
+        t0 = 0.2  # a knot of the 10 ms rollout
+        new = planner.replan(reference_state(planner.vehicle, plan, t0), t0, plan)
+        end = new.sample(np.array([new.duration])).position_m[0]
+        calls[tol] = (at_launch, count[0] - at_launch, 100 * np.hypot(*end[1:3]))
+    assert calls[0.1][0] == calls[0.0][0] == 2, calls
+    assert calls[0.1][1] == 1 and calls[0.1][2] <= 0.1, calls
+    assert calls[0.0][1] == 2, calls
+
+
 def test_planning_imports_no_torch():
     code = ("import sys; from perchbench.launches import load_launch_set; from perchbench.vehicle import load_vehicle;"
             "from perchbench.planners.rl import RLPlanner; import perchbench.trackers.policy; ls = load_launch_set('paper');"

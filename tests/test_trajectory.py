@@ -94,6 +94,7 @@ def test_polynomial_segments_and_validation():
 @pytest.mark.parametrize("n", [3, 4])
 def test_hermite_matrix_interpolates_endpoint_derivatives(n):
     m = hermite_matrix(n)
+    assert hermite_matrix(n) is m and not m.flags.writeable  # one cached matrix that no caller can change
     d = RNG.normal(size=2 * n)
     c = m @ d
     for order in range(n):
