@@ -22,7 +22,11 @@ Resuming (``resume=DIR``): the settings come from ``DIR/config.json``
 (:func:`perchbench.results_schema.read_results`: types, ranges, the run's names, seed and launch
 states, a complete last line) and kept, and only the missing (planner, tracker, scenario, launch) rows
 are computed, plus those whose flight file should exist and does not. A file that fails the check is
-refused with its line number; nothing is dropped.
+refused with its line number; nothing is dropped. The settings the resumed run resolves to, defaults
+included (the launch set, vehicle, planner and tracker settings, scenarios and their plants, simulation,
+criteria, retime, replanning: :data:`~perchbench.run_spec.RESOLVED_KEYS`), must equal those in
+``config.json``: a perchbench whose defaults moved since the folder was started refuses to add rows
+flown otherwise, and names the first setting that differs.
 
 Faults (a full disk, a lost permission, a worker process that dies, an error in a plug-in) end the run
 with :class:`~perchbench.errors.RunFault` after every row computed so far is committed; ``results.csv``
@@ -33,6 +37,7 @@ the main process dies, however it dies.
 from __future__ import annotations
 
 import errno
+import json
 import math
 import os
 import platform
@@ -54,11 +59,13 @@ from perchbench.launches import MAX_LAUNCHES, load_launch_set
 from perchbench.metrics import SuccessCriteria
 from perchbench.registry import planner_class, tracker_class
 from perchbench.replanning import ReplanSettings
-from perchbench.results import ResultsWriter, check_output_folder, flight_filename, write_flight, write_json
+from perchbench.results import (ResultsWriter, check_output_folder, flight_filename, json_default, write_flight,
+                                write_json)
 from perchbench.results_schema import RowExpectations, read_config, read_results
 from perchbench.retime import RetimeConfig, check_method
 from perchbench.run_spec import (FEASIBILITY_MARGIN, SPEC_DEFAULTS, SPEC_KEYS, SPEC_TYPES, RunSpec,
-                                 default_out_dir, merge_overrides, resume_spec)
+                                 default_out_dir, merge_overrides, resolved_settings, resume_spec,
+                                 settings_difference)
 from perchbench.scenario import Scenario, load_scenario, scenario_from_dict
 from perchbench.simulation import FlightLog, SimulationConfig
 from perchbench.work_units import FIGURE_LAUNCHES, PlanRecord, Task, TaskResult, base_row, plan_launches, run_task
@@ -392,9 +399,20 @@ class Harness:
             return []
         existing = read_results(self.out / "results.csv", self.expectations())
         previous = read_config(self.out / "config.json")
+        self._check_same_settings(previous)
         self.build_time_ms = {k: v.get("build_time_ms") for k, v in previous.get("planners", {}).items()
                               if v.get("build_time_ms") is not None}
         return existing
+
+    def _check_same_settings(self, previous: dict) -> None:
+        """The settings this run resolves to (defaults of this perchbench included) must be those the
+        folder's rows were flown with, else its new rows would not be comparable with the old ones."""
+        stored = resolved_settings(previous)
+        now = json.loads(json.dumps(resolved_settings(self.config_dict(), tuple(stored)), default=json_default))
+        diff = settings_difference(stored, now)
+        if diff:
+            raise UserInputError(f"cannot resume {self.out}: its rows were flown with other settings ({diff}); "
+                                 f"finish it with the perchbench that started it, or start a new run")
 
     def _prepare_out(self) -> None:
         """Create the results folder; an OSError here is bad input (nothing has been computed)."""

@@ -144,10 +144,11 @@ class ResultsWriter:
 
 def write_json(path: Path, data: dict) -> None:
     """``data`` as indented JSON, written atomically."""
-    write_atomic(path, json.dumps(data, indent=2, default=_json_default, allow_nan=False) + "\n")
+    write_atomic(path, json.dumps(data, indent=2, default=json_default, allow_nan=False) + "\n")
 
 
-def _json_default(obj):
+def json_default(obj):
+    """JSON for the numpy values and paths of a config dict."""
     if isinstance(obj, np.ndarray):
         return obj.tolist()
     if isinstance(obj, (np.floating, np.integer)):

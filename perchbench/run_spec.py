@@ -113,6 +113,49 @@ def check_stored_spec(stored: dict, where: str) -> None:
             raise ResultsFileError(f"{where}: spec.{key} must map names to tables")
 
 
+RESOLVED_KEYS = ("launch_set", "vehicle", "planners", "trackers", "scenarios", "simulation", "criteria", "retime",
+                 "replanning", "feasibility_margin")
+"""The sections of ``config.json`` holding the resolved settings (defaults included) that decide the rows;
+a resumed run must resolve to the same ones (:func:`settings_difference`)."""
+
+
+def resolved_settings(config: dict, sections=RESOLVED_KEYS) -> dict:
+    """The ``sections`` of a ``config.json`` dict that it has (a file older than a section has none of
+    it), without the planners' build times."""
+    out = {k: config[k] for k in sections if k in config}
+    if isinstance(out.get("planners"), dict):
+        out["planners"] = {name: (entry.get("config") if isinstance(entry, dict) else entry)
+                           for name, entry in out["planners"].items()}
+    return out
+
+
+def settings_difference(stored, now, path: str = "") -> str | None:
+    """The first setting where ``stored`` and ``now`` (JSON-like values) differ, as
+    ``"PATH: STORED in the folder, NOW now"``; None when they agree."""
+    if isinstance(stored, dict) and isinstance(now, dict):
+        for key in sorted(set(stored) | set(now), key=str):
+            where = f"{path}.{key}" if path else str(key)
+            if key not in stored or key not in now:
+                return (f"{where}: {'none' if key not in stored else _short(stored[key])} in the folder, "
+                        f"{'none' if key not in now else _short(now[key])} now")
+            diff = settings_difference(stored[key], now[key], where)
+            if diff:
+                return diff
+        return None
+    if isinstance(stored, list) and isinstance(now, list) and len(stored) == len(now):
+        for k, (a, b) in enumerate(zip(stored, now)):
+            diff = settings_difference(a, b, f"{path}[{k}]")
+            if diff:
+                return diff
+        return None
+    return None if stored == now else f"{path}: {_short(stored)} in the folder, {_short(now)} now"
+
+
+def _short(value) -> str:
+    text = repr(value)
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
 def resume_spec(out: Path, given: dict) -> dict:
     """The run settings stored in ``out/config.json``; ``given`` (flags the user set) must agree."""
     where = str(Path(out) / "config.json")

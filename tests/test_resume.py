@@ -92,3 +92,38 @@ def test_a_folder_being_written_is_refused(reference, tmp_path, capsys):
         os.close(fd)
     assert main(["compare", "--resume", str(out), "--quiet"]) == 0
     assert _rows(out / "results.csv") == _rows(reference / "results.csv")
+
+
+@pytest.mark.parametrize("section, path, value, words", [
+    ("planners", ("minsnap", "config", "body_rate_max_radps"), 9.0, "planners.minsnap.body_rate_max_radps: 9.0 in the folder"),
+    ("replanning", ("stop_time_s",), None, "replanning.stop_time_s: none in the folder, 0.8 now"),
+    ("scenarios", ("noise", "mass_kg"), 1.3, "scenarios.noise.mass_kg: 1.3 in the folder, 1.0 now"),
+])
+def test_resume_refuses_rows_flown_with_other_settings(reference, tmp_path, capsys, section, path, value, words):
+    """A folder whose stored settings (defaults included) differ from what this perchbench resolves to, as
+    after an upgrade that moved a default, is refused with the first differing setting; nothing changes.
+    A folder older than a whole section (no such key in config.json) is compared on the others."""
+    import shutil
+
+    out = tmp_path / "other"
+    shutil.copytree(reference, out)
+    rows = (out / "results.csv").read_text().splitlines(keepends=True)
+    (out / "results.csv").write_text("".join(rows[:4]))  # some rows left to compute
+    cfg = json.loads((out / "config.json").read_text())
+    node = cfg[section]
+    for key in path[:-1]:
+        node = node[key]
+    if value is None:
+        del node[path[-1]]
+    else:
+        node[path[-1]] = value
+    (out / "config.json").write_text(json.dumps(cfg))
+    before = (out / "results.csv").read_bytes()
+    assert main(["compare", "--resume", str(out), "--quiet", "--workers", "1"]) == 2
+    err = capsys.readouterr().err
+    assert "cannot resume" in err and words in err and err.count("\n") == 1, err
+    assert (out / "results.csv").read_bytes() == before
+    del cfg[section]  # a config.json from before that section existed
+    (out / "config.json").write_text(json.dumps(cfg))
+    assert main(["compare", "--resume", str(out), "--quiet", "--workers", "1"]) == 0
+    assert _rows(out / "results.csv") == _rows(reference / "results.csv")

@@ -308,7 +308,7 @@ def test_resume_checks_retime(tmp_path, capsys):
     assert main(["compare", "--resume", str(out), "--retime", "toppra", "--quiet", "--workers", "1"]) == 0
     # a run from before --retime existed (no key in config.json, no column in results.csv) is a 'none' run
     cfg = json.loads((out / "config.json").read_text())
-    del cfg["spec"]["retime"]
+    del cfg["spec"]["retime"], cfg["retime"]
     (out / "config.json").write_text(json.dumps(cfg))
     with (out / "results.csv").open(newline="") as fh:
         old = list(csv.reader(fh))
