@@ -133,8 +133,8 @@ def fly(planner: str, tracker: str = "pd-geometric", launch: Launch | int | None
     if record.trajectory is None:
         return Flight(launch, None, {**base, "success": False, "reason": "plan_failed"}, None, None)
     replanning = ReplanSettings.from_overrides(overrides.get("replan"))
-    replanner = (Replanner(replanning, replan_function(plan_obj, veh, None), veh, float(target.point_m[0]))
-                 if replanning.enabled else None)
+    replanner = (Replanner(replanning, replan_function(plan_obj, veh, None), veh, float(target.point_m[0]),
+                           planner_stop_time_s=plan_obj.replan_stop_time_s) if replanning.enabled else None)
     result = fly_batch(track, sc.plant_vehicle(veh), sc, target, [record.trajectory], [launch], sim, record=[0],
                        seed=seed, replanner=replanner)[0]
     metrics = {**base, **flight_metrics(result, target, criteria)}

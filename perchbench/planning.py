@@ -72,6 +72,15 @@ class Planner(ABC):
     def plan(self, launch: Launch) -> Trajectory:
         """A trajectory from ``launch`` to the perch; raise :class:`PlanFailed` when there is none."""
 
+    @property
+    def replan_stop_time_s(self) -> float:
+        """The shortest time to contact (s) at which a replan may still replace this planner's plan: the
+        length of its perch manoeuvre, which a replan from the state of a vehicle that cannot follow it
+        must not re-time. The replanner stops at the larger of this and ``replan.stop_time_s``
+        (:mod:`perchbench.replanning`). Default: the planner's ``replan_stop_time_s`` setting where it
+        has one, else 0."""
+        return float(self.config.get("replan_stop_time_s", 0.0))
+
     def replan(self, state: np.ndarray, t_s: float, previous: Trajectory) -> Trajectory:
         """A trajectory from ``state`` to the perch, made during a flight (closed-loop replanning,
         :mod:`perchbench.replanning`); its own t = 0 is flight time ``t_s``.

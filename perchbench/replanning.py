@@ -3,8 +3,9 @@ plan takes over after a simulated planning latency.
 
 Every ``1 / hz`` seconds of flight (``hz`` replans per second; on the tracker's clock, the first one
 period after launch), every flight that is still farther than ``stop_distance_m`` from the wall along x
-(measured), whose plan in effect reaches the wall ``stop_time_s`` or more after ``t``, and that has no
-replan under way starts one at the control tick ``t``:
+(measured), whose plan in effect reaches the wall ``stop_time_s`` or more after ``t`` (or the planner's
+own :attr:`~perchbench.planning.Planner.replan_stop_time_s`, if longer: the length of its perch
+manoeuvre), and that has no replan under way starts one at the control tick ``t``:
 
 1. the start state, at ``t0 = t + L_0`` (when the plan is expected to take over): with
    ``start = "measured"`` the state the tracker sees at ``t``, carried to ``t0`` along the plan in effect
@@ -205,13 +206,18 @@ class Replanner:
         vehicle: the nominal vehicle (flatness of the ``"reference"`` start state).
         wall_x_m: x of the wall.
         clock: wall-clock function for the replan times (seconds); ``time.perf_counter`` by default.
+        planner_stop_time_s: the planner's own stop time
+            (:attr:`perchbench.planning.Planner.replan_stop_time_s`); the larger of it and
+            ``settings.stop_time_s`` applies.
     """
 
     def __init__(self, settings: ReplanSettings, plan_function: PlanFunction, vehicle: Vehicle, wall_x_m: float,
-                 clock: Callable[[], float] = time.perf_counter):
+                 clock: Callable[[], float] = time.perf_counter, planner_stop_time_s: float = 0.0):
         if not settings.enabled:
             raise ValueError("Replanner needs replan.hz > 0")
         self.settings = settings
+        self.stop_time_s = max(settings.stop_time_s, float(planner_stop_time_s))
+        """The stop time in effect: ``settings.stop_time_s`` or the planner's own, the larger."""
         self.plan_function = plan_function
         self.vehicle = vehicle
         self.wall_x_m = float(wall_x_m)
@@ -249,7 +255,7 @@ class Replanner:
     def _may_start(self, i: int, t: float, measured: np.ndarray) -> bool:
         """Whether flight ``i`` is still far enough from the wall, in distance and in time, to replan."""
         far = self.wall_x_m - measured[0] >= self.settings.stop_distance_m
-        return far and self.newest[i].duration - t >= self.settings.stop_time_s
+        return far and self.newest[i].duration - t >= self.stop_time_s
 
     def _take_over(self, tick: int, active: np.ndarray) -> dict[int, Trajectory]:
         out = {}

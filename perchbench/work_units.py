@@ -231,7 +231,8 @@ def _fly_plans(task: Task, tracker_name: str, scenario: Scenario, scenario_index
     record = [i for i, r in enumerate(planned) if task.save_flights or r.launch.index < FIGURE_LAUNCHES]
     settings = task.replan[scenario_index] if task.replan else None
     replanner = (Replanner(settings, replan_function(planner, task.vehicle, task.retime), task.vehicle,
-                           float(task.target.point_m[0])) if settings is not None and settings.enabled else None)
+                           float(task.target.point_m[0]), planner_stop_time_s=planner.replan_stop_time_s)
+                 if settings is not None and settings.enabled else None)
     flown = fly(tracker, scenario.plant_vehicle(task.vehicle), scenario, task.target,
                 [r.trajectory for r in planned], [r.launch for r in planned], task.sim_config, record=record,
                 seed=task.seed, replanner=replanner)

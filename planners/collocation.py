@@ -98,6 +98,7 @@ class CollocationSettings:
     replan_accept_feasible: bool = setting()
     replan_solution_tolerance: float = setting(POSITIVE)
     replan_dual_tolerance: float = setting(NON_NEGATIVE)
+    replan_stop_time_s: float = setting(Range(0.0, 1e3))
     guess_terminal_jerk_zero: bool = setting()
     guess_segments: int = setting(Range(1, 50))
     guess_normal_speed_mps: float = setting(POSITIVE)

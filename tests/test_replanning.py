@@ -162,6 +162,23 @@ def test_collocation_replans_warm_start_fast_and_keep_their_first_command():
     np.testing.assert_allclose(new.sample(t0).acceleration_mps2, plan.sample(t0).acceleration_mps2, atol=5e-3)
 
 
+def test_a_planner_stops_its_replans_at_its_own_stop_time():
+    """collocation declares how long before contact its replans stop (its pitch-up), the replanner takes
+    the larger of that and ``replan.stop_time_s``; a planner without the setting declares 0."""
+    from perchbench import api
+
+    assert planner_class("minsnap")(VEHICLE, TARGET).replan_stop_time_s == 0.0
+    assert planner_class("collocation")(VEHICLE, TARGET).replan_stop_time_s == 1.2
+    with pytest.raises(UserInputError, match="replan_stop_time_s"):
+        planner_class("collocation")(VEHICLE, TARGET, {"replan_stop_time_s": -1.0})
+    replans = {}
+    for stop in (1.2, 10.0):  # no flight has 10 s left after its first replan tick
+        flight = api.fly("collocation", "pd-geometric", 0, "mismatch", seed=11, n=1,
+                         replan={"hz": 10, "stop_distance_m": 0.0}, collocation={"replan_stop_time_s": stop})
+        replans[stop] = flight.metrics["replans"]
+    assert replans[1.2] > 0 and replans[10.0] == 0, replans
+
+
 def test_collocation_replans_on_their_own_coarser_grid():
     """With ``replan_intervals`` (default 20) the replans solve a second NLP beside the launch NLP (40
     intervals). A flight's first replan starts from the launch plan, whose multipliers belong to the
@@ -273,13 +290,14 @@ class _Rest(ShiftedTrajectory):
 
 
 def _fly_with(plan_function, settings: ReplanSettings | None, n: int = 2, scenario: str = "nominal",
-              tracker="pd-geometric", clock=time.perf_counter, record=()):
+              tracker="pd-geometric", clock=time.perf_counter, record=(), planner_stop_time_s=0.0):
     minsnap = _setup("minsnap")
     launches = LAUNCHES.generate(n, 11)
     plans = [minsnap.plan(la) for la in launches]
     sc = load_scenario(scenario)
     replanner = (None if settings is None else
-                 Replanner(settings, plan_function, VEHICLE, float(TARGET.point_m[0]), clock=clock))
+                 Replanner(settings, plan_function, VEHICLE, float(TARGET.point_m[0]), clock=clock,
+                           planner_stop_time_s=planner_stop_time_s))
     tr = tracker_class(tracker)(VEHICLE, TARGET)
     res = fly(tr, sc.plant_vehicle(VEHICLE), sc, TARGET, plans, launches, SimulationConfig(), record=record,
               replanner=replanner)
@@ -361,18 +379,21 @@ def test_replans_stop_near_the_wall():
         assert TARGET.point_m[0] - log.state[-1, 0] < 0.4
 
 
-@pytest.mark.parametrize("stop_time_s", [0.3, 0.8])
-def test_replans_stop_before_the_plan_reaches_the_wall(stop_time_s):
-    """No replan starts once the plan in effect ends (reaches the wall) in less than ``stop_time_s``;
-    until then every replan tick starts one (the copy planner keeps the arrival time)."""
+@pytest.mark.parametrize("stop_time_s, planner_stop_time_s", [(0.3, 0.0), (0.8, 0.0), (0.3, 0.8), (0.8, 0.3)])
+def test_replans_stop_before_the_plan_reaches_the_wall(stop_time_s, planner_stop_time_s):
+    """No replan starts once the plan in effect ends (reaches the wall) in less than the larger of
+    ``stop_time_s`` and the planner's own stop time; until then every replan tick starts one (the copy
+    planner keeps the arrival time)."""
     started = []
 
     def plan_function(state, t0, previous):
         started.append((t0 - 0.02, previous.duration))  # the tick it started at, the arrival of the plan in effect
         return _ShiftedCopy(VEHICLE, TARGET).replan(state, t0, previous)
 
-    res, plans = _fly_with(plan_function, ReplanSettings(hz=50.0, stop_distance_m=0.0, stop_time_s=stop_time_s), n=1)
+    res, plans = _fly_with(plan_function, ReplanSettings(hz=50.0, stop_distance_m=0.0, stop_time_s=stop_time_s), n=1,
+                           planner_stop_time_s=planner_stop_time_s)
     arrival = plans[0].duration
+    stop_time_s = max(stop_time_s, planner_stop_time_s)
     ticks = 0.02 * np.arange(1, 1000)
     due = ticks[arrival - ticks >= stop_time_s - 1e-9]
     t_started = np.array([t for t, _ in started])
