@@ -301,12 +301,8 @@ def reference_state(vehicle: Vehicle, trajectory: Trajectory, t_s: float) -> np.
     attitude and body rates where it has them (else flatness's), and flatness's motor thrusts."""
     s = trajectory.sample(np.array([t_s]))
     fs = flat_state(vehicle, s)
-    x = np.empty(22)
-    x[0:3], x[3:6] = s.position_m[0], s.velocity_mps[0]
-    x[6:15] = (s.attitude[0] if s.attitude is not None else fs.attitude[0]).reshape(9)
-    x[15:18] = s.body_rate_radps[0] if s.body_rate_radps is not None else fs.body_rate_radps[0]
-    x[18:22] = fs.motor_thrust_n[0]
-    return x
+    p, v, r, w = _kinematics(vehicle, s, fs)
+    return np.concatenate([p[0], v[0], r[0].reshape(9), w[0], fs.motor_thrust_n[0]])
 
 
 def predicted_state(vehicle: Vehicle, trajectory: Trajectory, measured: np.ndarray, t_s: float,
@@ -328,13 +324,22 @@ def predicted_state(vehicle: Vehicle, trajectory: Trajectory, measured: np.ndarr
 
 def reference_kinematics(vehicle: Vehicle, trajectory: Trajectory, t_s: np.ndarray):
     """Position (K, 3), velocity (K, 3), attitude (K, 3, 3) and body rates (K, 3) the plan assumes at the
-    times ``t_s`` (K,), from one sample of it: its own attitude and body rates where it has them, else
-    flatness's (the same values as :func:`reference_state`, without the motor thrusts)."""
-    s = trajectory.sample(np.asarray(t_s, dtype=float))
+    times ``t_s`` (K,), from one sample of it (the entries of :func:`reference_state`, without the motor
+    thrusts and the angular acceleration they need)."""
+    return _kinematics(vehicle, trajectory.sample(np.asarray(t_s, dtype=float)))
+
+
+def _kinematics(vehicle: Vehicle, s, flat=None):
+    """Position, velocity, attitude and body rates of the plan sample ``s``: the plan's own attitude and
+    body rates where it has them, else flatness's (from ``flat``, a :class:`FlatState` of ``s``, when
+    the caller has one)."""
     r, w = s.attitude, s.body_rate_radps
     if r is None or w is None:
-        flat_r, _, _, flat_w = attitude_and_rates(vehicle, s.acceleration_mps2, s.jerk_mps3, s.yaw_rad,
-                                                  s.yaw_rate_radps)
+        if flat is None:
+            flat_r, _, _, flat_w = attitude_and_rates(vehicle, s.acceleration_mps2, s.jerk_mps3, s.yaw_rad,
+                                                      s.yaw_rate_radps)
+        else:
+            flat_r, flat_w = flat.attitude, flat.body_rate_radps
         r = flat_r if r is None else r
         w = flat_w if w is None else w
     return s.position_m, s.velocity_mps, r, w
