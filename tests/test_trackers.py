@@ -213,6 +213,32 @@ def test_stage_three_waits_for_the_end_of_the_plan(name):
     np.testing.assert_array_equal(windowed.stage(), [3])
 
 
+@pytest.mark.parametrize("mode", ["norm", "projected"])
+def test_pd_geometric_perch_thrust_when_short_of_the_wall(mode):
+    """Stage III, perched attitude (b_z = -x), stopped 1 cm short of the wall while the reference moves on
+    at 1 m/s: the position loop asks for a push towards the wall, which b_z = -x cannot make. ``norm``
+    (the paper's T_c = m |a_c - g|) commands that force's magnitude, pointing away from the wall;
+    ``projected`` commands its component along the body axis, here none (every motor at its minimum)."""
+    from perchbench.rotations import perch_attitude
+
+    ramp = PiecewisePolynomialTrajectory(np.array([0.0, 1.0]),
+                                         np.array([[[-1.01, 1.0], [0.0, 0.0], [0.0, 0.0]]]))
+    tracker = PDGeometricTracker(VEHICLE, TARGET, {"perch_thrust": mode})
+    tracker.reset([ramp], [launch_on(ramp, 0)], 1.0)
+    state = State.make(np.array([[-0.01, 0.0, 0.0]]), np.zeros((1, 3)), perch_attitude(0.0)[None])
+    t = 0.99  # reference at x = -0.02, 1 m/s towards the wall, inside the switch window
+    u = tracker.command(t, state)
+    np.testing.assert_array_equal(tracker.stage(), [3])
+    k_x, k_v = tracker.position_gains()
+    a_c = k_x * (np.array([-1.01 + t, 0.0, 0.0]) - state.position_m[0]) + k_v * np.array([1.0, 0.0, 0.0])
+    f = VEHICLE.mass_kg * (a_c - VEHICLE.gravity_vector)
+    assert f[0] > 0  # a pull towards the wall
+    if mode == "norm":
+        assert u.sum() == pytest.approx(np.linalg.norm(f), rel=1e-9)
+    else:
+        np.testing.assert_allclose(u, VEHICLE.thrust_min_n, atol=1e-12)
+
+
 @pytest.mark.parametrize("name", sorted(TRACKERS))
 def test_gains_come_from_the_config_file_and_can_be_overridden(name):
     cls = TRACKERS[name]

@@ -21,7 +21,10 @@ counts thrust along body -z). Here ``a_c`` is the desired acceleration of the ce
 **Stage switch (eq. switching_condition)**: with ``d_x = x*_x - x_x`` the distance to the wall along
 x, a flight switches from stage II to stage III at the first tick with ``d_x < epsilon_m`` and stays in
 stage III. In stage III ``R_c = R_P = perch_attitude(psi_ref)`` and ``Omega_ref = 0``; the position
-loop still sets ``T_c``.
+loop still sets the thrust, with ``perch_thrust = "projected"`` (default) as the part of ``f`` along
+the body's thrust axis, ``T_c = max(f . R e3, 0)``: the perched axis ``b_z = -x`` cannot push towards
+the wall, and a vehicle short of it then coasts on instead of being driven back by ``|f|``. With
+``"norm"`` stage III keeps the paper's ``T_c = m |a_c - g|``.
 
 **Attitude control, outer P loop**::
 
@@ -126,6 +129,7 @@ class PDGeometricSettings(StagedTrackerSettings):
     rate_feedforward: bool = setting()
     reexpress_reference_rate: bool = setting()
     desired_attitude: str = setting(choices=("heading", "plan"))
+    perch_thrust: str = setting(choices=("norm", "projected"))
     angular_acceleration_feedforward: bool = setting()
     k_p: list[float] = setting(NON_NEGATIVE)
     k_i: list[float] = setting(NON_NEGATIVE)
@@ -163,6 +167,7 @@ class PDGeometricTracker(StagedReferenceTracker):
         self.reexpress = bool(c["reexpress_reference_rate"])
         self.use_rate_feedforward = bool(c["rate_feedforward"])
         self.attitude_from_plan = c["desired_attitude"] == "plan"
+        self.project_perch_thrust = c["perch_thrust"] == "projected"
         self.use_accel_feedforward = self.use_rate_feedforward and bool(c["angular_acceleration_feedforward"])
         h = 1.0 / self.rate_hz
         fc = float(c["derivative_filter_hz"])
@@ -208,6 +213,9 @@ class PDGeometricTracker(StagedReferenceTracker):
                    else perch_attitudes(yaw_ref))
             r_c = np.where(perch[:, None, None], r_p, r_c)
             omega_ref = np.where(perch[:, None], 0.0, omega_ref)
+            if self.project_perch_thrust:  # what the body axis can make of f: none of a pull towards the wall
+                along = np.maximum(np.sum(f * r[:, :, 2], axis=-1), 0.0)
+                thrust = np.where(perch, along, thrust)
 
         # outer loop
         r_t = transpose(r)
