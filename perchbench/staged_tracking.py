@@ -23,6 +23,18 @@ transfer), so that ``a_c`` is the same just before and after the switch; ``o`` d
 ``exp(-(t - t_switch) / switch_offset_decay_s)`` (0: no offset, the command jumps). Repeated replans thus
 integrate the tracker's feedback, the integral action a PD position loop lacks. Where the new plan
 agrees with the old one, ``Delta = 0``.
+
+**What the offset models** (``switch_offset_model``). ``"additive"``: ``o`` is a world-fixed
+acceleration, the model of a steady force such as a wind. ``"thrust_scaled"``: ``o`` is split at the
+switch into its part along the new reference's specific thrust ``f = a_new - g`` and the rest,
+``o = kappa f + o_perp`` with ``kappa = (o . f) / |f|^2``; from then on the offset is
+``(kappa f_ref(t) + o_perp) exp(-(t - t_switch) / switch_offset_decay_s)`` with ``f_ref(t)`` the
+reference's specific thrust at ``t``. A plant heavier than the model, or with weaker motors, falls
+short of every commanded thrust by the same fraction: that error turns with the thrust, and the part
+``kappa`` that held the vehicle up against its weight on the way in also brakes it harder in the perch
+manoeuvre, where the thrust points away from the wall. An additive offset kept from the approach would
+push the opposite way there. Both models give the same ``o`` at the switch, so the command stays
+continuous either way.
 """
 
 from __future__ import annotations
@@ -45,6 +57,9 @@ _MIN_THRUST_DIRECTION_MPS2 = 1e-6
 
 STAGE_PATH = 2
 STAGE_PERCH = 3
+
+OFFSET_MODELS = ("additive", "thrust_scaled")
+"""Values of ``switch_offset_model`` (module docstring)."""
 
 
 def gain_vector(config: dict[str, Any], key: str) -> np.ndarray:
@@ -92,6 +107,8 @@ class StagedTrackerSettings(TrackerSettings):
             (else flatness).
         switch_offset_decay_s: time constant (s) of the acceleration offset that keeps the command
             continuous across a plan switch (module docstring); 0 = none.
+        switch_offset_model: ``"additive"`` (a world-fixed acceleration) or ``"thrust_scaled"`` (its
+            part along the reference's specific thrust scales with it; module docstring).
         switch_window_s: stage III only within this time (s) of the plan's end or after it (module
             docstring); 0 = at any time.
     """
@@ -99,6 +116,7 @@ class StagedTrackerSettings(TrackerSettings):
     epsilon_m: float = setting(NON_NEGATIVE)
     use_plan_attitude: bool = setting()
     switch_offset_decay_s: float = setting(NON_NEGATIVE)
+    switch_offset_model: str = setting(choices=OFFSET_MODELS)
     switch_window_s: float = setting(NON_NEGATIVE)
 
 
@@ -128,6 +146,7 @@ class StagedReferenceTracker(Tracker):
                                           use_plan_attitude=bool(self.config["use_plan_attitude"]))
         self._stage = np.full(len(trajectories), STAGE_PATH)
         self._offset = np.zeros((len(trajectories), 3))
+        self._offset_scale = np.zeros(len(trajectories))
         self._offset_t = np.zeros(len(trajectories))
         self._reset_state(len(trajectories))
 
@@ -150,17 +169,41 @@ class StagedReferenceTracker(Tracker):
                    self.vehicle, use_plan_attitude=bool(self.config["use_plan_attitude"]))
         if float(self.config["switch_offset_decay_s"]) > 0:
             k_x, k_v = self.position_gains()
+            new_acceleration = tab.acceleration_mps2[index, k]
             jump = (k_x * (old[0] - tab.position_m[index, k]) + k_v * (old[1] - tab.velocity_mps[index, k])
-                    + old[2] - tab.acceleration_mps2[index, k])
-            self._offset[index] = self.acceleration_offset(from_t_s)[index] + jump
+                    + old[2] - new_acceleration)
+            offset = self._decayed(self._offset[index], self._offset_scale[index], self._offset_t[index],
+                                   from_t_s, old[2]) + jump
+            scale = 0.0
+            if self.config["switch_offset_model"] == "thrust_scaled":
+                f = self._specific_thrust(new_acceleration)
+                f2 = float(f @ f)
+                if f2 > _MIN_THRUST_DIRECTION_MPS2 ** 2:
+                    scale = float(offset @ f) / f2
+                    offset = offset - scale * f
+            self._offset[index] = offset
+            self._offset_scale[index] = scale
             self._offset_t[index] = from_t_s
 
-    def acceleration_offset(self, t_s: float) -> np.ndarray:
-        """The offset (N, 3) (m/s^2) added to the reference acceleration at ``t_s`` (module docstring)."""
+    def _specific_thrust(self, acceleration_mps2: np.ndarray) -> np.ndarray:
+        """``a - g`` (..., 3) for reference accelerations (..., 3)."""
+        return np.asarray(acceleration_mps2, dtype=float) - self.vehicle.gravity_vector
+
+    def acceleration_offset(self, t_s: float, reference_acceleration_mps2: np.ndarray) -> np.ndarray:
+        """The offset (N, 3) (m/s^2) added at ``t_s`` to the reference acceleration (N, 3) there (module
+        docstring)."""
+        return self._decayed(self._offset, self._offset_scale[:, None], self._offset_t[:, None], t_s,
+                             reference_acceleration_mps2)
+
+    def _decayed(self, offset: np.ndarray, scale: np.ndarray, t_switch_s: np.ndarray, t_s: float,
+                 reference_acceleration_mps2: np.ndarray) -> np.ndarray:
+        """``(offset + scale (a_ref - g)) exp(-(t_s - t_switch_s) / decay)``: the offset kept at a switch
+        (additive part (..., 3), thrust scale and switch time broadcast against it) at ``t_s``."""
         decay = float(self.config["switch_offset_decay_s"])
         if decay <= 0:
-            return np.zeros_like(self._offset)
-        return self._offset * np.exp(-(t_s - self._offset_t) / decay)[:, None]
+            return np.zeros_like(offset)
+        total = offset + scale * self._specific_thrust(reference_acceleration_mps2)
+        return total * np.exp(-(t_s - t_switch_s) / decay)
 
     def _reset_state(self, n: int) -> None:
         """Clear the controller's memory for ``n`` flights."""

@@ -402,25 +402,34 @@ def test_replans_stop_before_the_plan_reaches_the_wall(stop_time_s, planner_stop
 
 
 # ------------------------------------------------------------------------------------ the tracker's command
-@pytest.mark.parametrize("tracker", ["pd-geometric", "se3"])
-def test_no_jump_in_the_command_at_a_switch(tracker):
-    """A new plan 4 cm away from the old one (the old plan translated) takes over at a tick: with the
-    switch offset the command there is the command without the switch; without it, it jumps."""
-    minsnap = _setup("minsnap")
-    launch = LAUNCHES.generate(1, 11)[0]
-    plan = ShiftedTrajectory(minsnap.plan(launch), 0.0)
+def _translated(plan: ShiftedTrajectory, offset_m) -> ShiftedTrajectory:
+    """``plan`` moved by ``offset_m`` (3,): the same velocities and accelerations, another position."""
 
     class Translated(ShiftedTrajectory):
         def sample(self, t):
             from dataclasses import replace
 
             out = super().sample(t)
-            return replace(out, position_m=out.position_m + np.array([0.0, 0.03, -0.0265]))
+            return replace(out, position_m=out.position_m + np.asarray(offset_m, dtype=float))
 
-    moved = Translated(plan.plan, 0.0)
+    return Translated(plan.plan, 0.0)
+
+
+@pytest.mark.parametrize("model", ["additive", "thrust_scaled"])
+@pytest.mark.parametrize("tracker", ["pd-geometric", "se3"])
+def test_no_jump_in_the_command_at_a_switch(tracker, model):
+    """A new plan 4 cm away from the old one (the old plan translated) takes over at a tick: with the
+    switch offset (either model) the command there is the command without the switch; without it, it
+    jumps."""
+    minsnap = _setup("minsnap")
+    launch = LAUNCHES.generate(1, 11)[0]
+    plan = ShiftedTrajectory(minsnap.plan(launch), 0.0)
+
+    moved = _translated(plan, [0.0, 0.03, -0.0265])
 
     def commands(switch: bool, decay: float) -> np.ndarray:
-        tr = tracker_class(tracker)(VEHICLE, TARGET, {"switch_offset_decay_s": decay})
+        tr = tracker_class(tracker)(VEHICLE, TARGET, {"switch_offset_decay_s": decay,
+                                                      "switch_offset_model": model})
         tr.reset([plan], [launch], 3.0)
         x = State(launch.state(VEHICLE)[None].copy())
         out = []
@@ -437,6 +446,38 @@ def test_no_jump_in_the_command_at_a_switch(tracker):
     np.testing.assert_allclose(smooth[:25], base[:25], atol=0)
     jumpy = commands(True, 0.0)
     assert np.max(np.abs(jumpy[25] - base[25])) > 0.05
+
+
+@pytest.mark.parametrize("tracker", ["pd-geometric", "se3"])
+def test_a_thrust_scaled_offset_turns_with_the_reference_thrust(tracker):
+    """After a switch at t0 the thrust-scaled offset is (kappa f(t) + o_perp) exp(-(t - t0)/tau), with
+    o(t0) = kappa f(t0) + o_perp split along the new reference's specific thrust f(t0) = a(t0) - g; the
+    additive one is o(t0) exp(-(t - t0)/tau) whatever the reference does."""
+    minsnap = _setup("minsnap")
+    launch = LAUNCHES.generate(1, 11)[0]
+    plan = ShiftedTrajectory(minsnap.plan(launch), 0.0)
+
+    tau, t0 = 0.5, 0.05
+    offsets = {}
+    for model in ("additive", "thrust_scaled"):
+        tr = tracker_class(tracker)(VEHICLE, TARGET, {"switch_offset_decay_s": tau, "switch_offset_model": model})
+        tr.reset([plan], [launch], 3.0)
+        tr.switch_plan(0, _translated(plan, [0.02, 0.03, -0.0265]), t0, plan.duration + 1.0)
+        a0 = tr.table.acceleration_mps2[:, tr.table.index(t0)]
+        at_switch = tr.acceleration_offset(t0, a0)[0]
+        a_later = np.array([[-9.81, 0.0, -9.81]])  # the perch: specific thrust -g x
+        offsets[model] = at_switch, tr.acceleration_offset(t0 + 0.3, a_later)[0], a0[0], a_later[0]
+    o0, later, a0, a1 = offsets["additive"]
+    np.testing.assert_allclose(offsets["thrust_scaled"][0], o0, atol=1e-12)  # the same at the switch
+    assert np.linalg.norm(o0) > 1.0
+    decay = np.exp(-0.3 / tau)
+    np.testing.assert_allclose(later, o0 * decay, atol=1e-12)
+    g = VEHICLE.gravity_vector
+    f0, f1 = a0 - g, a1 - g
+    kappa = o0 @ f0 / (f0 @ f0)
+    expected = (kappa * f1 + o0 - kappa * f0) * decay
+    np.testing.assert_allclose(offsets["thrust_scaled"][1], expected, atol=1e-12)
+    assert abs(kappa) > 0.01 and np.linalg.norm(expected - later) > 0.05
 
 
 # ------------------------------------------------------------------------------------ the harness

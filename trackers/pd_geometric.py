@@ -196,7 +196,7 @@ class PDGeometricTracker(StagedReferenceTracker):
         omega_ref = tab.body_rate_radps[:, k] if self.use_rate_feedforward else np.zeros_like(x)
 
         # position loop (plus the offset that keeps the command continuous across plan switches)
-        a_c = self.k_x * (x_ref - x) + self.k_v * (v_ref - v) + a_ref + self.acceleration_offset(t_s)
+        a_c = self.k_x * (x_ref - x) + self.k_v * (v_ref - v) + a_ref + self.acceleration_offset(t_s, a_ref)
         f = veh.mass_kg * numpy_backend.specific_thrust(veh.gravity_vector, a_c)
         thrust = np.linalg.norm(f, axis=-1)
         if self.attitude_from_plan:

@@ -118,7 +118,7 @@ class SE3Tracker(StagedReferenceTracker):
             omega_d, domega_d = np.zeros_like(x), np.zeros_like(x)
 
         # translational part
-        a_d = a_d + self.acceleration_offset(t_s)  # keeps the command continuous across plan switches
+        a_d = a_d + self.acceleration_offset(t_s, a_d)  # keeps the command continuous across plan switches
         f_des = -self.k_x * (x - x_d) - self.k_v * (v - v_d) + veh.mass_kg * numpy_backend.specific_thrust(veh.gravity_vector, a_d)
         thrust = np.sum(f_des * r[:, :, 2], axis=-1)
         r_d = thrust_attitude(veh, f_des, yaw_d, r_ref)
