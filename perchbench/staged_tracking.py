@@ -46,6 +46,7 @@ import numpy as np
 
 from perchbench.config import NON_NEGATIVE, setting
 from perchbench.launches import Launch, Target
+from perchbench.model import numpy_backend
 from perchbench.reference import ReferenceTable
 from perchbench.rotations import rotation_from_thrust_axis
 from perchbench.tracking import Tracker, TrackerSettings
@@ -176,7 +177,7 @@ class StagedReferenceTracker(Tracker):
                                    from_t_s, old[2]) + jump
             scale = 0.0
             if self.config["switch_offset_model"] == "thrust_scaled":
-                f = self._specific_thrust(new_acceleration)
+                f = numpy_backend.specific_thrust(self.vehicle.gravity_vector, new_acceleration)
                 f2 = float(f @ f)
                 if f2 > _MIN_THRUST_DIRECTION_MPS2 ** 2:
                     scale = float(offset @ f) / f2
@@ -184,10 +185,6 @@ class StagedReferenceTracker(Tracker):
             self._offset[index] = offset
             self._offset_scale[index] = scale
             self._offset_t[index] = from_t_s
-
-    def _specific_thrust(self, acceleration_mps2: np.ndarray) -> np.ndarray:
-        """``a - g`` (..., 3) for reference accelerations (..., 3)."""
-        return np.asarray(acceleration_mps2, dtype=float) - self.vehicle.gravity_vector
 
     def acceleration_offset(self, t_s: float, reference_acceleration_mps2: np.ndarray) -> np.ndarray:
         """The offset (N, 3) (m/s^2) added at ``t_s`` to the reference acceleration (N, 3) there (module
@@ -202,7 +199,8 @@ class StagedReferenceTracker(Tracker):
         decay = float(self.config["switch_offset_decay_s"])
         if decay <= 0:
             return np.zeros_like(offset)
-        total = offset + scale * self._specific_thrust(reference_acceleration_mps2)
+        thrust = numpy_backend.specific_thrust(self.vehicle.gravity_vector, reference_acceleration_mps2)
+        total = offset + scale * thrust
         return total * np.exp(-(t_s - t_switch_s) / decay)
 
     def _reset_state(self, n: int) -> None:
