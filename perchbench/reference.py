@@ -29,6 +29,7 @@ class ReferenceTable:
         body_rate_radps, body_accel_radps2: (N, K, 3) Omega_ref and its derivative.
         thrust_n: (N, K) collective thrust of the plan.
         duration_s: (N,) plan durations.
+        end_attitude: (N, 3, 3) R_ref at each plan's end (t = duration_s, not rounded to a tick).
     """
 
     dt_s: float
@@ -43,6 +44,7 @@ class ReferenceTable:
     body_accel_radps2: np.ndarray
     thrust_n: np.ndarray
     duration_s: np.ndarray
+    end_attitude: np.ndarray
 
     @classmethod
     def build(cls, trajectories: list[Trajectory], vehicle: Vehicle, dt_s: float, horizon_s: float,
@@ -56,7 +58,9 @@ class ReferenceTable:
         t = np.arange(k) * dt_s
         rows = [_rows(traj, t, vehicle, dt_s, use_plan_attitude) for traj in trajectories]
         arrays = {name: np.stack([r[name] for r in rows]) for name in _COLUMNS}
-        return cls(dt_s=dt_s, t_s=t, duration_s=np.array([tr.duration for tr in trajectories]), **arrays)
+        end = np.stack([_end_attitude(traj, vehicle, dt_s, use_plan_attitude) for traj in trajectories])
+        return cls(dt_s=dt_s, t_s=t, duration_s=np.array([tr.duration for tr in trajectories]),
+                   end_attitude=end, **arrays)
 
     def splice(self, index: int, trajectory: Trajectory, from_tick: int, until_tick: int, vehicle: Vehicle,
                use_plan_attitude: bool = False) -> None:
@@ -70,6 +74,7 @@ class ReferenceTable:
         for name in _COLUMNS:
             getattr(self, name)[index, k0:k1 + 1] = rows[name]
         self.duration_s[index] = trajectory.duration
+        self.end_attitude[index] = _end_attitude(trajectory, vehicle, self.dt_s, use_plan_attitude)
 
     def index(self, t_s: float) -> int:
         """Tick index for time ``t_s`` (clamped to the table)."""
@@ -78,6 +83,11 @@ class ReferenceTable:
 
 _COLUMNS = ("position_m", "velocity_mps", "acceleration_mps2", "jerk_mps3", "yaw_rad", "attitude",
             "body_rate_radps", "body_accel_radps2", "thrust_n")
+
+
+def _end_attitude(traj: Trajectory, vehicle: Vehicle, dt_s: float, use_plan_attitude: bool) -> np.ndarray:
+    """R_ref (3, 3) of ``traj`` at its end, as the table's ``attitude`` column would have it there."""
+    return _rows(traj, np.array([traj.duration]), vehicle, dt_s, use_plan_attitude)["attitude"][0]
 
 
 def _rows(traj: Trajectory, t: np.ndarray, vehicle: Vehicle, dt_s: float, use_plan_attitude: bool) -> dict:

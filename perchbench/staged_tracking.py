@@ -9,6 +9,17 @@ plan's end (or past it): a plan may come close to the wall and leave it again (a
 reaches the wall too slowly turns back and comes round for a second approach), and latching the perch
 attitude at the first close pass would fly the vehicle into the floor. ``0`` is eq.
 switching_condition alone.
+In stage III the paper drops the plan's rate reference (``Omega_ref = 0``). A plan that reaches the wall
+still pitching up at a rate ``omega`` then has its rotation braked by the rate loop over the last
+``epsilon_m`` and arrives short of upright (about 0.9 deg at 3 rad/s on the ``default`` vehicle).
+With ``perch_rate_feedforward`` stage III follows the plan's own rotation, moved to end at ``R_P``::
+
+    R_d(t) = R_P R_ref(T)^T R_ref(t),   Omega_d = Omega_ref(t),   dOmega_d = dOmega_ref(t)   (t < T)
+
+(body rates do not change under a constant rotation on the left, so the feed-forward is the plan's own).
+Where the plan ends at ``R_P`` (minsnap, collocation) this is the plan's attitude without the position
+loop's tilt; where it ends short of it (an rl rollout reaching the wall at 88 deg) the whole rotation is
+moved by that shortfall. Past the plan's end ``R_d = R_P`` and the rates are 0 either way.
 :class:`StagedReferenceTracker` holds the table and the switch; a subclass implements ``command``
 with the batched rotation helpers below.
 
@@ -104,6 +115,9 @@ class StagedTrackerSettings(TrackerSettings):
 
     Attributes:
         epsilon_m: switching distance to the wall (m), eq. switching_condition.
+        perch_rate_feedforward: stage III follows the plan's rotation moved to end at ``R_P``, with its
+            body rate and angular acceleration as feed-forward, until the plan's end; ``False`` is the
+            paper's ``R_P`` with ``Omega_ref = 0`` (module docstring).
         use_plan_attitude: tabulate the plan's own attitude, body rates and thrust where it has them
             (else flatness).
         switch_offset_decay_s: time constant (s) of the acceleration offset that keeps the command
@@ -115,6 +129,7 @@ class StagedTrackerSettings(TrackerSettings):
     """
 
     epsilon_m: float = setting(NON_NEGATIVE)
+    perch_rate_feedforward: bool = setting()
     use_plan_attitude: bool = setting()
     switch_offset_decay_s: float = setting(NON_NEGATIVE)
     switch_offset_model: str = setting(choices=OFFSET_MODELS)
@@ -220,6 +235,20 @@ class StagedReferenceTracker(Tracker):
             close &= t_s >= self.table.duration_s - window
         self._stage = np.where((self._stage == STAGE_PERCH) | close, STAGE_PERCH, STAGE_PATH)
         return self._stage == STAGE_PERCH
+
+    def perch_reference(self, t_s: float, perch_attitude: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Stage III's attitude target at ``t_s`` from ``R_P`` (N, 3, 3), and the (N,) mask of the flights
+        that keep the plan's body rate and angular acceleration as feed-forward (module docstring):
+        ``R_P R_ref(T)^T R_ref(t)`` for those, ``R_P`` for the others."""
+        tab = self.table
+        keep = np.zeros(len(tab.duration_s), dtype=bool)
+        if self.config["perch_rate_feedforward"]:
+            keep = t_s < tab.duration_s
+        if not np.any(keep):
+            return perch_attitude, keep
+        r_ref = tab.attitude[:, self._reference(t_s)]
+        anchored = perch_attitude @ transpose(tab.end_attitude) @ r_ref
+        return np.where(keep[:, None, None], anchored, perch_attitude), keep
 
     def _reference(self, t_s: float):
         """Reference tick index for time ``t_s``."""

@@ -51,7 +51,7 @@ METHODS = ("hermite-simpson", "legendre")
 class CollocationSettings:
     """The settings of ``collocation``: one field per key of ``collocation.toml`` (defaults, units and
     meaning there), with its type and allowed values. :class:`CollocationPlanner` checks what one field
-    cannot say: ``duration_min_s < duration_max_s``."""
+    cannot say: ``duration_min_s < duration_max_s`` and ``launch_duration_min_s < duration_max_s``."""
 
     # transcription
     method: str = setting(choices=METHODS)
@@ -60,6 +60,7 @@ class CollocationSettings:
     legendre_degree: int = setting(Range(1, 9))
     duration_min_s: float = setting(POSITIVE)
     duration_max_s: float = setting(POSITIVE)
+    launch_duration_min_s: float = setting(NON_NEGATIVE)
     # terminal constraints
     normal_speed_min_mps: float = setting(NON_NEGATIVE)
     normal_speed_max_mps: float = setting(POSITIVE)
@@ -202,6 +203,9 @@ class CollocationPlanner(Planner):
         if not float(c["duration_min_s"]) < float(c["duration_max_s"]):
             raise UserInputError(f"{where}: parameter 'duration_max_s' must be > duration_min_s = "
                                  f"{c['duration_min_s']}, got {c['duration_max_s']!r}")
+        if not float(c["launch_duration_min_s"]) < float(c["duration_max_s"]):
+            raise UserInputError(f"{where}: parameter 'launch_duration_min_s' must be < duration_max_s = "
+                                 f"{c['duration_max_s']} (0 leaves only duration_min_s), got {c['launch_duration_min_s']!r}")
         if int(c["replan_intervals"]) == 1:
             raise UserInputError(f"{where}: parameter 'replan_intervals' must be 0 (as intervals) or 2 .. 2000, got 1")
         self.model_vehicle = planning_model_vehicle(vehicle, float(c["model_motor_time_constant_s"]))
@@ -288,6 +292,12 @@ class CollocationPlanner(Planner):
 
     # ------------------------------------------------------------------ helpers
     @property
+    def launch_duration_min_s(self) -> float:
+        """Lower bound on a launch plan's final time (s): the larger of ``duration_min_s`` and
+        ``launch_duration_min_s``; replans keep ``duration_min_s``."""
+        return max(float(self.config["duration_min_s"]), float(self.config["launch_duration_min_s"]))
+
+    @property
     def body_rate_limit_radps(self) -> float:
         """The plan's body-rate bound (1 - body_rate_margin) min(body_rate_max_radps, vehicle's) (rad/s)."""
         c = self.config
@@ -339,7 +349,7 @@ class CollocationPlanner(Planner):
         plan, source = self._minsnap_plan(launch)
         c = self.config
         t_plan = plan.duration
-        duration = min(max(t_plan * float(c["guess_duration_scale"]), float(c["duration_min_s"])),
+        duration = min(max(t_plan * float(c["guess_duration_scale"]), self.launch_duration_min_s),
                        float(c["duration_max_s"]))
         times = grid.point_times(duration)
         x0 = self.launch_state(launch)
@@ -462,10 +472,13 @@ class CollocationPlanner(Planner):
         if self.config["wall_constraint"]:
             ubw[grid.x_index] = self.target.point_m[0]
         lbw[grid.z_index] = self.target.floor_z_m + float(self.config["floor_clearance_m"])
+        t_at, h_at = nlp.offsets["T"][0], nlp.offsets["H"][0]
         if duration_s is not None:
-            t_at, h_at = nlp.offsets["T"][0], nlp.offsets["H"][0]
             lbw[t_at] = ubw[t_at] = duration_s
             lbw[h_at:h_at + grid.n] = ubw[h_at:h_at + grid.n] = duration_s / grid.n
+        elif not replanning:
+            lbw[t_at] = self.launch_duration_min_s
+            lbw[h_at:h_at + grid.n] = self.launch_duration_min_s / grid.n
         if first_command is not None:
             u_at = nlp.offsets["Uk" if self.method == "hermite-simpson" else "U"][0]  # column 0: t = 0
             lbw[u_at:u_at + 4] = ubw[u_at:u_at + 4] = first_command

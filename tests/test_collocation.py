@@ -184,7 +184,35 @@ def test_planning_margins_hold_on_re_evaluation(lag_s):
     assert accel.max() > 100.0
 
 
+def test_a_launch_duration_bound_leaves_the_fast_local_optimum_and_spares_the_replans():
+    """Launch 498 of 1000 (seed 101), 0.25 m below the perch and 1.4 m out: IPOPT from the minsnap guess
+    converges to a pitch-up of 1.1 s, a local optimum beside the 3.5-s plans of most launches. With
+    ``launch_duration_min_s = 2`` the same solve lands on a plan of that other kind, not on the bound;
+    a replan 1 s before its arrival (a horizon under the launch bound) still solves, since replans keep
+    ``duration_min_s``."""
+    from perchbench.replanning import reference_state
+    from perchbench.trajectory import ShiftedTrajectory
+
+    vehicle = load_vehicle("default")
+    launch_set = load_launch_set("paper")
+    launch = launch_set.generate(1000, seed=101)[498]
+    free = CollocationPlanner(vehicle, launch_set.target, {"launch_duration_min_s": 0.0})
+    assert free.launch_duration_min_s == free.config["duration_min_s"]
+    assert free.plan(launch).duration < 1.5
+    bounded = CollocationPlanner(vehicle, launch_set.target)  # the default bound, 2 s
+    assert bounded.launch_duration_min_s == 2.0
+    plan = ShiftedTrajectory(bounded.plan(launch), 0.0)
+    assert plan.duration > 2.0 + 0.5  # the slower optimum, not the bound
+    assert bounded.last_solution.max_violation <= 1e-5
+    t0 = round(plan.duration - 1.0, 2)
+    replan = bounded.replan(reference_state(vehicle, plan, t0), t0, plan)
+    assert replan.duration == pytest.approx(1.0, abs=0.01)
+    with pytest.raises(UserInputError, match=r"'launch_duration_min_s' must be < duration_max_s"):
+        CollocationPlanner(vehicle, launch_set.target, {"launch_duration_min_s": 4.0})
+
+
 @pytest.mark.parametrize("key, value, needle", [
+    ("launch_duration_min_s", -1.0, r"'launch_duration_min_s' must be in \[0, inf\)"),
     ("angular_acceleration_max_radps2", -1.0, r"'angular_acceleration_max_radps2' must be in \[0, inf\)"),
     ("body_rate_max_radps", 0.0, r"'body_rate_max_radps' must be in \(0, inf\)"),
     ("model_motor_time_constant_s", -0.01, r"'model_motor_time_constant_s' must be in \[0, inf\)"),
@@ -206,7 +234,8 @@ def test_failure_gives_plan_failed_with_the_ipopt_status():
     # a target out of reach within the time bounds: 1 m away in at most 0.35 s with these motors
     weak = Vehicle(name="weak", mass_kg=1.0, inertia_kgm2=[0.0023, 0.0023, 0.004], arm_length_m=0.17,
                    torque_coefficient_m=0.016, thrust_min_n=0.0, thrust_max_n=3.0)
-    planner = CollocationPlanner(weak, launch_set.target, {"duration_max_s": 0.35, "ipopt_max_iter": 100})
+    planner = CollocationPlanner(weak, launch_set.target, {"duration_max_s": 0.35, "launch_duration_min_s": 0.0,
+                                                             "ipopt_max_iter": 100})
     with pytest.raises(PlanFailed, match="IPOPT (Infeasible_Problem_Detected|Restoration_Failed|"
                                          "Maximum_Iterations_Exceeded|Local_Infeasibility)"):
         planner.plan(launch)

@@ -213,6 +213,89 @@ def test_stage_three_waits_for_the_end_of_the_plan(name):
     np.testing.assert_array_equal(windowed.stage(), [3])
 
 
+def turning_perch(rate_radps, duration=2.0):
+    """The perch of flight 3 still pitching up at ``rate_radps`` at contact: end jerk (0, 0, -rate g),
+    so the specific thrust (-g, 0, 0) turns at that rate about y."""
+    z = np.zeros(3)
+    start = np.stack([[-1.0, 0.0, 0.0], z, z, z])
+    end = np.stack([TARGET.point_m, [1.0, 0.0, 0.0], [-G, 0.0, -G], [0.0, 0.0, -rate_radps * G]])
+    return septic(start, end, duration)
+
+
+@pytest.mark.parametrize("name", sorted(TRACKERS))
+def test_stage_three_with_the_plans_rate_reaches_the_perch_attitude_of_a_turning_plan(name):
+    """A plan that reaches the wall at pitch 90 deg while still turning at 3 rad/s: with the paper's
+    stage III (``Omega_ref = 0`` for the last ~20 ms) the rate loop brakes the rotation and the vehicle
+    arrives short of 90 deg; keeping the plan's rate feed-forward (``perch_rate_feedforward``) it arrives
+    at 90 deg, turning at the plan's rate."""
+    plan = turning_perch(3.0)
+    pitch_error, rate = {}, {}
+    for keep in (False, True):
+        tracker = TRACKERS[name](VEHICLE, TARGET, {"perch_rate_feedforward": keep})
+        res = fly(tracker, VEHICLE, SCENARIO, TARGET, [plan], [launch_on(plan, 0)], SIM, record=[0])[0]
+        assert res.outcome == "contact"
+        assert res.log.stage[-1] == 3
+        pitch_error[keep] = abs(pitch_deg(res.rotation) - 90.0)
+        rate[keep] = -res.body_rate_radps[1]
+    assert pitch_error[False] > 0.5
+    assert pitch_error[True] < 0.2
+    assert rate[True] == pytest.approx(3.0, rel=0.1)
+    assert rate[False] < 2.0
+
+
+@pytest.mark.parametrize("name", sorted(TRACKERS))
+def test_stage_three_follows_a_plan_that_ends_short_of_upright_moved_to_end_at_the_perch_attitude(name):
+    """A plan that reaches the wall at pitch 86 deg, turning at 3 rad/s (an rl rollout, say): with
+    ``perch_rate_feedforward`` stage III's target is ``R_P R_ref(T)^T R_ref(t)``: it ends at R_P, and
+    between two times it turns as the plan does; without the setting it is R_P throughout."""
+    from perchbench.rotations import perch_attitude
+
+    th = math.radians(86.0)
+    z = np.zeros(3)
+    end = np.stack([TARGET.point_m, [1.0, 0.0, 0.0], [-G * math.sin(th), 0.0, G * math.cos(th) - G], [0.0, 0.0, -3.0 * G]])
+    plan = septic(np.stack([[-1.0, 0.0, 0.0], z, z, z]), end, 2.0)
+    r_p = perch_attitude(0.0)[None]
+    paper = TRACKERS[name](VEHICLE, TARGET, {"perch_rate_feedforward": False})
+    paper.reset([plan], [launch_on(plan, 0)], plan.duration)
+    target, keep = paper.perch_reference(1.99, r_p)
+    assert not keep[0]
+    np.testing.assert_array_equal(target, r_p)
+    tracker = TRACKERS[name](VEHICLE, TARGET)  # the default
+    assert tracker.config["perch_rate_feedforward"]
+    tracker.reset([plan], [launch_on(plan, 0)], plan.duration)
+    (a, keep_a), (b, keep_b) = tracker.perch_reference(1.98, r_p), tracker.perch_reference(1.998, r_p)
+    assert keep_a[0] and keep_b[0]
+    r_plan = flat_state(VEHICLE, plan.sample(np.array([1.98, 1.998, 2.0]))).attitude
+    assert pitch_deg(r_plan[2]) == pytest.approx(86.0, abs=1e-6)
+    np.testing.assert_allclose(a[0].T @ b[0], r_plan[0].T @ r_plan[1], atol=1e-9)  # the plan's own rotation
+    np.testing.assert_allclose(b[0], r_p[0] @ r_plan[2].T @ r_plan[1], atol=1e-9)
+    assert pitch_deg(b[0]) == pytest.approx(90.0 - 3.0 * 0.002 * 180 / math.pi, abs=0.05)  # 2 ms before R_P
+    target, keep = tracker.perch_reference(2.002, r_p)  # past the plan's end: R_P
+    assert not keep[0]
+    np.testing.assert_array_equal(target, r_p)
+
+
+@pytest.mark.parametrize("name", sorted(TRACKERS))
+def test_stage_three_drops_the_plans_rate_after_the_plans_end(name):
+    """Past the plan's end the reference holds its last sample; stage III then commands the paper's zero
+    rate whatever ``perch_rate_feedforward`` says; before it the setting changes the command."""
+    from perchbench.rotations import perch_attitude
+
+    plan = turning_perch(3.0)
+    commands = {}
+    for t in (plan.duration - 0.01, plan.duration + 0.01):
+        s = plan.sample(np.array([min(t, plan.duration)]))
+        state = State.make(s.position_m, s.velocity_mps, perch_attitude(0.0)[None])
+        for keep in (False, True):
+            tracker = TRACKERS[name](VEHICLE, TARGET, {"perch_rate_feedforward": keep})
+            tracker.reset([plan], [launch_on(plan, 0)], plan.duration)
+            commands[t, keep] = tracker.command(t, state)
+            np.testing.assert_array_equal(tracker.stage(), [3])
+    assert not np.allclose(commands[plan.duration - 0.01, True], commands[plan.duration - 0.01, False])
+    np.testing.assert_allclose(commands[plan.duration + 0.01, True], commands[plan.duration + 0.01, False],
+                               atol=1e-12)
+
+
 @pytest.mark.parametrize("mode", ["norm", "projected"])
 def test_pd_geometric_perch_thrust_when_short_of_the_wall(mode):
     """Stage III, perched attitude (b_z = -x), stopped 1 cm short of the wall while the reference moves on

@@ -20,7 +20,9 @@ counts thrust along body -z). Here ``a_c`` is the desired acceleration of the ce
 
 **Stage switch (eq. switching_condition)**: with ``d_x = x*_x - x_x`` the distance to the wall along
 x, a flight switches from stage II to stage III at the first tick with ``d_x < epsilon_m`` and stays in
-stage III. In stage III ``R_c = R_P = perch_attitude(psi_ref)`` and ``Omega_ref = 0``; the position
+stage III. In stage III ``R_c = R_P = perch_attitude(psi_ref)`` and ``Omega_ref = 0`` (with
+``perch_rate_feedforward``: the plan's rotation moved to end at ``R_P``, with its rates, until the
+plan's end); the position
 loop still sets the thrust, with ``perch_thrust = "projected"`` (default) as the part of ``f`` along
 the body's thrust axis, ``T_c = max(f . R e3, 0)``: the perched axis ``b_z = -x`` cannot push towards
 the wall, and a vehicle short of it then coasts on instead of being driven back by ``|f|``. With
@@ -203,6 +205,7 @@ class PDGeometricTracker(StagedReferenceTracker):
             r_c = tilt_to_thrust_axis(r_ref, np.where(thrust[:, None] > 1e-9, f, r_ref[:, :, 2]))
         else:
             r_c = thrust_attitude(veh, f, yaw_ref, r_ref)
+        plan_omega = omega_ref
         if self.reexpress:
             omega_ref = matvec(transpose(r_c) @ r_ref, omega_ref)
 
@@ -211,8 +214,10 @@ class PDGeometricTracker(StagedReferenceTracker):
         if np.any(perch):
             r_p = (tilt_to_thrust_axis(r_ref, np.broadcast_to([-1.0, 0.0, 0.0], f.shape)) if self.attitude_from_plan
                    else perch_attitudes(yaw_ref))
+            r_p, keep = self.perch_reference(t_s, r_p)
+            keep = keep[:, None]
             r_c = np.where(perch[:, None, None], r_p, r_c)
-            omega_ref = np.where(perch[:, None], 0.0, omega_ref)
+            omega_ref = np.where(perch[:, None], np.where(keep, plan_omega, 0.0), omega_ref)
             if self.project_perch_thrust:  # what the body axis can make of f: none of a pull towards the wall
                 along = np.maximum(np.sum(f * r[:, :, 2], axis=-1), 0.0)
                 thrust = np.where(perch, along, thrust)
@@ -233,10 +238,11 @@ class PDGeometricTracker(StagedReferenceTracker):
         self._prev_error = e_w
         domega_c = self.k_p * e_w + self.k_i * self._integral + self.k_d * self._derivative
         if self.use_accel_feedforward:
-            dw = tab.body_accel_radps2[:, k]
+            dw = plan_dw = tab.body_accel_radps2[:, k]
             if self.reexpress:
                 dw = matvec(transpose(r_c) @ r_ref, dw)
-            dw = np.where(perch[:, None], 0.0, dw)
+            if np.any(perch):
+                dw = np.where(perch[:, None], np.where(keep, plan_dw, 0.0), dw)
             domega_c = domega_c + matvec(r_t @ r_c, dw)
 
         torque = numpy_backend.body_torque(veh.inertia_kgm2, omega, domega_c)

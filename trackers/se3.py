@@ -32,7 +32,9 @@ the reference's world angular velocity in the current body frame (see ``trackers
 
 **Stage III** (the paper's eq. switching_condition, shared with ``pd-geometric``): at the first tick
 where ``x*_x - x_x < epsilon_m`` a flight switches to ``R_d = R_P = perch_attitude(psi_d)``,
-``Omega_d = dOmega_d = 0`` and stays there; the position loop still sets ``f``.
+``Omega_d = dOmega_d = 0`` (with ``perch_rate_feedforward``: the plan's rotation moved to end at ``R_P``
+and its rates, until the plan's end; ``perchbench/staged_tracking.py``) and stays there; the position
+loop still sets ``f``.
 
 Parameters in ``se3.toml`` beside this module; tuning in ``docs/trackers.md``.
 """
@@ -116,6 +118,7 @@ class SE3Tracker(StagedReferenceTracker):
             omega_d, domega_d = tab.body_rate_radps[:, k], tab.body_accel_radps2[:, k]
         else:
             omega_d, domega_d = np.zeros_like(x), np.zeros_like(x)
+        plan_omega, plan_domega = omega_d, domega_d
 
         # translational part
         a_d = a_d + self.acceleration_offset(t_s, a_d)  # keeps the command continuous across plan switches
@@ -129,9 +132,11 @@ class SE3Tracker(StagedReferenceTracker):
         # stage II -> III
         perch = self._update_stage(x, t_s)
         if np.any(perch):
-            r_d = np.where(perch[:, None, None], perch_attitudes(yaw_d), r_d)
-            omega_d = np.where(perch[:, None], 0.0, omega_d)
-            domega_d = np.where(perch[:, None], 0.0, domega_d)
+            r_p, keep = self.perch_reference(t_s, perch_attitudes(yaw_d))
+            keep = keep[:, None]
+            r_d = np.where(perch[:, None, None], r_p, r_d)
+            omega_d = np.where(perch[:, None], np.where(keep, plan_omega, 0.0), omega_d)
+            domega_d = np.where(perch[:, None], np.where(keep, plan_domega, 0.0), domega_d)
 
         # rotational part
         r_t = transpose(r)
