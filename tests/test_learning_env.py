@@ -164,10 +164,12 @@ def test_numpy_forward_matches_torch():
     np.testing.assert_allclose(net.thrust(x, perch, 0.0, 6.5), task.thrust_from_action(z_t, 0.0, 6.5), atol=1e-6)
 
 
-def test_actor_forward_is_its_network_bit_for_bit():
+def test_actor_forward_is_its_network_to_float32_round_off():
     """Without autograd the actor runs its layers on transposed activations, fused with the ReLU: the same
-    means as its ``nn.Sequential`` on the rows, bit for bit, at every batch size tried; with autograd
-    the network itself (the same gradients)."""
+    means as its ``nn.Sequential`` on the rows to float32 round-off (``torch.testing.assert_close``'s
+    float32 tolerances) at every batch size tried, bit for bit only where the BLAS kernels of the two
+    products happen to round alike, which depends on the CPU; with autograd the network itself (the
+    same gradients, bit for bit)."""
     torch.manual_seed(5)
     actor = Actor(hover_action=-0.3)
     with torch.no_grad():
@@ -176,9 +178,9 @@ def test_actor_forward_is_its_network_bit_for_bit():
     for n in (1, 7, 256, 1000, 1024, 4096, 16384):
         obs = torch.randn(n, tenv.OBS_SIZE)
         with torch.no_grad():
-            assert torch.equal(actor(obs), actor.net(obs)), n
+            torch.testing.assert_close(actor(obs), actor.net(obs), msg=lambda m: f"n = {n}: {m}")
         with torch.inference_mode():
-            assert torch.equal(actor(obs), actor.net(obs)), n
+            torch.testing.assert_close(actor(obs), actor.net(obs), msg=lambda m: f"n = {n}: {m}")
     obs = torch.randn(512, tenv.OBS_SIZE)
     actor(obs).square().sum().backward()
     grads = [p.grad.clone() for p in actor.net.parameters()]

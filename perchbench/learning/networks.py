@@ -40,8 +40,9 @@ def transposed_forward(net: nn.Sequential, x: torch.Tensor) -> torch.Tensor:
     """``net(x)`` (N, out) for inputs x (N, in). Without autograd (the environment's rollouts) it runs on
     the transposed activations (features, N): each linear layer is ``addmm(b, W, h)``, fused with the
     ReLU after it into one ``torch._addmm_activation`` call, which on the CPU is faster inside the rollout
-    loop (``docs/benchmarks.md``). For the actor's layers this gives the outputs of ``net(x)`` bit for bit
-    at every batch size tested (a layer of one output, the critic's, does not). With autograd (the
+    loop (``docs/benchmarks.md``). For the actor's layers this gives the outputs of ``net(x)`` to float32
+    round-off, and bit for bit only where the CPU's BLAS kernels round the two products alike (a layer of
+    one output, the critic's, differs more). With autograd (the
     learning step) the layers run as they are: ``_addmm_activation`` has no backward, and the
     transposed products give other round-off in the gradients."""
     if torch.is_grad_enabled():
