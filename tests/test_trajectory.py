@@ -99,8 +99,9 @@ def test_hermite_matrix_interpolates_endpoint_derivatives(n):
     c = m @ d
     for order in range(n):
         for s, offset in ((0.0, 0), (1.0, n)):
-            value = sum(math.perm(k, order) * c[k] * s ** (k - order) for k in range(order, 2 * n))
-            assert value == pytest.approx(d[offset + order], abs=1e-12)
+            terms = [math.perm(k, order) * c[k] * s ** (k - order) for k in range(order, 2 * n)]
+            # round-off of the sum: its terms reach 1e3 (entries of the inverse up to 84 for n = 4)
+            assert sum(terms) == pytest.approx(d[offset + order], abs=1e-14 * sum(map(abs, terms)) + 1e-15)
 
 
 # ------------------------------------------------------------------------------------------ sampled
