@@ -189,6 +189,37 @@ def test_rollout_with_a_motor_model():
     np.testing.assert_allclose(commands[0] - states[1, 18:22], gap * kept, rtol=1e-10, atol=1e-12)
 
 
+def test_rollout_vehicle_run_plans_on_the_flown_vehicle_and_policy_on_the_policys_own():
+    """The default (``"run"``) rolls the policy out on the run's vehicle: a crazyflie plan's thrust is the
+    crazyflie's (within its motor range, its median near its weight), against the 1-kg vehicle's with
+    ``"policy"``, which warns that the plans are made for another vehicle. On the policy's own vehicle
+    both modes make the same plan to the bit."""
+    import warnings
+    ls = load_launch_set("paper")
+    launch = ls.generate(1, 11)[0]
+    small = load_vehicle("crazyflie")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        run = RLPlanner(small, ls.target, None)
+        run.setup()
+    assert run.model_vehicle == small
+    plan = run.plan(launch)
+    thrust = plan.sample(plan.knot_t_s).thrust_n
+    assert np.all(thrust <= 4 * small.thrust_max_n + 1e-9)
+    assert 0.5 < np.median(thrust) / (small.mass_kg * 9.81) < 2.0
+    own = RLPlanner(small, ls.target, {"rollout_vehicle": "policy"})
+    with pytest.warns(UserWarning, match="rollouts on its own vehicle 'default', flown on 'crazyflie'"):
+        own.setup()
+    assert own.model_vehicle.name == "default"
+    plan = own.plan(launch)
+    big = plan.sample(plan.knot_t_s).thrust_n
+    assert 0.5 < np.median(big) / (own.model_vehicle.mass_kg * 9.81) < 2.0
+    assert np.median(big) > 10 * np.median(thrust)
+    a = RLPlanner(load_vehicle("default"), ls.target, {"rollout_vehicle": "run"}).plan(launch)
+    b = RLPlanner(load_vehicle("default"), ls.target, {"rollout_vehicle": "policy"}).plan(launch)
+    np.testing.assert_array_equal(a.sample(a.knot_t_s).position_m, b.sample(b.knot_t_s).position_m)
+
+
 def test_aim_correction_shrinks_the_contact_miss():
     """``aim_corrections = 1``: the second rollout, told to perch at (perch point - first miss), misses by
     far less (measured on 200 launches: SD 1.2 -> 0.1 cm); the plan records the aim it used."""
