@@ -191,7 +191,7 @@ def test_rollout_with_a_motor_model():
 
 def test_rollout_vehicle_run_plans_on_the_flown_vehicle_and_policy_on_the_policys_own():
     """The default (``"run"``) rolls the policy out on the run's vehicle: a crazyflie plan's thrust is the
-    crazyflie's (within its motor range, its median near its weight), against the 1-kg vehicle's with
+    crazyflie's (within its motor range, its median near its hover thrust m g), against the 1-kg vehicle's with
     ``"policy"``, which warns that the plans are made for another vehicle. On the policy's own vehicle
     both modes make the same plan to the bit."""
     import warnings
@@ -206,14 +206,14 @@ def test_rollout_vehicle_run_plans_on_the_flown_vehicle_and_policy_on_the_policy
     plan = run.plan(launch)
     thrust = plan.sample(plan.knot_t_s).thrust_n
     assert np.all(thrust <= 4 * small.thrust_max_n + 1e-9)
-    assert 0.5 < np.median(thrust) / (small.mass_kg * 9.81) < 2.0
+    assert 0.5 < np.median(thrust) / small.hover_thrust_n < 2.0
     own = RLPlanner(small, ls.target, {"rollout_vehicle": "policy"})
     with pytest.warns(UserWarning, match="rollouts on its own vehicle 'default', flown on 'crazyflie'"):
         own.setup()
     assert own.model_vehicle.name == "default"
     plan = own.plan(launch)
     big = plan.sample(plan.knot_t_s).thrust_n
-    assert 0.5 < np.median(big) / (own.model_vehicle.mass_kg * 9.81) < 2.0
+    assert 0.5 < np.median(big) / own.model_vehicle.hover_thrust_n < 2.0
     assert np.median(big) > 10 * np.median(thrust)
     a = RLPlanner(load_vehicle("default"), ls.target, {"rollout_vehicle": "run"}).plan(launch)
     b = RLPlanner(load_vehicle("default"), ls.target, {"rollout_vehicle": "policy"}).plan(launch)
