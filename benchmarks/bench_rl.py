@@ -1,10 +1,12 @@
 """Planning time of the ``rl`` planner: one compiled rollout (and its re-aimed repeat) per launch.
 
-    python benchmarks/bench_rl.py [--n 50] [--seed 0] [--policy PATH ...] [--repeats 1]
+    python benchmarks/bench_rl.py [--n 50] [--seed 0] [--policy PATH ...] [--settings K=V,K=V ...] [--repeats 1]
 
 Prints the median and 90th percentile of ``RLPlanner.plan`` over ``--n`` paper launches, per policy
-(``--policy``, repeatable; default the shipped one), the policies taking turns ``--repeats`` times in
-one process so that their times compare under the same load. No torch is imported.
+(``--policy``, repeatable; default the shipped one) and per set of ``rl.toml`` settings (``--settings``,
+repeatable, e.g. ``--settings "" --settings thrust_margin=0,body_rate_max_radps=20``; default: rl.toml),
+the planners taking turns ``--repeats`` times in one process so that their times compare under the same
+load. No torch is imported.
 """
 
 from __future__ import annotations
@@ -39,14 +41,20 @@ def main() -> None:
     ap.add_argument("--n", type=int, default=50)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--policy", action="append", default=None, help="policy .npz (repeatable; default: shipped)")
+    ap.add_argument("--settings", action="append", default=None,
+                    help="comma-separated rl settings KEY=VALUE (repeatable; default: rl.toml as it is)")
     ap.add_argument("--repeats", type=int, default=1)
     args = ap.parse_args()
     ls = load_launch_set("paper")
     launches = ls.generate(args.n, args.seed)
     planners = {}
     for path in args.policy or [""]:
-        planners[path or "shipped"] = RLPlanner(load_vehicle("default"), ls.target, {"policy": path})
-        planners[path or "shipped"].setup()
+        for text in args.settings or [""]:
+            settings = dict(item.split("=", 1) for item in text.split(",") if item)
+            config = {"policy": path, **{k: float(v) for k, v in settings.items()}}
+            name = (path or "shipped") + (f" [{text}]" if text else "")
+            planners[name] = RLPlanner(load_vehicle("default"), ls.target, config)
+            planners[name].setup()
     for repeat in range(args.repeats):
         for name, planner in planners.items():
             times, failed = time_plans(planner, launches)

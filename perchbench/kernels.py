@@ -92,8 +92,9 @@ def limit_commands_batch(x, u, dt, lo, hi, rate_max, accel_max, p):
 
 
 @compiled
-def rollout_one(x0, aim, weights, lo, hi, dt, rk4, n_steps, bounds, p, limits, states, commands):
-    """Roll the policy out from x0 (22,) for at most ``n_steps`` on the model ``p``; fills ``states``
+def rollout_one(x0, aim, wall_x, weights, lo, hi, dt, rk4, n_steps, bounds, p, limits, states, commands):
+    """Roll the policy, observing its position relative to ``aim`` (3,), out from x0 (22,) until it
+    crosses the wall plane ``x = wall_x`` (at most ``n_steps`` on the model ``p``); fills ``states``
     (n_steps+1, 22) and ``commands`` (n_steps, 4). ``limits`` = (command low, command high, body-rate
     bound, angular-acceleration bound, on) applied by :func:`limit_commands_one` when on > 0;
     ``bounds`` a :class:`perchbench.task.Bounds` about ``aim``. Returns (:class:`perchbench.task.Outcome`
@@ -111,10 +112,10 @@ def rollout_one(x0, aim, weights, lo, hi, dt, rk4, n_steps, bounds, p, limits, s
         for i in range(4):
             commands[k, i] = u[i]
         step_one(x, u, dt, rk4, p, NO_FORCE, xn, scratch)
-        crossed = crosses_wall(x[0], xn[0], aim[0])
+        crossed = crosses_wall(x[0], xn[0], wall_x)
         code = classify_step(xn, aim, bounds, crossed)
         if code == 1:
-            return 1, k, (aim[0] - x[0]) / (xn[0] - x[0])
+            return 1, k, (wall_x - x[0]) / (xn[0] - x[0])
         if code != 0:
             return code, k, 0.0
     return 5, n_steps - 1, 0.0

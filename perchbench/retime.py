@@ -258,7 +258,9 @@ def retime_toppra(trajectory: Trajectory, vehicle: Vehicle, config: RetimeConfig
     x, u = _time_optimal(trajectory, s, q1, q2, x_bounds, f_max, vehicle, cfg)
     if cfg.smoothing_s > 0:
         x, u = _smoothed(trajectory, s, q1, q2, x_bounds, f_max, vehicle, cfg, x, u)
-    return _output(s, plan, x, u, vehicle, cfg, trajectory.aim_point_m)
+    out = _output(s, plan, x, u, vehicle, cfg, trajectory.aim_point_m)
+    out.direct_aim_point_m = trajectory.direct_aim_point_m
+    return out
 
 
 def _smoothed(trajectory, s, q1, q2, x_bounds, f_max, vehicle, cfg, x_opt, u_opt):

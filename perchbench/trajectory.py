@@ -78,9 +78,13 @@ class Trajectory(ABC):
     Attributes:
         aim_point_m: (3,) the point the planner aimed at when it is not the perch point (the ``rl``
             planner's re-aimed rollout, which the ``policy`` tracker is told), or None: the perch point.
+        direct_aim_point_m: (3,) the aim point that makes the policy, flying without the ``rl`` planner's
+            planning margins, land where the plan lands (the ``policy`` tracker is told it), or None:
+            ``aim_point_m``.
     """
 
     aim_point_m: np.ndarray | None = None
+    direct_aim_point_m: np.ndarray | None = None
 
     @property
     @abstractmethod
@@ -134,6 +138,7 @@ class ShiftedTrajectory(Trajectory):
         self.plan = plan
         self.start_s = float(start_s)
         self.aim_point_m = plan.aim_point_m
+        self.direct_aim_point_m = plan.direct_aim_point_m
 
     @property
     def duration(self) -> float:

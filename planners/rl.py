@@ -17,6 +17,12 @@ The last knot is the wall crossing, integrated with the model inside the step th
 before it is dropped when the crossing falls in the first half of a step, so that no segment is much
 shorter than a step). A rollout that hits the floor, leaves the box, spins up, times out, or whose
 contact misses the success criteria in ``rl.toml`` raises :class:`~perchbench.planning.PlanFailed`.
+
+The policy is goal-conditioned (it observes its position relative to an aim point), which the planner uses
+twice: a rollout that misses the perch point is rolled out again told to perch at (perch point - miss) in
+y and z (``aim_corrections``); one that reaches the wall too fast (vehicles weaker than the one the policy
+was trained for) is rolled out again told that the wall is ``brake_step_m`` nearer, so that it brakes
+earlier, while the rollout still runs to the real wall (``brake_corrections``).
 No torch: the policy's weights run in the compiled rollout.
 """
 
@@ -50,6 +56,10 @@ class RLSettings:
     rollout_vehicle: str = setting(choices=("policy", "run"))
     aim_corrections: int = setting(Range(0, 100))
     aim_tolerance_cm: float = setting(Range(0.0, 100.0))
+    brake_corrections: int = setting(Range(0, 100))
+    brake_above_mps: float = setting(POSITIVE)
+    brake_step_m: float = setting(Range(0.0, 1.0, low_open=True))
+    margins_fallback: bool = setting()
     max_time_s: float = setting(Range(1e-3, 1e3))
     contact_error_max_cm: float = setting(POSITIVE)
     pitch_error_max_deg: float = setting(Range(0.0, 180.0, low_open=True))
@@ -128,6 +138,11 @@ class RLPlanner(Planner):
         self._compiled = rl_rollout.CompiledRollout(self.policy.weights, self.model_vehicle, self.policy.env,
                                                     self.limits)
         rl_rollout.warm_up(self._compiled)
+        # the policy as trained (no planning margins): the fallback, and the aim for the policy flying directly
+        as_trained = tighter(PlanningLimits(0.0, self.model_vehicle.body_rate_max_radps, math.inf),
+                             trained_limits(self.policy.env))
+        self._as_trained = (rl_rollout.CompiledRollout(self.policy.weights, self.model_vehicle, self.policy.env,
+                                                       as_trained) if as_trained != self.limits else None)
         if other_vehicle:
             warnings.warn(f"planner 'rl': the plans are the policy's rollouts on its own vehicle "
                           f"'{self.model_vehicle.name}', flown on '{self.vehicle.name}'; --retime toppra fits "
@@ -159,20 +174,24 @@ class RLPlanner(Planner):
         limits = PlanningLimits(margin, min(rate, vehicle.body_rate_max_radps), accel if accel > 0 else math.inf)
         return limits if not hasattr(self, "policy") else tighter(limits, trained_limits(self.policy.env))
 
-    def _rollout_one(self, x0: np.ndarray, aim: np.ndarray):
-        """One rollout aiming at ``aim``: (outcome, crossing state or None, a function building its trajectory)."""
+    def _rollout_one(self, x0: np.ndarray, aim: np.ndarray, compiled=None):
+        """One rollout aiming at ``aim`` until it crosses the wall (which the aim point may be in front of),
+        under the planning margins (or on ``compiled``): (outcome, crossing state or None, a function building
+        its trajectory)."""
+        compiled = self._compiled if compiled is None else compiled
         dt = float(self.policy.env["dt_s"])
         wall_x = float(self.target.point_m[0])
         max_time = float(self.config["max_time_s"])
-        states, commands, outcome, k_cross, frac = self._compiled.run(x0, aim, self.target.floor_z_m, max_time)
+        states, commands, outcome, k_cross, frac = compiled.run(x0, aim, self.target.floor_z_m, max_time, wall_x)
         if outcome != "contact":
             return outcome, None, None
-        crossing = self._compiled.crossing(states[k_cross], commands[k_cross], frac, wall_x)
+        crossing = compiled.crossing(states[k_cross], commands[k_cross], frac, wall_x)
         return outcome, crossing[0], lambda: trajectory_from_rollout(self.model_vehicle, dt, states, commands, k_cross,
                                                                      crossing)[0]
 
     def plan(self, launch: Launch) -> SampledTrajectory:
-        """The policy's rollout from ``launch``, re-aimed ``aim_corrections`` times (see rl.toml)."""
+        """The policy's rollout from ``launch``, re-aimed ``aim_corrections`` times, and, when it reaches the
+        wall faster than ``brake_above_mps``, told of a nearer wall up to ``brake_corrections`` times (see rl.toml)."""
         self._ensure()
         return self._plan_from(launch.state(self.model_vehicle), np.asarray(self.target.point_m, dtype=float))
 
@@ -186,24 +205,89 @@ class RLPlanner(Planner):
         if self.model_vehicle.motor_time_constant_s <= 0:
             x0[18:22] = self.model_vehicle.hover_thrust_n / 4
         aim = previous.aim_point_m if previous.aim_point_m is not None else self.target.point_m
-        return self._plan_from(x0, np.asarray(aim, dtype=float))
+        direct = previous.direct_aim_point_m if previous.direct_aim_point_m is not None else aim
+        return self._plan_from(x0, np.asarray(aim, dtype=float), np.asarray(direct, dtype=float))
 
-    def _plan_from(self, x0: np.ndarray, aim: np.ndarray) -> SampledTrajectory:
-        """The rollout from x0 (22,) first aimed at ``aim``, re-aimed and checked (see :meth:`plan`)."""
+    def _reaim(self, x0: np.ndarray, best: tuple, compiled) -> tuple:
+        """Up to ``aim_corrections`` rollouts from x0 told to perch at (aim - last miss) in y, z, from
+        ``best`` = (crossing state, trajectory builder, aim); the closest to the perch point is kept."""
         perch = np.asarray(self.target.point_m, dtype=float)
-        aim = aim.copy()
-        outcome, xc, build = self._rollout_one(x0, aim)
-        if xc is None:
-            raise PlanFailed(f"policy rollout ended with {outcome} before reaching the wall")
-        best_aim, miss = aim.copy(), xc[1:3] - perch[1:3]
         for _ in range(int(self.config["aim_corrections"])):
+            miss = best[0][1:3] - perch[1:3]
             if 100 * np.hypot(*miss) <= self.config["aim_tolerance_cm"]:
                 break  # close enough: a replan from a state on its plan, aimed where the plan was, lands here
+            aim = best[2].copy()
             aim[1:3] -= miss
-            _, x2, build2 = self._rollout_one(x0, aim)
+            _, x2, build2 = self._rollout_one(x0, aim, compiled)
             if x2 is None or np.hypot(*(x2[1:3] - perch[1:3])) >= np.hypot(*miss):
                 break  # keep the best rollout so far
-            xc, build, best_aim, miss = x2, build2, aim.copy(), x2[1:3] - perch[1:3]
+            best = (x2, build2, aim)
+        return best
+
+    def _plan_from(self, x0: np.ndarray, aim: np.ndarray, direct_aim: np.ndarray | None = None) -> SampledTrajectory:
+        """The rollout from x0 (22,) first aimed at ``aim``, re-aimed and checked (see :meth:`plan`); under
+        the planning margins, or without them where that rollout fails (``margins_fallback``). A plan made
+        under margins also carries the aim the policy needs without them (``direct_aim_point_m``, found
+        from ``direct_aim``, default ``aim``)."""
+        try:
+            traj = self._checked_plan(x0, aim, self._compiled)
+        except PlanFailed:
+            if self._as_trained is None or not self.config["margins_fallback"]:
+                raise
+            return self._checked_plan(x0, aim if direct_aim is None else direct_aim, self._as_trained)
+        if self._as_trained is not None:
+            traj.direct_aim_point_m = self._direct_aim(x0, aim if direct_aim is None else direct_aim)
+        return traj
+
+    def _direct_aim(self, x0: np.ndarray, aim: np.ndarray) -> np.ndarray | None:
+        """The aim point for the policy flying without planning margins from x0: ``aim`` less the miss of its
+        rollout aimed there (one re-aim, as ``aim_corrections = 1``, not rolled out again), or the aim of
+        :meth:`_aimed_rollout` where that rollout reaches the wall too fast; None where it does not reach it."""
+        perch = np.asarray(self.target.point_m, dtype=float)
+        _, xc, _ = self._rollout_one(x0, aim, self._as_trained)
+        if xc is None:
+            return None
+        if xc[3] > self.config["brake_above_mps"] and self.config["brake_corrections"] > 0:
+            best = self._aimed_rollout(x0, aim, self._as_trained)[1]
+            return None if best is None else best[2]
+        miss = xc[1:3] - perch[1:3]
+        if self.config["aim_corrections"] == 0 or 100 * np.hypot(*miss) <= self.config["aim_tolerance_cm"]:
+            return aim.copy()
+        out = aim.copy()
+        out[1:3] -= miss
+        return out
+
+    def _aimed_rollout(self, x0: np.ndarray, aim: np.ndarray, compiled) -> tuple:
+        """The rollout from x0 aimed at ``aim``, re-aimed in y, z and, when it reaches the wall too fast,
+        told of a nearer wall: (outcome of the first rollout, (crossing state, trajectory builder, aim) or
+        None if it does not reach the wall)."""
+        perch = np.asarray(self.target.point_m, dtype=float)
+        outcome, xc, build = self._rollout_one(x0, aim, compiled)
+        if xc is None:
+            return outcome, None
+        best = self._reaim(x0, (xc, build, aim.copy()), compiled)
+        braked = False
+        for _ in range(int(self.config["brake_corrections"])):
+            if best[0][3] <= self.config["brake_above_mps"]:
+                break
+            # the policy brakes for a wall it is told is nearer; aimed at the last miss's correction too
+            aim = best[2].copy()
+            aim[0] -= self.config["brake_step_m"]
+            aim[1:3] -= best[0][1:3] - perch[1:3]
+            _, x2, build2 = self._rollout_one(x0, aim, compiled)
+            if x2 is None:
+                break
+            best, braked = (x2, build2, aim), True
+        return outcome, (self._reaim(x0, best, compiled) if braked else best)
+
+    def _checked_plan(self, x0: np.ndarray, aim: np.ndarray, compiled) -> SampledTrajectory:
+        """The plan of :meth:`_aimed_rollout` on ``compiled``, or PlanFailed where it misses the criteria."""
+        perch = np.asarray(self.target.point_m, dtype=float)
+        outcome, best = self._aimed_rollout(x0, aim, compiled)
+        if best is None:
+            raise PlanFailed(f"policy rollout ended with {outcome} before reaching the wall")
+        xc, build, best_aim = best
+        miss = xc[1:3] - perch[1:3]
         err_cm = 100 * float(np.hypot(*miss))
         pitch = float(pitch_deg(xc[6:15].reshape(3, 3)))
         if err_cm > self.config["contact_error_max_cm"]:

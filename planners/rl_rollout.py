@@ -4,7 +4,7 @@ kernels :func:`perchbench.kernels.rollout_one` and :func:`perchbench.kernels.cro
 The model step is :func:`perchbench.model.numba_backend.step_one` (the equations of
 :mod:`perchbench.model.equations`, Euler or RK4, R projected onto SO(3)); the policy is three linear
 layers with ReLU and ``T = T_min + (tanh z + 1)/2 (T_max - T_min)``; the episode ends by the rules of
-:mod:`perchbench.task` (contact when x crosses the aim point's x; floor, box, spin; timeout), and the
+:mod:`perchbench.task` (contact when x crosses the wall, by default the aim point's x; floor, box, spin; timeout), and the
 crossing state is found inside the crossing step by secant iterations on the model. :func:`warm_up`
 compiles the kernels (seconds, the first time only; cached on disk) so that the planner's ``setup`` and
 not its first plan pays for it.
@@ -47,14 +47,17 @@ class CompiledRollout:
         else:
             self.margins = np.array([lo, hi, np.inf, np.inf, 0.0])
 
-    def run(self, x0: np.ndarray, aim: np.ndarray, floor_z: float, max_time_s: float):
-        """Rollout from x0 (22,) aiming at ``aim`` (3,). Returns (states (k+2, 22), commands (k+1, 4),
-        outcome name, k, crossing fraction)."""
+    def run(self, x0: np.ndarray, aim: np.ndarray, floor_z: float, max_time_s: float, wall_x: float | None = None):
+        """Rollout from x0 (22,) aiming at ``aim`` (3,) until it crosses the wall ``x = wall_x`` (None: the
+        aim point's x, as in training). Returns (states (k+2, 22), commands (k+1, 4), outcome name, k,
+        crossing fraction)."""
         n_steps = int(np.ceil(max_time_s / self.dt))
         states = np.empty((n_steps + 1, 22))
         commands = np.empty((n_steps, 4))
         bounds = Bounds(float(floor_z), *self.box)
-        code, k, frac = rollout_one(np.ascontiguousarray(x0, dtype=float), np.ascontiguousarray(aim, dtype=float),
+        aim = np.ascontiguousarray(aim, dtype=float)
+        wall = float(aim[0]) if wall_x is None else float(wall_x)
+        code, k, frac = rollout_one(np.ascontiguousarray(x0, dtype=float), aim, wall,
                                     self.weights, self.lo, self.hi, self.dt, self.rk4, n_steps, bounds, self.model,
                                     self.margins, states, commands)
         return states[: k + 2], commands[: k + 1], Outcome(code).label, int(k), float(frac)

@@ -236,23 +236,151 @@ def test_aim_correction_shrinks_the_contact_miss():
     assert traj.aim_point_m[0] == 0.0 and np.hypot(*traj.aim_point_m[1:]) > 0
 
 
+def test_a_rollout_told_of_a_nearer_wall_runs_on_to_the_real_one():
+    """``run(..., wall_x)``: the policy observes its position relative to the aim point, the rollout ends
+    when it crosses ``x = wall_x``; its steps replay on the numpy model and policy to 1e-10. Told that the
+    wall is 2 cm nearer, the policy reaches the real wall more slowly (told 10 cm, the 1-kg vehicle stops short
+    of it: the planner re-aims that far only rollouts that arrive too fast)."""
+    from perchbench.command_limits import limit_commands
+    from perchbench.model import numpy_backend
+
+    planner, ls = _planner()
+    planner.setup()
+    veh, pol = planner.model_vehicle, planner.policy
+    dt, integ = float(pol.env["dt_s"]), pol.env["integrator"]
+    wall = float(planner.target.point_m[0])
+    shift = np.array([0.02, 0.0, 0.0])
+    aim = np.asarray(planner.target.point_m, dtype=float) - shift
+    speeds = []
+    for launch in ls.generate(4, 77):
+        x0 = launch.state(veh)
+        states, commands, outcome, _, _ = planner._compiled.run(x0, aim, planner.target.floor_z_m, 3.0, wall)
+        assert outcome == "contact" and states[-2, 0] < wall <= states[-1, 0]
+        np.testing.assert_allclose(numpy_backend.step(veh.model_parameters, states[:-1], commands, dt, integ),
+                                   states[1:], atol=1e-10)
+        u = pol.numpy_policy().thrust(states[:-1], aim, veh.thrust_min_n, veh.thrust_max_n)
+        if planner.limits.active:
+            u = limit_commands(veh, states[:-1], u, dt, planner.limits)
+        np.testing.assert_allclose(u, commands, atol=1e-9)
+        plain = planner._compiled.run(x0, aim + shift, planner.target.floor_z_m, 3.0)[0]
+        speeds.append((states[-1, 3], plain[-1, 3]))
+    assert all(near < far for near, far in speeds), speeds
+
+
+def test_a_rollout_too_fast_for_the_wall_is_re_aimed_nearer():
+    """``brake_corrections``: on the crazyflie, a launch whose rollout hits the wall at more than
+    ``normal_speed_max_mps`` (plan_failed without braking) is rolled out again told that the wall is
+    ``brake_step_m`` nearer, until it arrives at most ``brake_above_mps``; the plan still ends on the real
+    wall, within the contact criteria, and records the aim it used. On the policy's own vehicle no launch
+    of a set arrives that fast, and the plans are those without braking, to the bit."""
+    import warnings
+
+    ls = load_launch_set("paper")
+    launch = ls.generate(200, 101)[32]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        plain = RLPlanner(load_vehicle("crazyflie"), ls.target, {"brake_corrections": 0})
+        braking = RLPlanner(load_vehicle("crazyflie"), ls.target, None)
+        plain.setup()
+        braking.setup()
+    with pytest.raises(PlanFailed, match="hits the wall at"):
+        plain.plan(launch)
+    plan = braking.plan(launch)
+    end = plan.sample(np.array([plan.duration]))
+    wall = float(ls.target.point_m[0])
+    assert end.position_m[0, 0] == pytest.approx(wall, abs=1e-9)
+    assert end.velocity_mps[0, 0] <= braking.config["normal_speed_max_mps"]
+    assert 100 * np.hypot(*(end.position_m[0, 1:] - ls.target.point_m[1:])) <= braking.config["contact_error_max_cm"]
+    steps = (wall - plan.aim_point_m[0]) / braking.config["brake_step_m"]
+    assert 1 <= round(steps) <= braking.config["brake_corrections"] and abs(steps - round(steps)) < 1e-9
+    a, _ = _planner()
+    b, _ = _planner(brake_corrections=0)
+    for la in ls.generate(10, 4242):
+        pa, pb = a.plan(la), b.plan(la)
+        np.testing.assert_array_equal(pa.sample(pa.knot_t_s).position_m, pb.sample(pb.knot_t_s).position_m)
+        assert pa.aim_point_m[0] == wall
+
+
+def test_default_margins_make_plans_that_pass_the_feasibility_check():
+    """The default planning margins (thrust 0.06 of the span, 18 rad/s) sit just inside the harness's
+    feasibility check (5 % of each range): the plans pass it, where the rollouts without margins fly the
+    motors to their limits and fail it."""
+    from perchbench.feasibility import check_feasibility
+    from perchbench.run_spec import FEASIBILITY_MARGIN
+
+    margins, ls = _planner()
+    free, _ = _planner(thrust_margin=0.0, body_rate_max_radps=20.0)
+    launches = ls.generate(10, 4242)
+    passed = {name: sum(check_feasibility(p.plan(la), p.vehicle, FEASIBILITY_MARGIN).feasible for la in launches)
+              for name, p in (("margins", margins), ("free", free))}
+    assert passed["margins"] == 10 and passed["free"] <= 2, passed
+
+
+def test_a_launch_the_margins_keep_from_the_wall_is_planned_without_them():
+    """``margins_fallback``: on the low-margin vehicle a rollout held to the margins misses the perch
+    point by more than the contact criterion (plan_failed without the fallback); planned again as the
+    policy was trained, it meets the criteria, and its plan then fails the feasibility check."""
+    import warnings
+    from pathlib import Path
+    from perchbench.feasibility import check_feasibility
+
+    ls = load_launch_set("paper")
+    launch = ls.generate(200, 101)[13]
+    vehicle = load_vehicle(str(Path(__file__).parents[1] / "benchmarks" / "vehicles" / "default_low_margin.toml"))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        strict = RLPlanner(vehicle, ls.target, {"margins_fallback": False})
+        planner = RLPlanner(vehicle, ls.target, None)
+        strict.setup()
+        planner.setup()
+    with pytest.raises(PlanFailed, match="misses the perch point"):
+        strict.plan(launch)
+    plan = planner.plan(launch)
+    end = plan.sample(np.array([plan.duration])).position_m[0]
+    assert 100 * np.hypot(*(end[1:] - ls.target.point_m[1:])) <= planner.config["contact_error_max_cm"]
+    assert plan.direct_aim_point_m is None  # made without margins: its own aim is the direct policy's
+    assert not check_feasibility(plan, vehicle, 0.05).feasible
+
+
+def test_a_plan_under_margins_carries_the_aim_of_the_policy_without_them():
+    """The ``policy`` tracker flies the policy without the planner's margins, so the plan carries the aim
+    point of the rollout without them, found by the same re-aiming: that rollout lands within the aim
+    tolerance of where the margin-held one is aimed to land, and the tracker is told that aim."""
+    from perchbench.launches import Launch
+    from perchbench.registry import tracker_class
+
+    planner, ls = _planner()
+    planner.setup()
+    launch = ls.generate(1, 4242)[0]
+    plan = planner.plan(launch)
+    assert plan.direct_aim_point_m is not None and not np.allclose(plan.direct_aim_point_m, plan.aim_point_m)
+    _, hit, _ = planner._rollout_one(launch.state(planner.model_vehicle), plan.direct_aim_point_m,
+                                     planner._as_trained)
+    assert 100 * np.hypot(*(hit[1:3] - ls.target.point_m[1:])) <= 0.5
+    tracker = tracker_class("policy")(planner.vehicle, ls.target, None)
+    tracker.reset([plan], [launch], plan.duration)
+    np.testing.assert_array_equal(tracker._aims[0], plan.direct_aim_point_m)
+    assert isinstance(launch, Launch)
+
+
 def test_a_rollout_within_the_aim_tolerance_is_not_re_aimed():
     """A replan from a state on its plan, first aimed where the plan was aimed, lands within
     ``aim_tolerance_cm`` of the perch point and takes one rollout; with a zero tolerance it is re-aimed (a
-    second rollout). A launch plan, whose first rollout misses by about a centimetre, is re-aimed either way."""
+    second rollout). A launch plan, whose first rollout misses by about a centimetre, is re-aimed either way.
+    (Without planning margins: this launch's plan lands 0.08 cm from the perch point then, 0.16 cm with them.)"""
     from perchbench.replanning import reference_state
     from perchbench.trajectory import ShiftedTrajectory
 
     calls = {}
     for tol in (0.1, 0.0):
-        planner, ls = _planner(aim_tolerance_cm=tol)
+        planner, ls = _planner(aim_tolerance_cm=tol, thrust_margin=0.0, body_rate_max_radps=20.0)
         planner.setup()
         rollout = planner._rollout_one
         count = [0]
 
-        def counted(x0, aim, rollout=rollout, count=count):
-            count[0] += 1
-            return rollout(x0, aim)
+        def counted(x0, aim, compiled=None, rollout=rollout, count=count, planner=planner):
+            count[0] += compiled in (None, planner._compiled)  # the plan's own rollouts, under the margins
+            return rollout(x0, aim, compiled)
 
         planner._rollout_one = counted
         launch = ls.generate(1, 4242)[0]

@@ -9,7 +9,9 @@ vehicle. Note that the policy was trained at its own control period (``env.dt_s`
 
 The policy is told to perch at the plan's aim point (``use_plan_aim = true``): the point the ``rl``
 planner's re-aimed rollout was told (``aim_corrections`` in ``rl.toml``), so that both sides of the
-comparison use the same goal; ``false`` tells it the perch point itself. A policy trained under action
+comparison use the same goal; ``false`` tells it the perch point itself. Where the planner held its
+rollout to planning margins (``thrust_margin`` and the rest in ``rl.toml``), which this tracker does not
+fly under, the policy is told the aim of the rollout without them (``Trajectory.direct_aim_point_m``). A policy trained under action
 limits (``action_*`` in its environment metadata) flies under the same limits
 (:func:`perchbench.command_limits.limit_commands` at this tracker's period): they are part of its action.
 """
@@ -55,13 +57,20 @@ class PolicyTracker(Tracker):
         self._n = len(launches)
         perch = np.asarray(self.target.point_m, dtype=float)
         use_aim = bool(self.config["use_plan_aim"])
-        self._aims = np.array([tr.aim_point_m if (use_aim and tr is not None and tr.aim_point_m is not None) else perch
-                               for tr in trajectories]).reshape(-1, 3)
+        self._aims = np.array([self._plan_aim(tr, perch) if use_aim else perch for tr in trajectories]).reshape(-1, 3)
+
+    @staticmethod
+    def _plan_aim(trajectory, perch: np.ndarray) -> np.ndarray:
+        """The aim point of a plan for the policy flying without planning margins (the perch point if none)."""
+        for aim in (getattr(trajectory, "direct_aim_point_m", None), getattr(trajectory, "aim_point_m", None)):
+            if aim is not None:
+                return np.asarray(aim, dtype=float)
+        return perch
 
     def switch_plan(self, index: int, trajectory, from_t_s: float, until_t_s: float) -> None:
         """A replan changes only the aim point the policy is told (the policy ignores the plan itself)."""
-        if bool(self.config["use_plan_aim"]) and trajectory.aim_point_m is not None:
-            self._aims[index] = trajectory.aim_point_m
+        if bool(self.config["use_plan_aim"]):
+            self._aims[index] = self._plan_aim(trajectory, self._aims[index])
 
     def command(self, t_s: float, state: State) -> np.ndarray:
         u = self._net.thrust(state.array, self._aims, self.vehicle.thrust_min_n, self.vehicle.thrust_max_n)
