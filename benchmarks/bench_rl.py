@@ -5,8 +5,8 @@
 Prints the median and 90th percentile of ``RLPlanner.plan`` over ``--n`` paper launches, per policy
 (``--policy``, repeatable; default the shipped one) and per set of ``rl.toml`` settings (``--settings``,
 repeatable, e.g. ``--settings "" --settings thrust_margin=0,body_rate_max_radps=20``; default: rl.toml),
-the planners taking turns ``--repeats`` times in one process so that their times compare under the same
-load. No torch is imported.
+the planners taking turns launch by launch, ``--repeats`` passes, in one process, so that their times
+compare under the same load (a ratio to the first planner is printed). No torch is imported.
 """
 
 from __future__ import annotations
@@ -56,10 +56,18 @@ def main() -> None:
             planners[name] = RLPlanner(load_vehicle("default"), ls.target, config)
             planners[name].setup()
     for repeat in range(args.repeats):
-        for name, planner in planners.items():
-            times, failed = time_plans(planner, launches)
-            print(f"{name}: rl plan (one launch): median {np.median(times):.2f} ms, p90 "
-                  f"{np.percentile(times, 90):.2f} ms over {args.n} launches ({failed} plan_failed), repeat {repeat + 1}")
+        times = {name: [] for name in planners}
+        failed = dict.fromkeys(planners, 0)
+        for la in launches:
+            for name, planner in planners.items():
+                t, f = time_plans(planner, [la])
+                times[name] += t
+                failed[name] += f
+        first = np.median(times[next(iter(planners))])
+        for name in planners:
+            med = np.median(times[name])
+            print(f"{name}: rl plan (one launch): median {med:.2f} ms, p90 {np.percentile(times[name], 90):.2f} ms "
+                  f"over {args.n} launches ({failed[name]} plan_failed), {med / first:.2f}x the first, pass {repeat + 1}")
     assert "torch" not in sys.modules, "the rl planner imported torch"
 
 if __name__ == "__main__":

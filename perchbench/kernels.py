@@ -84,6 +84,20 @@ def limit_commands_one(x, u, dt, lo, hi, rate_max, accel_max, p):
         u[i] = min(max(u[i], lo), hi)
 
 
+@jitable
+def pitch_trim_one(x, u, alpha, p):
+    """Motor commands ``u`` (4,) in state x (22,) changed in place to add the angular acceleration
+    ``alpha`` (rad/s^2) about the world axis -y, which turns the thrust axis towards -x (the perching pitch
+    of :func:`perchbench.rotations.pitch_deg` grows): ``u = A^-1 (A u + [J R^T (-e_y) alpha; 0])``, the
+    collective thrust kept (no limits)."""
+    # R^T (-e_y) is minus the second row of R (x[6:15], row-major)
+    tq = equations.body_torque(p.inertia_kgm2, (0.0, 0.0, 0.0), (-x[9] * alpha, -x[10] * alpha, -x[11] * alpha))
+    wr = equations.wrench(p.allocation, (u[0], u[1], u[2], u[3]))
+    v = equations.motor_commands(p.allocation_inverse, (wr[0] + tq[0], wr[1] + tq[1], wr[2] + tq[2], wr[3]))
+    for i in range(4):
+        u[i] = v[i]
+
+
 @compiled
 def limit_commands_batch(x, u, dt, lo, hi, rate_max, accel_max, p):
     """:func:`limit_commands_one` for N states x (N, 22) and commands u (N, 4), in place."""
@@ -92,11 +106,13 @@ def limit_commands_batch(x, u, dt, lo, hi, rate_max, accel_max, p):
 
 
 @compiled
-def rollout_one(x0, aim, wall_x, weights, lo, hi, dt, rk4, n_steps, bounds, p, limits, states, commands):
+def rollout_one(x0, aim, wall_x, trim, weights, lo, hi, dt, rk4, n_steps, bounds, p, limits, states, commands):
     """Roll the policy, observing its position relative to ``aim`` (3,), out from x0 (22,) until it
     crosses the wall plane ``x = wall_x`` (at most ``n_steps`` on the model ``p``); fills ``states``
-    (n_steps+1, 22) and ``commands`` (n_steps, 4). ``limits`` = (command low, command high, body-rate
-    bound, angular-acceleration bound, on) applied by :func:`limit_commands_one` when on > 0;
+    (n_steps+1, 22) and ``commands`` (n_steps, 4). ``trim`` = (alpha, distance): within ``distance`` (m)
+    of the wall the policy's commands get the pitch angular acceleration ``alpha`` of
+    :func:`pitch_trim_one` (0: none). ``limits`` = (command low, command high, body-rate
+    bound, angular-acceleration bound, on) applied by :func:`limit_commands_one` when on > 0, after the trim;
     ``bounds`` a :class:`perchbench.task.Bounds` about ``aim``. Returns (:class:`perchbench.task.Outcome`
     code, index k of the last step taken, crossing fraction)."""
     scratch = np.empty((5, 22))
@@ -107,8 +123,14 @@ def rollout_one(x0, aim, wall_x, weights, lo, hi, dt, rk4, n_steps, bounds, p, l
         x = states[k]
         xn = states[k + 1]
         policy_thrust(x, aim, weights, lo, hi, u)
+        trimmed = trim[0] != 0.0 and wall_x - x[0] < trim[1]
+        if trimmed:
+            pitch_trim_one(x, u, trim[0], p)
         if limits[4] > 0:
             limit_commands_one(x, u, dt, limits[0], limits[1], limits[2], limits[3], p)
+        elif trimmed:
+            for i in range(4):
+                u[i] = min(max(u[i], lo), hi)
         for i in range(4):
             commands[k, i] = u[i]
         step_one(x, u, dt, rk4, p, NO_FORCE, xn, scratch)

@@ -309,11 +309,13 @@ class SampledTrajectory(KnotReferences, PiecewisePolynomialTrajectory):
         n = len(derivs)
         m = hermite_matrix(n)
         # endpoint derivatives with respect to s = (t - t_k) / h: d^k/ds^k = h^k d^k/dt^k
-        scale = h[:, None, None] ** np.arange(n)[None, None, :]  # (S, 1, n)
-        start = np.stack([d[:-1] for d in derivs], axis=-1) * scale  # (S, 3, n)
-        end = np.stack([d[1:] for d in derivs], axis=-1) * scale
-        c_s = np.concatenate([start, end], axis=-1) @ m.T  # coefficients in s, (S, 3, 2n)
-        c_t = c_s / h[:, None, None] ** np.arange(2 * n)[None, None, :]
+        powers = h[:, None] ** np.arange(2 * n)  # (S, 2n): h^k
+        ends = np.empty((len(h), 3, 2 * n))
+        for k, d in enumerate(derivs):
+            ends[:, :, k] = d[:-1] * powers[:, k:k + 1]
+            ends[:, :, n + k] = d[1:] * powers[:, k:k + 1]
+        c_s = (ends.reshape(-1, 2 * n) @ m.T).reshape(len(h), 3, 2 * n)  # coefficients in s, (S, 3, 2n)
+        c_t = c_s / powers[:, None, :]
         self.knot_t_s = t
         self.knot_yaw_rad = None if yaw_rad is None else np.asarray(yaw_rad, float)
         yaw_coeffs = None

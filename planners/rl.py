@@ -22,7 +22,13 @@ The policy is goal-conditioned (it observes its position relative to an aim poin
 twice: a rollout that misses the perch point is rolled out again told to perch at (perch point - miss) in
 y and z (``aim_corrections``); one that reaches the wall too fast (vehicles weaker than the one the policy
 was trained for) is rolled out again told that the wall is ``brake_step_m`` nearer, so that it brakes
-earlier, while the rollout still runs to the real wall (``brake_corrections``).
+earlier, while the rollout still runs to the real wall (``brake_corrections``). The last
+``pitch_trim_distance_m`` before the wall are rolled out again with a small constant pitch angular
+acceleration added to the policy's commands, found by secant steps, so that the plan reaches the wall
+upright (:meth:`RLPlanner._trim_pitch`). The rollout is held to the planning margins of ``rl.toml``;
+where they keep it from the contact criteria it is made again as the policy was trained
+(``margins_fallback``), and a plan made under margins carries the aim point of the policy without them
+for the ``policy`` tracker (``Trajectory.direct_aim_point_m``).
 No torch: the policy's weights run in the compiled rollout.
 """
 
@@ -59,6 +65,9 @@ class RLSettings:
     brake_corrections: int = setting(Range(0, 100))
     brake_above_mps: float = setting(POSITIVE)
     brake_step_m: float = setting(Range(0.0, 1.0, low_open=True))
+    pitch_trim_distance_m: float = setting(Range(0.0, 1.0))
+    pitch_tolerance_deg: float = setting(Range(0.0, 90.0))
+    pitch_trim_iterations: int = setting(Range(0, 20))
     margins_fallback: bool = setting()
     max_time_s: float = setting(Range(1e-3, 1e3))
     contact_error_max_cm: float = setting(POSITIVE)
@@ -68,6 +77,39 @@ class RLSettings:
     body_rate_max_radps: float = setting()
     angular_acceleration_max_radps2: float = setting()
     model_motor_time_constant_s: float = setting()
+
+
+INITIAL_TRIM_RADPS2_PER_DEG = 13.0
+"""First secant guess of the pitch trim: rad/s^2 of trim per degree of pitch error at the wall (the shipped
+policy within 8 cm of the wall: about 0.075 deg per rad/s^2)."""
+
+
+class _Rollout:
+    """One rollout's states (K+1, 22), commands (K, 4), crossing step and crossing; called, its trajectory.
+    ``before``: (states, commands) of the steps of an earlier rollout this one continues (or None)."""
+
+    def __init__(self, vehicle, dt, states, commands, k_cross, crossing, before=None):
+        self.vehicle, self.dt, self.k_cross, self.crossing = vehicle, dt, k_cross, crossing
+        self._parts = (states, commands, before)
+
+    @property
+    def states(self) -> np.ndarray:
+        states, _, before = self._parts
+        return states if before is None else np.concatenate([before[0], states])
+
+    @property
+    def commands(self) -> np.ndarray:
+        _, commands, before = self._parts
+        return commands if before is None else np.concatenate([before[1], commands])
+
+    def __call__(self) -> SampledTrajectory:
+        return trajectory_from_rollout(self.vehicle, self.dt, self.states, self.commands, self.k_cross,
+                                       self.crossing)[0]
+
+
+def _pitch_at(x: np.ndarray) -> float:
+    """The perching pitch (deg) of flat state x (22,): :func:`perchbench.rotations.pitch_deg` of its R."""
+    return math.degrees(math.atan2(-x[8], x[14]))
 
 
 def trajectory_from_rollout(vehicle, dt: float, states: np.ndarray, commands: np.ndarray, k_cross: int,
@@ -186,8 +228,43 @@ class RLPlanner(Planner):
         if outcome != "contact":
             return outcome, None, None
         crossing = compiled.crossing(states[k_cross], commands[k_cross], frac, wall_x)
-        return outcome, crossing[0], lambda: trajectory_from_rollout(self.model_vehicle, dt, states, commands, k_cross,
-                                                                     crossing)[0]
+        return outcome, crossing[0], _Rollout(self.model_vehicle, dt, states, commands, k_cross, crossing)
+
+    def _trim_pitch(self, best: tuple, compiled) -> tuple:
+        """``best`` = (crossing state, rollout, aim) with its last ``pitch_trim_distance_m`` rolled out again
+        under a pitch trim (:func:`perchbench.kernels.pitch_trim_one`) whose angular acceleration is found by
+        secant steps on the pitch at the wall, so that it reaches the wall within ``pitch_tolerance_deg`` of
+        90 deg (or as close as ``pitch_trim_iterations`` steps get); the rollout before that is kept."""
+        distance = float(self.config["pitch_trim_distance_m"])
+        tol = float(self.config["pitch_tolerance_deg"])
+        error = _pitch_at(best[0]) - 90.0
+        if distance <= 0 or abs(error) <= tol:
+            return best
+        run = best[1]
+        run_states, run_commands = run.states, run.commands
+        wall_x = float(self.target.point_m[0])
+        k0 = int(np.argmax(wall_x - run_states[: run.k_cross + 1, 0] < distance))
+        if wall_x - run_states[k0, 0] >= distance:
+            return best  # the rollout never came that close before its crossing step
+        dt = float(self.policy.env["dt_s"])
+        alpha_prev, error_prev = 0.0, error
+        alpha = -error * INITIAL_TRIM_RADPS2_PER_DEG
+        for _ in range(int(self.config["pitch_trim_iterations"])):
+            states, commands, outcome, k, frac = compiled.run(run_states[k0], best[2], self.target.floor_z_m,
+                                                              float(self.config["max_time_s"]), wall_x,
+                                                              (alpha, distance))
+            if outcome != "contact":
+                break
+            crossing = compiled.crossing(states[k], commands[k], frac, wall_x)
+            trimmed = _Rollout(self.model_vehicle, dt, states, commands, k0 + k, crossing,
+                               (run_states[:k0], run_commands[:k0]))
+            e = _pitch_at(crossing[0]) - 90.0
+            if abs(e) < abs(error):
+                best, error = (crossing[0], trimmed, best[2]), e
+            if abs(e) <= tol or e == error_prev:
+                break
+            alpha, alpha_prev, error_prev = alpha - e * (alpha - alpha_prev) / (e - error_prev), alpha, e
+        return best
 
     def plan(self, launch: Launch) -> SampledTrajectory:
         """The policy's rollout from ``launch``, re-aimed ``aim_corrections`` times, and, when it reaches the
@@ -281,12 +358,13 @@ class RLPlanner(Planner):
         return outcome, (self._reaim(x0, best, compiled) if braked else best)
 
     def _checked_plan(self, x0: np.ndarray, aim: np.ndarray, compiled) -> SampledTrajectory:
-        """The plan of :meth:`_aimed_rollout` on ``compiled``, or PlanFailed where it misses the criteria."""
+        """The plan of :meth:`_aimed_rollout` on ``compiled``, its approach to the wall trimmed in pitch
+        (:meth:`_trim_pitch`), or PlanFailed where it misses the criteria."""
         perch = np.asarray(self.target.point_m, dtype=float)
         outcome, best = self._aimed_rollout(x0, aim, compiled)
         if best is None:
             raise PlanFailed(f"policy rollout ended with {outcome} before reaching the wall")
-        xc, build, best_aim = best
+        xc, build, best_aim = self._trim_pitch(best, compiled)
         miss = xc[1:3] - perch[1:3]
         err_cm = 100 * float(np.hypot(*miss))
         pitch = float(pitch_deg(xc[6:15].reshape(3, 3)))

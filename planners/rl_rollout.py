@@ -47,10 +47,12 @@ class CompiledRollout:
         else:
             self.margins = np.array([lo, hi, np.inf, np.inf, 0.0])
 
-    def run(self, x0: np.ndarray, aim: np.ndarray, floor_z: float, max_time_s: float, wall_x: float | None = None):
+    def run(self, x0: np.ndarray, aim: np.ndarray, floor_z: float, max_time_s: float, wall_x: float | None = None,
+            trim: tuple[float, float] = (0.0, 0.0)):
         """Rollout from x0 (22,) aiming at ``aim`` (3,) until it crosses the wall ``x = wall_x`` (None: the
-        aim point's x, as in training). Returns (states (k+2, 22), commands (k+1, 4), outcome name, k,
-        crossing fraction)."""
+        aim point's x, as in training), with the pitch trim ``trim`` = (alpha rad/s^2, within distance m of
+        the wall; :func:`perchbench.kernels.pitch_trim_one`). Returns (states (k+2, 22), commands (k+1, 4),
+        outcome name, k, crossing fraction)."""
         n_steps = int(np.ceil(max_time_s / self.dt))
         states = np.empty((n_steps + 1, 22))
         commands = np.empty((n_steps, 4))
@@ -58,7 +60,7 @@ class CompiledRollout:
         aim = np.ascontiguousarray(aim, dtype=float)
         wall = float(aim[0]) if wall_x is None else float(wall_x)
         code, k, frac = rollout_one(np.ascontiguousarray(x0, dtype=float), aim, wall,
-                                    self.weights, self.lo, self.hi, self.dt, self.rk4, n_steps, bounds, self.model,
+                                    (float(trim[0]), float(trim[1])), self.weights, self.lo, self.hi, self.dt, self.rk4, n_steps, bounds, self.model,
                                     self.margins, states, commands)
         return states[: k + 2], commands[: k + 1], Outcome(code).label, int(k), float(frac)
 

@@ -363,6 +363,53 @@ def test_a_plan_under_margins_carries_the_aim_of_the_policy_without_them():
     assert isinstance(launch, Launch)
 
 
+def test_the_pitch_trim_replays_on_the_model_and_brings_the_plans_upright():
+    """``trim = (alpha, d)``: within d of the wall the policy's commands get the angular acceleration alpha
+    about world -y, ``u' = A^-1 (A u + [J R^T (-e_y) alpha; 0])`` (then the margins); the steps replay on
+    the numpy model to 1e-10 and a positive alpha raises the pitch at the wall. The planner finds alpha by
+    secant steps: its plans reach the wall within ``pitch_tolerance_deg`` of 90 deg, where without the trim
+    they spread by about a degree, and their contact point stays where it was (to 0.2 cm)."""
+    from perchbench.command_limits import limit_commands
+    from perchbench.model import numpy_backend
+
+    planner, ls = _planner()
+    planner.setup()
+    veh, pol = planner.model_vehicle, planner.policy
+    dt, integ = float(pol.env["dt_s"]), pol.env["integrator"]
+    aim = np.asarray(planner.target.point_m, dtype=float)
+    wall, floor = float(aim[0]), planner.target.floor_z_m
+    a, a_inv, inertia = veh.allocation_matrix, veh.inverse_allocation_matrix, np.asarray(veh.inertia_kgm2)
+    x0 = ls.generate(1, 77)[0].state(veh)
+    pitches = []
+    for alpha in (0.0, 20.0):
+        states, commands, outcome, k, _ = planner._compiled.run(x0, aim, floor, 3.0, wall, (alpha, 0.08))
+        assert outcome == "contact"
+        u = pol.numpy_policy().thrust(states[:-1], aim, veh.thrust_min_n, veh.thrust_max_n)
+        near = wall - states[:-1, 0] < 0.08
+        assert alpha == 0 or 3 <= near.sum() <= 20
+        for i in np.flatnonzero(near):
+            r = states[i, 6:15].reshape(3, 3)
+            w = a @ u[i]
+            w[:3] += inertia @ (r.T @ np.array([0.0, -1.0, 0.0])) * alpha
+            u[i] = a_inv @ w
+        u = limit_commands(veh, states[:-1], u, dt, planner.limits)
+        np.testing.assert_allclose(u, commands, atol=1e-9)
+        np.testing.assert_allclose(numpy_backend.step(veh.model_parameters, states[:-1], commands, dt, integ),
+                                   states[1:], atol=1e-10)
+        pitches.append(pitch_deg(states[-1, 6:15].reshape(3, 3)))
+    assert pitches[1] > pitches[0] + 0.5, pitches
+    untrimmed, _ = _planner(pitch_trim_distance_m=0.0)
+    ends = {"trim": [], "none": []}
+    for la in ls.generate(10, 4242):
+        for name, p in (("trim", planner), ("none", untrimmed)):
+            plan = p.plan(la)
+            ends[name].append((float(pitch_deg(plan.knot_attitude[-1])), *plan.knot_values[0][-1, 1:3]))
+    trim, none = np.array(ends["trim"]), np.array(ends["none"])
+    assert np.all(np.abs(trim[:, 0] - 90) <= planner.config["pitch_tolerance_deg"] + 1e-9), trim[:, 0]
+    assert np.std(none[:, 0]) > 0.5, none[:, 0]
+    assert np.max(np.abs(trim[:, 1:] - none[:, 1:])) < 0.002
+
+
 def test_a_rollout_within_the_aim_tolerance_is_not_re_aimed():
     """A replan from a state on its plan, first aimed where the plan was aimed, lands within
     ``aim_tolerance_cm`` of the perch point and takes one rollout; with a zero tolerance it is re-aimed (a
