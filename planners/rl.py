@@ -267,8 +267,9 @@ class RLPlanner(Planner):
         return best
 
     def plan(self, launch: Launch) -> SampledTrajectory:
-        """The policy's rollout from ``launch``, re-aimed ``aim_corrections`` times, and, when it reaches the
-        wall faster than ``brake_above_mps``, told of a nearer wall up to ``brake_corrections`` times (see rl.toml)."""
+        """The policy's rollout from ``launch``, re-aimed ``aim_corrections`` times, told of a nearer wall up
+        to ``brake_corrections`` times when it reaches the wall faster than ``brake_above_mps``, and its last
+        ``pitch_trim_distance_m`` trimmed to reach the wall upright (see rl.toml and the module docstring)."""
         self._ensure()
         return self._plan_from(launch.state(self.model_vehicle), np.asarray(self.target.point_m, dtype=float))
 
