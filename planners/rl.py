@@ -107,11 +107,6 @@ class _Rollout:
                                        self.crossing)[0]
 
 
-def _pitch_at(x: np.ndarray) -> float:
-    """The perching pitch (deg) of flat state x (22,): :func:`perchbench.rotations.pitch_deg` of its R."""
-    return math.degrees(math.atan2(-x[8], x[14]))
-
-
 def trajectory_from_rollout(vehicle, dt: float, states: np.ndarray, commands: np.ndarray, k_cross: int,
                             crossing: tuple[np.ndarray, float]) -> tuple[SampledTrajectory, np.ndarray]:
     """Knots 0..k_cross and the crossing of one vehicle's rollout (states (K+1, 22), commands (K, 4)).
@@ -237,7 +232,7 @@ class RLPlanner(Planner):
         90 deg (or as close as ``pitch_trim_iterations`` steps get); the rollout before that is kept."""
         distance = float(self.config["pitch_trim_distance_m"])
         tol = float(self.config["pitch_tolerance_deg"])
-        error = _pitch_at(best[0]) - 90.0
+        error = float(pitch_deg(best[0][6:15].reshape(3, 3))) - 90.0
         if distance <= 0 or abs(error) <= tol:
             return best
         run = best[1]
@@ -258,7 +253,7 @@ class RLPlanner(Planner):
             crossing = compiled.crossing(states[k], commands[k], frac, wall_x)
             trimmed = _Rollout(self.model_vehicle, dt, states, commands, k0 + k, crossing,
                                (run_states[:k0], run_commands[:k0]))
-            e = _pitch_at(crossing[0]) - 90.0
+            e = float(pitch_deg(crossing[0][6:15].reshape(3, 3))) - 90.0
             if abs(e) < abs(error):
                 best, error = (crossing[0], trimmed, best[2]), e
             if abs(e) <= tol or e == error_prev:

@@ -4,10 +4,10 @@ kernels :func:`perchbench.kernels.rollout_one` and :func:`perchbench.kernels.cro
 The model step is :func:`perchbench.model.numba_backend.step_one` (the equations of
 :mod:`perchbench.model.equations`, Euler or RK4, R projected onto SO(3)); the policy is three linear
 layers with ReLU and ``T = T_min + (tanh z + 1)/2 (T_max - T_min)``; the episode ends by the rules of
-:mod:`perchbench.task` (contact when x crosses the wall, by default the aim point's x; floor, box, spin; timeout), and the
-crossing state is found inside the crossing step by secant iterations on the model. :func:`warm_up`
-compiles the kernels (seconds, the first time only; cached on disk) so that the planner's ``setup`` and
-not its first plan pays for it.
+:mod:`perchbench.task` (contact when x crosses the wall, by default the aim point's x; floor, box, spin;
+timeout), and the crossing state is found inside the crossing step by secant iterations on the model.
+:func:`warm_up` compiles the kernels (seconds, the first time only; cached on disk) so that the
+planner's ``setup`` and not its first plan pays for it.
 """
 
 from __future__ import annotations
@@ -60,7 +60,8 @@ class CompiledRollout:
         aim = np.ascontiguousarray(aim, dtype=float)
         wall = float(aim[0]) if wall_x is None else float(wall_x)
         code, k, frac = rollout_one(np.ascontiguousarray(x0, dtype=float), aim, wall,
-                                    (float(trim[0]), float(trim[1])), self.weights, self.lo, self.hi, self.dt, self.rk4, n_steps, bounds, self.model,
+                                    (float(trim[0]), float(trim[1])), self.weights, self.lo, self.hi, self.dt,
+                                    self.rk4, n_steps, bounds, self.model,
                                     self.margins, states, commands)
         return states[: k + 2], commands[: k + 1], Outcome(code).label, int(k), float(frac)
 

@@ -11,9 +11,10 @@ The policy is told to perch at the plan's aim point (``use_plan_aim = true``): t
 planner's re-aimed rollout was told (``aim_corrections`` in ``rl.toml``), so that both sides of the
 comparison use the same goal; ``false`` tells it the perch point itself. Where the planner held its
 rollout to planning margins (``thrust_margin`` and the rest in ``rl.toml``), which this tracker does not
-fly under, the policy is told the aim of the rollout without them (``Trajectory.direct_aim_point_m``). A policy trained under action
-limits (``action_*`` in its environment metadata) flies under the same limits
-(:func:`perchbench.command_limits.limit_commands` at this tracker's period): they are part of its action.
+fly under, the policy is told the aim of the rollout without them (``Trajectory.direct_aim_point_m``).
+A policy trained under action limits (``action_*`` in its environment metadata) flies under the same
+limits (:func:`perchbench.command_limits.limit_commands` at this tracker's period): they are part of its
+action.
 """
 
 from __future__ import annotations
