@@ -186,14 +186,38 @@ def _coerce(default: Any, value: Any, what: str) -> Any:
             return int(number)
         return number
     if isinstance(default, list):
+        if _is_per_axis(default) and _is_bare_number(value):
+            return [_coerce(default[0], value, what)] * len(default)  # one number for every axis
         if isinstance(value, str):
             value = [v for v in value.strip("[]").split(",") if v.strip()]
         if not isinstance(value, list) or (default and len(value) != len(default)):
-            raise UserInputError(f"{what} must be a list of {len(default)} values, got {value!r}")
+            either = "one number (for every axis) or " if _is_per_axis(default) else ""
+            raise UserInputError(f"{what} must be {either}a list of {len(default)} values, got {value!r}")
         return [_coerce(default[0], v, what) if default else v for v in value]
     if isinstance(default, str):
         return str(value)
     return value
+
+
+def _is_per_axis(default: list) -> bool:
+    """Three numbers, one per axis (gains, a diagonal inertia, a vector): one number given for them applies
+    to all three."""
+    return len(default) == 3 and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in default)
+
+
+def _is_bare_number(value: Any) -> bool:
+    """A number, or a string that is one number without brackets (``--set se3.k_x=32``)."""
+    if isinstance(value, bool):
+        return False
+    if isinstance(value, (int, float)):
+        return True
+    if isinstance(value, str) and not any(c in value for c in "[],"):
+        try:
+            float(value)
+        except ValueError:
+            return False
+        return True
+    return False
 
 
 def parse_assignment(text: str) -> tuple[str, str, str]:

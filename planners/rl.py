@@ -80,8 +80,12 @@ class RLSettings:
 
 
 INITIAL_TRIM_RADPS2_PER_DEG = 13.0
-"""First secant guess of the pitch trim: rad/s^2 of trim per degree of pitch error at the wall (the shipped
-policy within 8 cm of the wall: about 0.075 deg per rad/s^2)."""
+"""First secant guess of the pitch trim over ``INITIAL_TRIM_DISTANCE_M``: rad/s^2 of trim per degree of pitch
+error at the wall (the shipped policy within 8 cm of the wall: about 0.075 deg per rad/s^2). Over a stretch
+d the guess is scaled by ``(INITIAL_TRIM_DISTANCE_M / d)^2``: a constant angular acceleration turns the
+thrust axis by ``alpha t^2 / 2`` in the time t the stretch takes, about proportional to d."""
+
+INITIAL_TRIM_DISTANCE_M = 0.08
 
 
 class _Rollout:
@@ -243,7 +247,7 @@ class RLPlanner(Planner):
             return best  # the rollout never came that close before its crossing step
         dt = float(self.policy.env["dt_s"])
         alpha_prev, error_prev = 0.0, error
-        alpha = -error * INITIAL_TRIM_RADPS2_PER_DEG
+        alpha = -error * INITIAL_TRIM_RADPS2_PER_DEG * (INITIAL_TRIM_DISTANCE_M / distance) ** 2
         for _ in range(int(self.config["pitch_trim_iterations"])):
             states, commands, outcome, k, frac = compiled.run(run_states[k0], best[2], self.target.floor_z_m,
                                                               float(self.config["max_time_s"]), wall_x,

@@ -10,6 +10,7 @@ from pathlib import Path
 import pytest
 
 from perchbench.cli import main
+from perchbench.errors import UserInputError
 from perchbench.results import RESULT_COLUMNS, TIMING_COLUMNS
 
 
@@ -113,6 +114,22 @@ def test_set_overrides_reach_the_components(tmp_path: Path):
                for r in _rows(out / "results.csv"))
 
 
+def test_one_number_sets_a_gain_on_every_axis(tmp_path: Path):
+    """``--set se3.k_x=32`` is k_x = [32, 32, 32], as the trackers' TOML says; three values stay per axis."""
+    import json
+
+    from perchbench.config import merge_config
+    out = tmp_path / "gains"
+    assert main(["run", "--planner", "minsnap", "--tracker", "se3", "--n", "1", "--out", str(out), "--quiet",
+                 "--set", "se3.k_x=32", "--set", "se3.k_v=[10,11,12]"]) == 0
+    cfg = json.loads((out / "config.json").read_text())["trackers"]["se3"]["config"]
+    assert cfg["k_x"] == [32.0, 32.0, 32.0] and cfg["k_v"] == [10.0, 11.0, 12.0]
+    assert merge_config({"k": [1.0, 2.0, 3.0]}, {"k": 4}, "t") == {"k": [4.0, 4.0, 4.0]}  # from Python or TOML
+    assert merge_config({"r": [0.9, 1.1]}, {"r": [1.0, 1.2]}, "t") == {"r": [1.0, 1.2]}
+    with pytest.raises(UserInputError, match="must be a list of 2 values"):
+        merge_config({"r": [0.9, 1.1]}, {"r": 1.0}, "t")  # a range is not per axis
+
+
 def test_console_script_no_traceback(tmp_path: Path):
     proc = subprocess.run([sys.executable, "-m", "perchbench.cli", "run", "--planner", "nope"],
                           capture_output=True, text=True)
@@ -139,6 +156,8 @@ BAD_INPUTS = {
     "bad --set": (["run", "--planner", "minsnap", "--set", "oops"], "SCOPE.KEY=VALUE"),
     "unknown parameter": (["run", "--planner", "minsnap", "--set", "minsnap.bogus=1"], "unknown parameter 'bogus'"),
     "bad parameter value": (["run", "--planner", "minsnap", "--set", "pd-geometric.rate_hz=fast"], "rate_hz"),
+    "gain of two axes": (["run", "--planner", "minsnap", "--set", "pd-geometric.k_x=[1,2]"],
+                         "one number (for every axis) or a list of 3 values"),
     "unknown command": (["fly"], "invalid choice"),
 }
 
