@@ -470,7 +470,7 @@ def test_shipped_policy_perches_19_of_20(tmp_path):
 
 
 def test_shipped_policy_with_pd_geometric_perches_19_of_20(tmp_path):
-    """The issue's test: ``--planner rl`` with the default tracker (plan attitude and angular-acceleration
+    """The acceptance check: ``--planner rl`` with the default tracker (plan attitude and angular-acceleration
     feed-forward) perches >= 19 of 20 on a seed not used in training (measured 20/20)."""
     assert _perched(tmp_path, "pd-geometric") >= 19
 
