@@ -17,7 +17,7 @@ import time
 
 import numpy as np
 
-from perchbench.errors import PlanFailed
+from perchbench.errors import PlanFailed, UserInputError
 from perchbench.launches import load_launch_set
 from perchbench.vehicle import load_vehicle
 from perchbench.planners.rl import RLPlanner
@@ -50,10 +50,15 @@ def main() -> None:
     planners = {}
     for path in args.policy or [""]:
         for text in args.settings or [""]:
-            settings = dict(item.split("=", 1) for item in text.split(",") if item)
-            config = {"policy": path, **{k: float(v) for k, v in settings.items()}}
+            items = [item for item in text.split(",") if item]
+            if any("=" not in item for item in items):
+                ap.exit(2, f"bench_rl.py: error: --settings {text!r}: expected KEY=VALUE,KEY=VALUE (rl.toml keys)\n")
+            config = {"policy": path, **dict(item.split("=", 1) for item in items)}  # checked by the planner
             name = (path or "shipped") + (f" [{text}]" if text else "")
-            planners[name] = RLPlanner(load_vehicle("default"), ls.target, config)
+            try:
+                planners[name] = RLPlanner(load_vehicle("default"), ls.target, config)
+            except UserInputError as err:
+                ap.exit(2, f"bench_rl.py: error: {err}\n")
             planners[name].setup()
     for repeat in range(args.repeats):
         times = {name: [] for name in planners}

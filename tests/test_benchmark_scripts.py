@@ -35,3 +35,22 @@ def test_collocation_replan_benchmark_prints_a_row_per_variant():
             or line.startswith("| launch-grid-40 |")]
     assert len(rows) == 2
     assert all(0 < float(row[5]) < 1 and row[6].strip().endswith("of 29") for row in rows)
+
+
+def test_rl_benchmark_compares_settings_and_refuses_bad_ones():
+    """``bench_rl.py --settings`` builds one planner per set of rl.toml settings (text values, booleans
+    included) and prints each with its ratio to the first; a bad set is a one-line error with exit 2."""
+    script = str(ROOT / "benchmarks" / "bench_rl.py")
+    out = subprocess.run([sys.executable, script, "--n", "2", "--seed", "3", "--settings", "",
+                          "--settings", "margins_fallback=false,pitch_trim_distance_m=0.08"],
+                         capture_output=True, text=True, timeout=600, cwd=ROOT)
+    assert out.returncode == 0, out.stderr[-2000:]
+    lines = [line for line in out.stdout.splitlines() if "rl plan (one launch)" in line]
+    assert len(lines) == 2 and "1.00x the first" in lines[0]
+    assert lines[1].startswith("shipped [margins_fallback=false,pitch_trim_distance_m=0.08]")
+    for bad, needle in (("bogus=1", "unknown parameter 'bogus'"), ("oops", "expected KEY=VALUE"),
+                        ("pitch_trim_distance_m=-1", "pitch_trim_distance_m")):
+        out = subprocess.run([sys.executable, script, "--n", "1", "--settings", bad],
+                             capture_output=True, text=True, timeout=600, cwd=ROOT)
+        assert out.returncode == 2 and out.stderr.count("\n") == 1 and needle in out.stderr, out.stderr
+        assert "Traceback" not in out.stderr

@@ -346,7 +346,6 @@ def test_a_plan_under_margins_carries_the_aim_of_the_policy_without_them():
     """The ``policy`` tracker flies the policy without the planner's margins, so the plan carries the aim
     point of the rollout without them, found by the same re-aiming: that rollout lands within the aim
     tolerance of where the margin-held one is aimed to land, and the tracker is told that aim."""
-    from perchbench.launches import Launch
     from perchbench.registry import tracker_class
 
     planner, ls = _planner()
@@ -360,7 +359,6 @@ def test_a_plan_under_margins_carries_the_aim_of_the_policy_without_them():
     tracker = tracker_class("policy")(planner.vehicle, ls.target, None)
     tracker.reset([plan], [launch], plan.duration)
     np.testing.assert_array_equal(tracker._aims[0], plan.direct_aim_point_m)
-    assert isinstance(launch, Launch)
 
 
 def test_the_pitch_trim_replays_on_the_model_and_brings_the_plans_upright():
