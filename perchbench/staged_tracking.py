@@ -55,8 +55,9 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from perchbench.config import NON_NEGATIVE, setting
+from perchbench.config import NON_NEGATIVE, Range, setting
 from perchbench.launches import Launch, Target
+from perchbench.allocation import PRIORITIES, motor_thrusts
 from perchbench.model import numpy_backend
 from perchbench.reference import ReferenceTable
 from perchbench.rotations import rotation_from_thrust_axis
@@ -126,6 +127,10 @@ class StagedTrackerSettings(TrackerSettings):
             part along the reference's specific thrust scales with it; module docstring).
         switch_window_s: stage III only within this time (s) of the plan's end or after it (module
             docstring); 0 = at any time.
+        saturation_priority: what the allocation keeps first when the motors saturate, ``"thrust"`` or
+            ``"torque"`` (:func:`perchbench.allocation.motor_thrusts`).
+        thrust_boost_max: with ``"torque"``, how far the allocation may raise each motor's collective
+            share to keep the roll/pitch torque (fraction of the motor span; 1: no bound).
     """
 
     epsilon_m: float = setting(NON_NEGATIVE)
@@ -134,6 +139,8 @@ class StagedTrackerSettings(TrackerSettings):
     switch_offset_decay_s: float = setting(NON_NEGATIVE)
     switch_offset_model: str = setting(choices=OFFSET_MODELS)
     switch_window_s: float = setting(NON_NEGATIVE)
+    saturation_priority: str = setting(choices=PRIORITIES)
+    thrust_boost_max: float = setting(Range(0.0, 1.0))
 
 
 class StagedReferenceTracker(Tracker):
@@ -165,6 +172,12 @@ class StagedReferenceTracker(Tracker):
         self._offset_scale = np.zeros(len(trajectories))
         self._offset_t = np.zeros(len(trajectories))
         self._reset_state(len(trajectories))
+
+    def motor_thrusts(self, torque_nm: np.ndarray, thrust_n: np.ndarray) -> np.ndarray:
+        """(N, 4) motor thrusts for the torques (N, 3) and collective thrusts (N,) a subclass asks for,
+        saturated as ``saturation_priority`` and ``thrust_boost_max`` say."""
+        return motor_thrusts(self.vehicle, torque_nm, thrust_n, str(self.config["saturation_priority"]),
+                             float(self.config["thrust_boost_max"]))
 
     def position_gains(self) -> tuple[np.ndarray, np.ndarray]:
         """(K_x, K_v), each (3,), of the position loop in acceleration units (1/s^2, 1/s): what the switch

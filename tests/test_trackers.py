@@ -334,6 +334,27 @@ def test_gains_come_from_the_config_file_and_can_be_overridden(name):
     np.testing.assert_array_equal(custom.k_x, [1.0, 2.0, 3.0])
 
 
+@pytest.mark.parametrize("name", sorted(TRACKERS))
+def test_saturated_motors_keep_the_priority_the_config_names(name):
+    """A roll/pitch torque beyond what is left at nearly full collective thrust: "torque" keeps it whole by
+    lowering the thrust, "thrust" keeps the thrust and scales the torque (perchbench.allocation)."""
+    from perchbench.allocation import motor_thrusts
+    from perchbench.model import wrench
+
+    torque, thrust = np.array([[0.25, -0.1, 0.0]]), np.array([3.9 * VEHICLE.thrust_max_n])
+    kept = {}
+    for priority in ("thrust", "torque"):
+        tracker = TRACKERS[name](VEHICLE, TARGET, {"saturation_priority": priority, "thrust_boost_max": 0.05})
+        u = tracker.motor_thrusts(torque, thrust)
+        np.testing.assert_array_equal(u, motor_thrusts(VEHICLE, torque, thrust, priority, 0.05))
+        kept[priority] = wrench(VEHICLE, u)
+    np.testing.assert_allclose(kept["torque"][0][0, :2], torque[0, :2], atol=1e-12)
+    assert kept["torque"][1][0] < thrust[0]
+    np.testing.assert_allclose(kept["thrust"][1][0], thrust[0], atol=1e-12)
+    assert np.linalg.norm(kept["thrust"][0][0, :2]) < 0.9 * np.linalg.norm(torque[0, :2])
+    assert TRACKERS[name](VEHICLE, TARGET).config["saturation_priority"] == "torque"  # the default
+
+
 def test_angular_acceleration_feedforward_tightens_attitude_tracking():
     """On a fast circle (3 rad/s) the reference's angular acceleration is non-zero; feeding it forward
     (``angular_acceleration_feedforward``) must reduce the attitude error of pd-geometric."""
@@ -387,3 +408,20 @@ def test_se3_gains_follow_the_vehicle():
     res = fly(scaled, cf, SCENARIO, TARGET, trajs[:1], launches[:1], SIM, record=[0])[0]
     _, err = position_error(res, trajs[0].duration)
     assert err.max() < ON_TRAJECTORY_MAX_ERROR_M
+
+
+@pytest.mark.slow
+def test_torque_first_saturation_keeps_se3_on_the_rl_plans_pitch_up():
+    """rl plans saturate the motors during their pitch-up: keeping the torque there (the default) holds se3's
+    contact pitch to the plans' (SD <= 0.5 deg, the nominal target); keeping the thrust leaves a tail of
+    flights that reach the wall more than 1 deg off (measured on these launches: 9 of 150 against 1)."""
+    import perchbench
+
+    spread, far = {}, {}
+    for priority in ("thrust", "torque"):
+        df = perchbench.run(planners=["rl"], trackers=["se3"], n=150, seed=3, se3={"saturation_priority": priority})
+        assert df.success.all()
+        spread[priority] = df.pitch_deg.std()
+        far[priority] = int(((df.pitch_deg - 90).abs() > 1.0).sum())
+    assert spread["torque"] <= 0.5 and spread["torque"] < spread["thrust"], spread
+    assert 3 * far["torque"] <= far["thrust"], far

@@ -38,7 +38,7 @@ the wall, and a vehicle short of it then coasts on instead of being driven back 
     e_Omega   = -Omega + R^T R_c Omega_c
     dOmega_c  = K_p e_Omega + K_i int(e_Omega) dt + K_d d(e_Omega)/dt
     tau       = J dOmega_c + Omega x J Omega           (eq. rotor_dynamic solved for tau)
-    [T1..T4]  = perchbench.allocation.motor_thrusts(vehicle, tau, T_c)
+    [T1..T4]  = perchbench.allocation.motor_thrusts(vehicle, tau, T_c, saturation_priority, thrust_boost_max)
 
 plus, with ``angular_acceleration_feedforward = true`` (default; not in the paper), the reference's
 angular acceleration ``dOmega_c += R^T R_c dOmega_ref`` (re-expressed like ``Omega_ref`` below, zero in
@@ -81,7 +81,6 @@ from typing import Any, ClassVar
 import numpy as np
 
 from perchbench.config import NON_NEGATIVE, POSITIVE, setting
-from perchbench.allocation import motor_thrusts
 from perchbench.model import State, numpy_backend
 from perchbench.errors import UserInputError
 from perchbench.launches import Target
@@ -246,4 +245,4 @@ class PDGeometricTracker(StagedReferenceTracker):
             domega_c = domega_c + matvec(r_t @ r_c, dw)
 
         torque = numpy_backend.body_torque(veh.inertia_kgm2, omega, domega_c)
-        return motor_thrusts(veh, torque, thrust)
+        return self.motor_thrusts(torque, thrust)

@@ -11,7 +11,7 @@ tick and the flatness rates ``Omega_ref`` (from jerk) and ``dOmega_ref`` (from s
     e_R   = 0.5 vee(R_d^T R - R^T R_d)
     e_W   = Omega - R^T R_d Omega_d
     M     = -k_R e_R - k_W e_W + Omega x J Omega - J (hat(Omega) R^T R_d Omega_d - R^T R_d dOmega_d)
-    [T1..T4] = perchbench.allocation.motor_thrusts(vehicle, M, f)
+    [T1..T4] = perchbench.allocation.motor_thrusts(vehicle, M, f, saturation_priority, thrust_boost_max)
 
 (Lee's body z axis points down with ``f`` along ``-R e3``; here thrust is along body +z, so the signs
 of the thrust terms flip and the formulas above are the same controller in this convention.)
@@ -48,7 +48,6 @@ from typing import Any, ClassVar
 import numpy as np
 
 from perchbench.config import NON_NEGATIVE, POSITIVE, setting
-from perchbench.allocation import motor_thrusts
 from perchbench.model import State, numpy_backend
 from perchbench.launches import Target
 from perchbench.rotations import vee
@@ -147,4 +146,4 @@ class SE3Tracker(StagedReferenceTracker):
         # feedback plus the inverse dynamics of the desired body acceleration R^T R_d dOmega_d - Omega x Omega_d
         accel_d = matvec(rel, domega_d) - np.cross(omega, w_d_body)
         torque = -self.k_R * e_r - self.k_W * e_w + numpy_backend.body_torque(veh.inertia_kgm2, omega, accel_d)
-        return motor_thrusts(veh, torque, thrust)
+        return self.motor_thrusts(torque, thrust)
