@@ -1,9 +1,13 @@
-"""Planning margins on motor commands: a policy's thrusts changed as little as possible so that the next
-step keeps a thrust margin, a body-rate bound and an angular-acceleration bound.
+"""What the ``rl`` planner's rollout does to the policy's motor commands, written once for the planner and
+the ``policy`` tracker that flies the same policy:
 
-The ``rl`` planner holds its rollout's commands to the margins of ``rl.toml`` (each at least as strict
-as the policy was trained under), and the ``policy`` tracker holds the policy's commands to the limits
-it was trained under (its ``env`` metadata): in both cases the limits are part of the policy's action.
+* planning margins: the thrusts changed as little as possible so that the next step keeps a thrust
+  margin, a body-rate bound and an angular-acceleration bound. The ``rl`` planner holds its rollout's
+  commands to the margins of ``rl.toml`` (each at least as strict as the policy was trained under), and
+  the ``policy`` tracker holds the policy's commands to the limits it was trained under (its ``env``
+  metadata): in both cases the limits are part of the policy's action;
+* the pitch trim: a constant pitch angular acceleration added near the wall
+  (:func:`pitch_trim_commands`), which the planner finds by rolling out and the tracker is handed.
 """
 
 from __future__ import annotations
@@ -13,7 +17,7 @@ import math
 
 import numpy as np
 
-from perchbench.kernels import limit_commands_batch
+from perchbench.kernels import limit_commands_batch, pitch_trim_batch
 
 
 @dataclasses.dataclass(frozen=True)
@@ -76,4 +80,17 @@ def limit_commands(vehicle, x: np.ndarray, u: np.ndarray, dt: float, limits: Pla
     limit_commands_batch(np.ascontiguousarray(x, dtype=float), out, float(dt), float(lo), float(hi),
                          float(limits.body_rate_max_radps), float(limits.angular_acceleration_max_radps2),
                          vehicle.model_parameters)
+    return out
+
+
+def pitch_trim_commands(vehicle, x: np.ndarray, u: np.ndarray, trim: np.ndarray, wall_x: float) -> np.ndarray:
+    """The motor commands ``u`` (N, 4) in states ``x`` (N, 22) with each flight's pitch trim
+    ``trim[i] = (alpha rad/s^2, distance m)`` added where it is within ``distance`` of the wall plane
+    ``x = wall_x``: ``u + A^-1 [J R^T (-e_y) alpha; 0]``, the angular acceleration ``alpha`` about the
+    world axis -y that turns the thrust axis towards -x, the collective thrust kept
+    (:func:`perchbench.kernels.pitch_trim_one`, which the ``rl`` planner's rollout applies)."""
+    out = np.array(np.broadcast_to(u, np.shape(x)[:-1] + (4,)), dtype=float, order="C")
+    trim = np.asarray(trim, dtype=float).reshape(-1, 2)
+    pitch_trim_batch(np.ascontiguousarray(x, dtype=float), out, np.ascontiguousarray(trim[:, 0]),
+                     np.ascontiguousarray(trim[:, 1]), float(wall_x), vehicle.model_parameters)
     return out

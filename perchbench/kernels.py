@@ -8,6 +8,8 @@ theirs: the policy's forward pass, the order of one control step, the reward. Co
 
 * :func:`limit_commands_one`: the action limits (thrust margin, body-rate and angular-acceleration
   bounds) on the nominal model;
+* :func:`pitch_trim_one`: the pitch trim of the ``rl`` planner's rollout near the wall (and of the
+  ``policy`` tracker that flies it);
 * :func:`rollout_one`: the deterministic policy rolled out from one state until the wall, the floor,
   the box or the time limit (:class:`perchbench.task.Outcome` codes);
 * :func:`crossing_one`: the state on the wall inside the crossing step, integrated with the model;
@@ -96,6 +98,15 @@ def pitch_trim_one(x, u, alpha, p):
     v = equations.motor_commands(p.allocation_inverse, (wr[0] + tq[0], wr[1] + tq[1], wr[2] + tq[2], wr[3]))
     for i in range(4):
         u[i] = v[i]
+
+
+@compiled
+def pitch_trim_batch(x, u, alpha, distance, wall_x, p):
+    """:func:`pitch_trim_one` for N states x (N, 22) and commands u (N, 4), in place, where the flight is
+    within ``distance[i]`` (m) of the wall plane ``x = wall_x`` and ``alpha[i]`` (N,) is not 0."""
+    for i in range(x.shape[0]):
+        if alpha[i] != 0.0 and wall_x - x[i, 0] < distance[i]:
+            pitch_trim_one(x[i], u[i], alpha[i], p)
 
 
 @compiled

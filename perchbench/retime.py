@@ -260,6 +260,7 @@ def retime_toppra(trajectory: Trajectory, vehicle: Vehicle, config: RetimeConfig
         x, u = _smoothed(trajectory, s, q1, q2, x_bounds, f_max, vehicle, cfg, x, u)
     out = _output(s, plan, x, u, vehicle, cfg, trajectory.aim_point_m)
     out.direct_aim_point_m = trajectory.direct_aim_point_m
+    out.direct_pitch_trim = trajectory.direct_pitch_trim
     return out
 
 

@@ -81,10 +81,14 @@ class Trajectory(ABC):
         direct_aim_point_m: (3,) the aim point that makes the policy, flying without the ``rl`` planner's
             planning margins, land where the plan lands (the ``policy`` tracker is told it), or None:
             ``aim_point_m``.
+        direct_pitch_trim: (alpha rad/s^2, distance m): the ``rl`` planner's pitch trim for the policy
+            flying without its margins, told ``direct_aim_point_m`` (the ``policy`` tracker may apply it:
+            :func:`perchbench.command_limits.pitch_trim_commands`), or None: no trim.
     """
 
     aim_point_m: np.ndarray | None = None
     direct_aim_point_m: np.ndarray | None = None
+    direct_pitch_trim: tuple[float, float] | None = None
 
     @property
     @abstractmethod
@@ -139,6 +143,7 @@ class ShiftedTrajectory(Trajectory):
         self.start_s = float(start_s)
         self.aim_point_m = plan.aim_point_m
         self.direct_aim_point_m = plan.direct_aim_point_m
+        self.direct_pitch_trim = plan.direct_pitch_trim
 
     @property
     def duration(self) -> float:

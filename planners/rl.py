@@ -27,8 +27,9 @@ earlier, while the rollout still runs to the real wall (``brake_corrections``). 
 acceleration added to the policy's commands, found by secant steps, so that the plan reaches the wall
 upright (:meth:`RLPlanner._trim_pitch`). The rollout is held to the planning margins of ``rl.toml``;
 where they keep it from the contact criteria it is made again as the policy was trained
-(``margins_fallback``), and a plan made under margins carries the aim point of the policy without them
-for the ``policy`` tracker (``Trajectory.direct_aim_point_m``).
+(``margins_fallback``). Every plan carries the aim point and the pitch trim of the policy flying without
+the margins, for the ``policy`` tracker (``Trajectory.direct_aim_point_m``, ``direct_pitch_trim``; the
+plan's own where it was made without them).
 No torch: the policy's weights run in the compiled rollout.
 """
 
@@ -86,6 +87,12 @@ d the guess is scaled by ``(INITIAL_TRIM_DISTANCE_M / d)^2``: a constant angular
 thrust axis by ``alpha t^2 / 2`` in the time t the stretch takes, about proportional to d."""
 
 INITIAL_TRIM_DISTANCE_M = 0.08
+
+
+def _trim_pitch_result(alpha: float, distance_m: float) -> tuple[float, float] | None:
+    """A trim as :attr:`perchbench.trajectory.Trajectory.direct_pitch_trim` holds it: (alpha, distance), or
+    None for none."""
+    return (float(alpha), float(distance_m)) if alpha != 0.0 else None
 
 
 class _Rollout:
@@ -229,23 +236,25 @@ class RLPlanner(Planner):
         crossing = compiled.crossing(states[k_cross], commands[k_cross], frac, wall_x)
         return outcome, crossing[0], _Rollout(self.model_vehicle, dt, states, commands, k_cross, crossing)
 
-    def _trim_pitch(self, best: tuple, compiled) -> tuple:
+    def _trim_pitch(self, best: tuple, compiled) -> tuple[tuple, float]:
         """``best`` = (crossing state, rollout, aim) with its last ``pitch_trim_distance_m`` rolled out again
         under a pitch trim (:func:`perchbench.kernels.pitch_trim_one`) whose angular acceleration is found by
         secant steps on the pitch at the wall, so that it reaches the wall within ``pitch_tolerance_deg`` of
-        90 deg (or as close as ``pitch_trim_iterations`` steps get); the rollout before that is kept."""
+        90 deg (or as close as ``pitch_trim_iterations`` steps get); the rollout before that is kept.
+        Returns (that ``best``, its trim's angular acceleration in rad/s^2, 0 for none)."""
         distance = float(self.config["pitch_trim_distance_m"])
         tol = float(self.config["pitch_tolerance_deg"])
         error = float(pitch_deg(best[0][6:15].reshape(3, 3))) - 90.0
         if distance <= 0 or abs(error) <= tol:
-            return best
+            return best, 0.0
         run = best[1]
         run_states, run_commands = run.states, run.commands
         wall_x = float(self.target.point_m[0])
         k0 = int(np.argmax(wall_x - run_states[: run.k_cross + 1, 0] < distance))
         if wall_x - run_states[k0, 0] >= distance:
-            return best  # the rollout never came that close before its crossing step
+            return best, 0.0  # the rollout never came that close before its crossing step
         dt = float(self.policy.env["dt_s"])
+        kept = 0.0
         alpha_prev, error_prev = 0.0, error
         alpha = -error * INITIAL_TRIM_RADPS2_PER_DEG * (INITIAL_TRIM_DISTANCE_M / distance) ** 2
         for _ in range(int(self.config["pitch_trim_iterations"])):
@@ -259,11 +268,11 @@ class RLPlanner(Planner):
                                (run_states[:k0], run_commands[:k0]))
             e = float(pitch_deg(crossing[0][6:15].reshape(3, 3))) - 90.0
             if abs(e) < abs(error):
-                best, error = (crossing[0], trimmed, best[2]), e
+                best, error, kept = (crossing[0], trimmed, best[2]), e, alpha
             if abs(e) <= tol or e == error_prev:
                 break
             alpha, alpha_prev, error_prev = alpha - e * (alpha - alpha_prev) / (e - error_prev), alpha, e
-        return best
+        return best, kept
 
     def plan(self, launch: Launch) -> SampledTrajectory:
         """The policy's rollout from ``launch``, re-aimed ``aim_corrections`` times, told of a nearer wall up
@@ -313,26 +322,37 @@ class RLPlanner(Planner):
                 raise
             return self._checked_plan(x0, aim if direct_aim is None else direct_aim, self._as_trained)
         if self._as_trained is not None:
-            traj.direct_aim_point_m = self._direct_aim(x0, aim if direct_aim is None else direct_aim)
+            traj.direct_aim_point_m, traj.direct_pitch_trim = self._direct_aim(
+                x0, aim if direct_aim is None else direct_aim)
         return traj
 
-    def _direct_aim(self, x0: np.ndarray, aim: np.ndarray) -> np.ndarray | None:
-        """The aim point for the policy flying without planning margins from x0: ``aim`` less the miss of its
-        rollout aimed there (one re-aim, as ``aim_corrections = 1``, not rolled out again), or the aim of
-        :meth:`_aimed_rollout` where that rollout reaches the wall too fast; None where it does not reach it."""
+    def _direct_aim(self, x0: np.ndarray, aim: np.ndarray) -> tuple[np.ndarray | None, tuple[float, float] | None]:
+        """The aim point and pitch trim for the policy flying without planning margins from x0. The aim is
+        ``aim`` less the miss of its rollout aimed there (one re-aim, as ``aim_corrections = 1``, not rolled
+        out again), or the aim of :meth:`_aimed_rollout` where that rollout reaches the wall too fast; the
+        trim is :meth:`_trim_pitch`'s for that rollout (a re-aim moves the contact by millimetres and the
+        pitch at the wall by far less than the trim's tolerance). (None, None) where it does not reach the
+        wall."""
         perch = np.asarray(self.target.point_m, dtype=float)
-        _, xc, _ = self._rollout_one(x0, aim, self._as_trained)
+        _, xc, build = self._rollout_one(x0, aim, self._as_trained)
         if xc is None:
-            return None
+            return None, None
         if xc[3] > self.config["brake_above_mps"] and self.config["brake_corrections"] > 0:
             best = self._aimed_rollout(x0, aim, self._as_trained)[1]
-            return None if best is None else best[2]
+            if best is None:
+                return None, None
+            return best[2], self._trim_of(best, self._as_trained)
+        trim = self._trim_of((xc, build, aim), self._as_trained)
         miss = xc[1:3] - perch[1:3]
         if self.config["aim_corrections"] == 0 or 100 * np.hypot(*miss) <= self.config["aim_tolerance_cm"]:
-            return aim.copy()
+            return aim.copy(), trim
         out = aim.copy()
         out[1:3] -= miss
-        return out
+        return out, trim
+
+    def _trim_of(self, best: tuple, compiled) -> tuple[float, float]:
+        """(alpha rad/s^2, distance m): the pitch trim :meth:`_trim_pitch` finds for ``best``."""
+        return _trim_pitch_result(self._trim_pitch(best, compiled)[1], float(self.config["pitch_trim_distance_m"]))
 
     def _aimed_rollout(self, x0: np.ndarray, aim: np.ndarray, compiled) -> tuple:
         """The rollout from x0 aimed at ``aim``, re-aimed in y, z and, when it reaches the wall too fast,
@@ -364,7 +384,7 @@ class RLPlanner(Planner):
         outcome, best = self._aimed_rollout(x0, aim, compiled)
         if best is None:
             raise PlanFailed(f"policy rollout ended with {outcome} before reaching the wall")
-        xc, build, best_aim = self._trim_pitch(best, compiled)
+        (xc, build, best_aim), alpha = self._trim_pitch(best, compiled)
         miss = xc[1:3] - perch[1:3]
         err_cm = 100 * float(np.hypot(*miss))
         pitch = float(pitch_deg(xc[6:15].reshape(3, 3)))
@@ -376,4 +396,5 @@ class RLPlanner(Planner):
             raise PlanFailed(f"policy rollout hits the wall at {xc[3]:.2f} m/s")
         traj = build()
         traj.aim_point_m = best_aim
+        traj.direct_pitch_trim = _trim_pitch_result(alpha, float(self.config["pitch_trim_distance_m"]))
         return traj

@@ -504,6 +504,54 @@ def test_policy_tracker_flies_the_plant(tmp_path):
     assert len(rows) == 5 and sum(r["reason"] == "perched" for r in rows) >= 4
 
 
+def test_pitch_trim_commands_add_the_trims_angular_acceleration_near_the_wall_only():
+    """pitch_trim_commands: ``u + A^-1 [J R^T (-e_y) alpha; 0]`` for the flights within their trim's
+    distance of the wall, the commands unchanged elsewhere and where alpha is 0; the collective thrust is kept."""
+    from perchbench.command_limits import pitch_trim_commands
+    from perchbench.rotations import rotation_from_thrust_axis
+
+    vehicle = load_vehicle("default")
+    rng = np.random.default_rng(5)
+    n = 60
+    x = np.zeros((n, 22))
+    x[:, 0] = rng.uniform(-0.3, 0.0, size=n)
+    b_z = rng.normal(size=(n, 3))
+    x[:, 6:15] = rotation_from_thrust_axis(b_z / np.linalg.norm(b_z, axis=1, keepdims=True), rng.uniform(-0.5, 0.5, n)).reshape(n, 9)
+    x[:, 15:18] = rng.normal(scale=3.0, size=(n, 3))
+    u = rng.uniform(1.0, 5.0, size=(n, 4))
+    trim = np.column_stack([rng.uniform(-30, 30, n), np.full(n, 0.16)])
+    trim[::7, 0] = 0.0
+    v = pitch_trim_commands(vehicle, x, u, trim, 0.0)
+    near = (-x[:, 0] < 0.16) & (trim[:, 0] != 0)
+    assert 10 < near.sum() < n - 10
+    np.testing.assert_array_equal(v[~near], u[~near])
+    r = x[near, 6:15].reshape(-1, 3, 3)
+    d_omega = -r[:, 1, :] * trim[near, :1]  # R^T (-e_y) alpha
+    torque = d_omega @ np.asarray(vehicle.inertia_kgm2).T
+    np.testing.assert_allclose(v[near], u[near] + torque @ vehicle.inverse_allocation_matrix[:, :3].T, atol=1e-12)
+    np.testing.assert_allclose(v.sum(axis=1), u.sum(axis=1), atol=1e-12)
+
+
+def test_the_policy_tracker_flies_the_plans_trim_and_reaches_the_wall_as_upright_as_the_plan():
+    """Every plan carries the trim of the policy flying without margins (the plan's own where it has no
+    margins). Flown at the policy's own period on the nominal plant, the policy tracker then replays that
+    trimmed rollout: the contact pitch is within 0.3 deg of 90 where without the trim it spreads by a degree."""
+    import perchbench
+
+    planner, ls = _planner(thrust_margin=0.0, body_rate_max_radps=20.0)
+    for la in ls.generate(5, 31):
+        plan = planner.plan(la)
+        assert plan.direct_pitch_trim is not None and plan.direct_pitch_trim[1] == planner.config["pitch_trim_distance_m"]
+    pitch = {}
+    for trim in (False, True):
+        df = perchbench.run(planners=["rl"], trackers=["policy"], n=20, seed=31,
+                            policy={"rate_hz": 100.0, "use_plan_trim": trim})
+        assert df.success.all()
+        pitch[trim] = df.pitch_deg.to_numpy()
+    assert np.max(np.abs(pitch[True] - 90)) < 0.3, pitch[True]
+    assert np.std(pitch[False]) > 0.5, pitch[False]
+
+
 def test_policy_tracker_needs_the_rl_planner(capsys):
     assert main(["run", "--planner", "minsnap", "--tracker", "policy", "--n", "1", "--quiet"]) == 2
     assert "only works with --planner rl" in capsys.readouterr().err

@@ -15,6 +15,11 @@ fly under, the policy is told the aim of the rollout without them (``Trajectory.
 A policy trained under action limits (``action_*`` in its environment metadata) flies under the same
 limits (:func:`perchbench.command_limits.limit_commands` at this tracker's period): they are part of its
 action.
+
+With ``use_plan_trim = true`` the policy's commands also get the planner's pitch trim for that flight
+(``Trajectory.direct_pitch_trim``: a constant pitch angular acceleration within the trim's distance of
+the wall, :func:`perchbench.command_limits.pitch_trim_commands`, before the limits, as in the
+planner's rollout), so that the policy flying the motors reaches the wall as upright as the plan does.
 """
 
 from __future__ import annotations
@@ -24,7 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
-from perchbench.command_limits import limit_commands, trained_limits
+from perchbench.command_limits import limit_commands, pitch_trim_commands, trained_limits
 from perchbench.config import setting
 from perchbench.learning.policy_file import resolve_policy
 from perchbench.model import State
@@ -37,6 +42,7 @@ class PolicySettings(TrackerSettings):
 
     policy: str = setting()
     use_plan_aim: bool = setting()
+    use_plan_trim: bool = setting()
 
 
 class PolicyTracker(Tracker):
@@ -59,6 +65,13 @@ class PolicyTracker(Tracker):
         perch = np.asarray(self.target.point_m, dtype=float)
         use_aim = bool(self.config["use_plan_aim"])
         self._aims = np.array([self._plan_aim(tr, perch) if use_aim else perch for tr in trajectories]).reshape(-1, 3)
+        self._trims = np.array([self._plan_trim(tr) for tr in trajectories]).reshape(-1, 2)
+        self._wall_x = float(perch[0])
+
+    def _plan_trim(self, trajectory) -> tuple[float, float]:
+        """(alpha, distance) of the plan's trim for the policy flying the motors; (0, 0): none."""
+        trim = getattr(trajectory, "direct_pitch_trim", None)
+        return (0.0, 0.0) if trim is None or not bool(self.config["use_plan_trim"]) else tuple(trim)
 
     @staticmethod
     def _plan_aim(trajectory, perch: np.ndarray) -> np.ndarray:
@@ -69,12 +82,16 @@ class PolicyTracker(Tracker):
         return perch
 
     def switch_plan(self, index: int, trajectory, from_t_s: float, until_t_s: float) -> None:
-        """A replan changes only the aim point the policy is told (the policy ignores the plan itself)."""
+        """A replan changes only the aim point and the trim the policy is given (the policy ignores the plan
+        itself)."""
         if bool(self.config["use_plan_aim"]):
             self._aims[index] = self._plan_aim(trajectory, self._aims[index])
+        self._trims[index] = self._plan_trim(trajectory)
 
     def command(self, t_s: float, state: State) -> np.ndarray:
         u = self._net.thrust(state.array, self._aims, self.vehicle.thrust_min_n, self.vehicle.thrust_max_n)
+        if np.any(self._trims[:, 0] != 0.0):
+            u = pitch_trim_commands(self.vehicle, state.array, u, self._trims, self._wall_x)
         if self._limits.active:
             u = limit_commands(self.vehicle, state.array, u, 1.0 / self.rate_hz, self._limits)
         return u
