@@ -55,9 +55,9 @@ from typing import Any, ClassVar
 
 import numpy as np
 
+from perchbench.allocation import PRIORITIES, motor_thrusts
 from perchbench.config import NON_NEGATIVE, Range, setting
 from perchbench.launches import Launch, Target
-from perchbench.allocation import PRIORITIES, motor_thrusts
 from perchbench.model import numpy_backend
 from perchbench.reference import ReferenceTable
 from perchbench.rotations import rotation_from_thrust_axis

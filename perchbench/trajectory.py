@@ -82,8 +82,9 @@ class Trajectory(ABC):
             planning margins, land where the plan lands (the ``policy`` tracker is told it), or None:
             ``aim_point_m``.
         direct_pitch_trim: (alpha rad/s^2, distance m): the ``rl`` planner's pitch trim for the policy
-            flying without its margins, told ``direct_aim_point_m`` (the ``policy`` tracker may apply it:
-            :func:`perchbench.command_limits.pitch_trim_commands`), or None: no trim.
+            flying without its margins (found on the rollout ``direct_aim_point_m`` is derived from; the
+            ``policy`` tracker may apply it: :func:`perchbench.command_limits.pitch_trim_commands`), or
+            None: no trim.
     """
 
     aim_point_m: np.ndarray | None = None

@@ -329,10 +329,11 @@ class RLPlanner(Planner):
     def _direct_aim(self, x0: np.ndarray, aim: np.ndarray) -> tuple[np.ndarray | None, tuple[float, float] | None]:
         """The aim point and pitch trim for the policy flying without planning margins from x0. The aim is
         ``aim`` less the miss of its rollout aimed there (one re-aim, as ``aim_corrections = 1``, not rolled
-        out again), or the aim of :meth:`_aimed_rollout` where that rollout reaches the wall too fast; the
-        trim is :meth:`_trim_pitch`'s for that rollout (a re-aim moves the contact by millimetres and the
-        pitch at the wall by far less than the trim's tolerance). (None, None) where it does not reach the
-        wall."""
+        out again), or the aim of :meth:`_aimed_rollout` where that rollout reaches the wall too fast. The
+        trim is :meth:`_trim_pitch`'s for that same rollout, not for one rolled out at the re-aimed point
+        (which would cost a rollout more): flown at the policy's own period, the policy told the re-aimed
+        point and given this trim reaches the wall at 90.01 +- 0.11 deg (docs/rl.md, "--tracker policy").
+        (None, None) where it does not reach the wall."""
         perch = np.asarray(self.target.point_m, dtype=float)
         _, xc, build = self._rollout_one(x0, aim, self._as_trained)
         if xc is None:
@@ -350,8 +351,8 @@ class RLPlanner(Planner):
         out[1:3] -= miss
         return out, trim
 
-    def _trim_of(self, best: tuple, compiled) -> tuple[float, float]:
-        """(alpha rad/s^2, distance m): the pitch trim :meth:`_trim_pitch` finds for ``best``."""
+    def _trim_of(self, best: tuple, compiled) -> tuple[float, float] | None:
+        """(alpha rad/s^2, distance m): the pitch trim :meth:`_trim_pitch` finds for ``best``; None for none."""
         return _trim_pitch_result(self._trim_pitch(best, compiled)[1], float(self.config["pitch_trim_distance_m"]))
 
     def _aimed_rollout(self, x0: np.ndarray, aim: np.ndarray, compiled) -> tuple:
