@@ -258,10 +258,7 @@ def retime_toppra(trajectory: Trajectory, vehicle: Vehicle, config: RetimeConfig
     x, u = _time_optimal(trajectory, s, q1, q2, x_bounds, f_max, vehicle, cfg)
     if cfg.smoothing_s > 0:
         x, u = _smoothed(trajectory, s, q1, q2, x_bounds, f_max, vehicle, cfg, x, u)
-    out = _output(s, plan, x, u, vehicle, cfg, trajectory.aim_point_m)
-    out.direct_aim_point_m = trajectory.direct_aim_point_m
-    out.direct_pitch_trim = trajectory.direct_pitch_trim
-    return out
+    return _output(s, plan, x, u, vehicle, cfg, trajectory.aim_point_m)
 
 
 def _smoothed(trajectory, s, q1, q2, x_bounds, f_max, vehicle, cfg, x_opt, u_opt):

@@ -78,18 +78,9 @@ class Trajectory(ABC):
     Attributes:
         aim_point_m: (3,) the point the planner aimed at when it is not the perch point (the ``rl``
             planner's re-aimed rollout, which the ``policy`` tracker is told), or None: the perch point.
-        direct_aim_point_m: (3,) the aim point that makes the policy, flying without the ``rl`` planner's
-            planning margins, land where the plan lands (the ``policy`` tracker is told it), or None:
-            ``aim_point_m``.
-        direct_pitch_trim: (alpha rad/s^2, distance m): the ``rl`` planner's pitch trim for the policy
-            flying without its margins (found on the rollout ``direct_aim_point_m`` is derived from; the
-            ``policy`` tracker may apply it: :func:`perchbench.command_limits.pitch_trim_commands`), or
-            None: no trim.
     """
 
     aim_point_m: np.ndarray | None = None
-    direct_aim_point_m: np.ndarray | None = None
-    direct_pitch_trim: tuple[float, float] | None = None
 
     @property
     @abstractmethod
@@ -143,8 +134,6 @@ class ShiftedTrajectory(Trajectory):
         self.plan = plan
         self.start_s = float(start_s)
         self.aim_point_m = plan.aim_point_m
-        self.direct_aim_point_m = plan.direct_aim_point_m
-        self.direct_pitch_trim = plan.direct_pitch_trim
 
     @property
     def duration(self) -> float:

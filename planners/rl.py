@@ -3,8 +3,8 @@ motor thrusts, is rolled out deterministically (mean action) in the nominal mode
 until the centre of mass crosses the wall; the rollout is the plan.
 
 The rollout is compiled (:mod:`perchbench.planners.rl_rollout`: the model of :mod:`perchbench.model`)
-with the control period and integrator the policy was trained with (its file's metadata, ``env.dt_s`` and ``env.integrator``), motors starting at hover
-thrust as in training. Every control step is one knot of a :class:`~perchbench.trajectory.SampledTrajectory`:
+with the integrator the policy was trained with and its control period (its file's metadata, ``env.integrator``
+and ``env.dt_s``; ``rollout_period_s`` replaces the period), motors starting at hover thrust as in training. Every control step is one knot of a :class:`~perchbench.trajectory.SampledTrajectory`:
 
 * position and velocity of the rollout;
 * acceleration from the model, ``a = R e3 T / m + g`` (not by differentiating positions), with T the
@@ -27,9 +27,9 @@ earlier, while the rollout still runs to the real wall (``brake_corrections``). 
 acceleration added to the policy's commands, found by secant steps, so that the plan reaches the wall
 upright (:meth:`RLPlanner._trim_pitch`). The rollout is held to the planning margins of ``rl.toml``;
 where they keep it from the contact criteria it is made again as the policy was trained
-(``margins_fallback``). Every plan carries the aim point and the pitch trim of the policy flying without
-the margins, for the ``policy`` tracker (``Trajectory.direct_aim_point_m``, ``direct_pitch_trim``; the
-plan's own where it was made without them).
+(``margins_fallback``). :meth:`RLPlanner.policy_aim` is the same re-aim, braking and trim for the
+policy flying the motors itself, without the margins: the ``policy`` tracker calls it before each flight,
+on a planner whose rollout runs at the tracker's own rate.
 No torch: the policy's weights run in the compiled rollout.
 """
 
@@ -78,6 +78,7 @@ class RLSettings:
     body_rate_max_radps: float = setting()
     angular_acceleration_max_radps2: float = setting()
     model_motor_time_constant_s: float = setting()
+    rollout_period_s: float = setting(Range(0.0, 1.0))
 
 
 INITIAL_TRIM_RADPS2_PER_DEG = 13.0
@@ -90,8 +91,7 @@ INITIAL_TRIM_DISTANCE_M = 0.08
 
 
 def _trim_pitch_result(alpha: float, distance_m: float) -> tuple[float, float] | None:
-    """A trim as :attr:`perchbench.trajectory.Trajectory.direct_pitch_trim` holds it: (alpha, distance), or
-    None for none."""
+    """A trim as :meth:`RLPlanner.policy_aim` returns it: (alpha rad/s^2, distance m), or None for none."""
     return (float(alpha), float(distance_m)) if alpha != 0.0 else None
 
 
@@ -183,14 +183,15 @@ class RLPlanner(Planner):
         if lag > 0:
             self.model_vehicle = self.model_vehicle.scaled(motor_time_constant_s=lag)
         self.limits = self.planning_limits()
+        period = float(self.config["rollout_period_s"]) or None
         self._compiled = rl_rollout.CompiledRollout(self.policy.weights, self.model_vehicle, self.policy.env,
-                                                    self.limits)
+                                                    self.limits, period)
         rl_rollout.warm_up(self._compiled)
-        # the policy as trained (no planning margins): the fallback, and the aim for the policy flying directly
+        # the policy as trained (no planning margins): the fallback, and the rollout of policy_aim
         as_trained = tighter(PlanningLimits(0.0, self.model_vehicle.body_rate_max_radps, math.inf),
                              trained_limits(self.policy.env))
         self._as_trained = (rl_rollout.CompiledRollout(self.policy.weights, self.model_vehicle, self.policy.env,
-                                                       as_trained) if as_trained != self.limits else None)
+                                                       as_trained, period) if as_trained != self.limits else None)
         if other_vehicle:
             warnings.warn(f"planner 'rl': the plans are the policy's rollouts on its own vehicle "
                           f"'{self.model_vehicle.name}', flown on '{self.vehicle.name}'; --retime toppra fits "
@@ -227,7 +228,7 @@ class RLPlanner(Planner):
         under the planning margins (or on ``compiled``): (outcome, crossing state or None, a function building
         its trajectory)."""
         compiled = self._compiled if compiled is None else compiled
-        dt = float(self.policy.env["dt_s"])
+        dt = compiled.dt
         wall_x = float(self.target.point_m[0])
         max_time = float(self.config["max_time_s"])
         states, commands, outcome, k_cross, frac = compiled.run(x0, aim, self.target.floor_z_m, max_time, wall_x)
@@ -253,7 +254,7 @@ class RLPlanner(Planner):
         k0 = int(np.argmax(wall_x - run_states[: run.k_cross + 1, 0] < distance))
         if wall_x - run_states[k0, 0] >= distance:
             return best, 0.0  # the rollout never came that close before its crossing step
-        dt = float(self.policy.env["dt_s"])
+        dt = compiled.dt
         kept = 0.0
         alpha_prev, error_prev = 0.0, error
         alpha = -error * INITIAL_TRIM_RADPS2_PER_DEG * (INITIAL_TRIM_DISTANCE_M / distance) ** 2
@@ -291,8 +292,7 @@ class RLPlanner(Planner):
         if self.model_vehicle.motor_time_constant_s <= 0:
             x0[18:22] = self.model_vehicle.hover_thrust_n / 4
         aim = previous.aim_point_m if previous.aim_point_m is not None else self.target.point_m
-        direct = previous.direct_aim_point_m if previous.direct_aim_point_m is not None else aim
-        return self._plan_from(x0, np.asarray(aim, dtype=float), np.asarray(direct, dtype=float))
+        return self._plan_from(x0, np.asarray(aim, dtype=float))
 
     def _reaim(self, x0: np.ndarray, best: tuple, compiled) -> tuple:
         """Up to ``aim_corrections`` rollouts from x0 told to perch at (aim - last miss) in y, z, from
@@ -310,40 +310,42 @@ class RLPlanner(Planner):
             best = (x2, build2, aim)
         return best
 
-    def _plan_from(self, x0: np.ndarray, aim: np.ndarray, direct_aim: np.ndarray | None = None) -> SampledTrajectory:
+    def _plan_from(self, x0: np.ndarray, aim: np.ndarray) -> SampledTrajectory:
         """The rollout from x0 (22,) first aimed at ``aim``, re-aimed and checked (see :meth:`plan`); under
-        the planning margins, or without them where that rollout fails (``margins_fallback``). A plan made
-        under margins also carries the aim the policy needs without them (``direct_aim_point_m``, found
-        from ``direct_aim``, default ``aim``)."""
+        the planning margins, or without them where that rollout fails (``margins_fallback``)."""
         try:
-            traj = self._checked_plan(x0, aim, self._compiled)
+            return self._checked_plan(x0, aim, self._compiled)
         except PlanFailed:
             if self._as_trained is None or not self.config["margins_fallback"]:
                 raise
-            return self._checked_plan(x0, aim if direct_aim is None else direct_aim, self._as_trained)
-        if self._as_trained is not None:
-            traj.direct_aim_point_m, traj.direct_pitch_trim = self._direct_aim(
-                x0, aim if direct_aim is None else direct_aim)
-        return traj
+            return self._checked_plan(x0, aim, self._as_trained)
 
-    def _direct_aim(self, x0: np.ndarray, aim: np.ndarray) -> tuple[np.ndarray | None, tuple[float, float] | None]:
-        """The aim point and pitch trim for the policy flying without planning margins from x0. The aim is
-        ``aim`` less the miss of its rollout aimed there (one re-aim, as ``aim_corrections = 1``, not rolled
-        out again), or the aim of :meth:`_aimed_rollout` where that rollout reaches the wall too fast. The
-        trim is :meth:`_trim_pitch`'s for that same rollout, not for one rolled out at the re-aimed point
-        (which would cost a rollout more): flown at the policy's own period, the policy told the re-aimed
-        point and given this trim reaches the wall at 90.01 +- 0.11 deg (docs/rl.md, "--tracker policy").
-        (None, None) where it does not reach the wall."""
+    def policy_aim(self, x0: np.ndarray, aim: np.ndarray) -> tuple[np.ndarray | None, tuple[float, float] | None]:
+        """The aim point and pitch trim for the policy flying the motors itself, without planning margins,
+        from x0 (22,) first aimed at ``aim`` (3,): what the ``policy`` tracker tells the policy.
+
+        Rolled out on the policy as trained (this planner's own rollout where it has no margins), at
+        ``rollout_period_s``. The aim is ``aim`` less the miss of its rollout aimed there (one re-aim, as
+        ``aim_corrections = 1``, not rolled out again), or the aim of :meth:`_aimed_rollout` where that
+        rollout reaches the wall too fast; ``aim`` itself with ``aim_corrections = 0``. The trim,
+        (alpha rad/s^2, distance m) or None, is :meth:`_trim_pitch`'s for that same rollout, not for one
+        rolled out at the re-aimed point (which would cost a rollout more); flown at the rollout's period,
+        the policy told this aim and given this trim reaches the wall at 90.01 +- 0.05 deg, 0.01 +- 0.09 cm
+        from the perch point in y (docs/rl.md, "--tracker policy"). (None, None) where it does not reach
+        the wall."""
+        self._ensure()
+        compiled = self._compiled if self._as_trained is None else self._as_trained
+        aim = np.asarray(aim, dtype=float)
         perch = np.asarray(self.target.point_m, dtype=float)
-        _, xc, build = self._rollout_one(x0, aim, self._as_trained)
+        _, xc, build = self._rollout_one(x0, aim, compiled)
         if xc is None:
             return None, None
         if xc[3] > self.config["brake_above_mps"] and self.config["brake_corrections"] > 0:
-            best = self._aimed_rollout(x0, aim, self._as_trained)[1]
+            best = self._aimed_rollout(x0, aim, compiled)[1]
             if best is None:
                 return None, None
-            return best[2], self._trim_of(best, self._as_trained)
-        trim = self._trim_of((xc, build, aim), self._as_trained)
+            return best[2], self._trim_of(best, compiled)
+        trim = self._trim_of((xc, build, aim), compiled)
         miss = xc[1:3] - perch[1:3]
         if self.config["aim_corrections"] == 0 or 100 * np.hypot(*miss) <= self.config["aim_tolerance_cm"]:
             return aim.copy(), trim
@@ -385,7 +387,7 @@ class RLPlanner(Planner):
         outcome, best = self._aimed_rollout(x0, aim, compiled)
         if best is None:
             raise PlanFailed(f"policy rollout ended with {outcome} before reaching the wall")
-        (xc, build, best_aim), alpha = self._trim_pitch(best, compiled)
+        (xc, build, best_aim), _ = self._trim_pitch(best, compiled)
         miss = xc[1:3] - perch[1:3]
         err_cm = 100 * float(np.hypot(*miss))
         pitch = float(pitch_deg(xc[6:15].reshape(3, 3)))
@@ -397,5 +399,4 @@ class RLPlanner(Planner):
             raise PlanFailed(f"policy rollout hits the wall at {xc[3]:.2f} m/s")
         traj = build()
         traj.aim_point_m = best_aim
-        traj.direct_pitch_trim = _trim_pitch_result(alpha, float(self.config["pitch_trim_distance_m"]))
         return traj

@@ -26,16 +26,19 @@ class CompiledRollout:
         vehicle: the planning model.
         env: the policy's environment metadata (control period, integrator, box).
         limits: the planning margins (:class:`perchbench.command_limits.PlanningLimits`) or None.
+        dt_s: the control period (s): each command is held this long, one integrator step; None: the
+            period the policy was trained at (``env["dt_s"]``).
     """
 
-    def __init__(self, weights: list[tuple[np.ndarray, np.ndarray]], vehicle, env: dict, limits=None):
+    def __init__(self, weights: list[tuple[np.ndarray, np.ndarray]], vehicle, env: dict, limits=None,
+                 dt_s: float | None = None):
         if len(weights) != 3:
             raise ValueError(f"the rollout needs a 3-layer policy, got {len(weights)} layers")
         self.weights = tuple(a for w, b in weights for a in (np.ascontiguousarray(np.asarray(w, float).T),
                                                                 np.ascontiguousarray(b, dtype=float)))
         self.model = vehicle.model_parameters
         self.lo, self.hi = float(vehicle.thrust_min_n), float(vehicle.thrust_max_n)
-        self.dt = float(env["dt_s"])
+        self.dt = float(env["dt_s"] if dt_s is None else dt_s)
         self.rk4 = env["integrator"] == "rk4"
         default = TRAINING_BOUNDS
         self.box = (float(env.get("box_x_min", default.x_min_m)), float(env.get("box_yz_max", default.yz_half_width_m)),

@@ -338,27 +338,80 @@ def test_a_launch_the_margins_keep_from_the_wall_is_planned_without_them():
     plan = planner.plan(launch)
     end = plan.sample(np.array([plan.duration])).position_m[0]
     assert 100 * np.hypot(*(end[1:] - ls.target.point_m[1:])) <= planner.config["contact_error_max_cm"]
-    assert plan.direct_aim_point_m is None  # made without margins: its own aim is the direct policy's
     assert not check_feasibility(plan, vehicle, 0.05).feasible
 
 
-def test_a_plan_under_margins_carries_the_aim_of_the_policy_without_them():
-    """The ``policy`` tracker flies the policy without the planner's margins, so the plan carries the aim
-    point of the rollout without them, found by the same re-aiming: that rollout lands within the aim
-    tolerance of where the margin-held one is aimed to land, and the tracker is told that aim."""
+def _policy_tracker_on_one_plan():
+    """(planner, launch set, launch, plan, policy tracker reset on that plan) for one launch of seed 4242."""
     from perchbench.registry import tracker_class
 
     planner, ls = _planner()
     planner.setup()
     launch = ls.generate(1, 4242)[0]
     plan = planner.plan(launch)
-    assert plan.direct_aim_point_m is not None and not np.allclose(plan.direct_aim_point_m, plan.aim_point_m)
-    _, hit, _ = planner._rollout_one(launch.state(planner.model_vehicle), plan.direct_aim_point_m,
-                                     planner._as_trained)
-    assert 100 * np.hypot(*(hit[1:3] - ls.target.point_m[1:])) <= 0.5
     tracker = tracker_class("policy")(planner.vehicle, ls.target, None)
     tracker.reset([plan], [launch], plan.duration)
-    np.testing.assert_array_equal(tracker._aims[0], plan.direct_aim_point_m)
+    return planner, ls, launch, plan, tracker
+
+
+def _preflight_miss_cm(tracker, x0: np.ndarray, aim) -> float:
+    """How far (cm, in y, z) the tracker's pre-flight rollout from x0 told ``aim`` lands from the perch point."""
+    _, hit, _ = tracker.preflight_planner()._rollout_one(x0, np.asarray(aim, dtype=float))
+    return 100 * float(np.hypot(*(hit[1:3] - tracker.target.point_m[1:])))
+
+
+def test_the_policy_tracker_aims_the_policy_by_its_own_rollout_at_its_own_rate():
+    """The ``policy`` tracker flies the policy without the planner's margins, every 1 / rate_hz seconds, so
+    before the flight it rolls the policy out that way (``policy_aim``): rolled out again, told that aim,
+    the policy lands within the aim tolerance; told the perch point, it misses by more. The plan's own aim
+    (made under margins, at the policy's period) is another point."""
+    from perchbench.registry import tracker_class
+
+    planner, ls, launch, plan, tracker = _policy_tracker_on_one_plan()
+    pre = tracker.preflight_planner()
+    assert pre._compiled.dt == pytest.approx(1e-3) and pre._as_trained is None
+    aim = tracker._aims[0]
+    assert not np.allclose(aim, plan.aim_point_m)
+    x0 = launch.state(planner.vehicle)
+    miss = {name: _preflight_miss_cm(tracker, x0, point) for name, point in (("aimed", aim), ("perch", ls.target.point_m))}
+    assert miss["aimed"] <= 0.1 < miss["perch"], miss
+    off = tracker_class("policy")(planner.vehicle, ls.target, {"preflight_aim": False, "preflight_trim": False})
+    off.reset([plan], [launch], plan.duration)
+    np.testing.assert_array_equal(off._aims[0], ls.target.point_m)
+    assert off._preflight is None and not off._trims.any()
+
+
+def test_a_replan_re_aims_the_policy_from_the_new_plans_state():
+    """``switch_plan`` rolls the policy out again from the new plan's first state, first aimed where it is
+    aimed now: from the launch state itself that rollout lands where the first one did (within the aim
+    tolerance, so the aim is kept); from a state 2 cm lower the new aim lands it within 0.1 cm."""
+    from perchbench.trajectory import ShiftedTrajectory
+
+    planner, ls, launch, plan, tracker = _policy_tracker_on_one_plan()
+    aim = tracker._aims[0].copy()
+    tracker.switch_plan(0, plan, 0.0, plan.duration)
+    np.testing.assert_array_equal(tracker._aims[0], aim)
+    x0 = launch.state(planner.vehicle)
+    x0[2] -= 0.02
+    lower = planner._plan_from(x0, np.asarray(plan.aim_point_m))
+    tracker.switch_plan(0, ShiftedTrajectory(lower, 0.0), 0.0, lower.duration)
+    assert not np.array_equal(tracker._aims[0], aim)
+    miss = {name: _preflight_miss_cm(tracker, x0, point) for name, point in (("new", tracker._aims[0]), ("old", aim))}
+    assert miss["new"] <= 0.1 < miss["old"], miss
+
+
+def test_a_rollout_period_holds_each_command_that_long():
+    """``rollout_period_s``: the plan's knots (one per held command) are that far apart, and the plan still
+    reaches the perch point; out of its range the setting is refused."""
+    planner, ls = _planner(rollout_period_s=0.002)
+    planner.setup()
+    plan = planner.plan(ls.generate(1, 3)[0])
+    steps = np.diff(plan.knot_t_s)
+    assert np.allclose(steps[:-2], 0.002)
+    end = plan.sample(np.array([plan.duration])).position_m[0]
+    assert 100 * np.hypot(*(end[1:] - ls.target.point_m[1:])) <= 0.5
+    with pytest.raises(UserInputError, match="rollout_period_s"):
+        _planner(rollout_period_s=-1.0)
 
 
 def test_the_pitch_trim_replays_on_the_model_and_brings_the_plans_upright():
@@ -532,24 +585,27 @@ def test_pitch_trim_commands_add_the_trims_angular_acceleration_near_the_wall_on
     np.testing.assert_allclose(v.sum(axis=1), u.sum(axis=1), atol=1e-12)
 
 
-def test_the_policy_tracker_flies_the_plans_trim_and_reaches_the_wall_as_upright_as_the_plan():
-    """Every plan carries the trim of the policy flying without margins (the plan's own where it has no
-    margins). Flown at the policy's own period on the nominal plant, the policy tracker then replays that
-    trimmed rollout: the contact pitch is within 0.3 deg of 90 where without the trim it spreads by a degree."""
+def test_the_policy_tracker_flies_its_rollouts_trim_and_reaches_the_wall_upright_on_the_point():
+    """Flown at its default 1 kHz on the nominal plant, the policy told its pre-flight aim and given that
+    rollout's trim replays the rollout: every contact within 0.3 deg of 90 and 0.5 cm of the perch point,
+    SD <= 0.2 cm in y and z (aimed by a rollout at the policy's own 10 ms period: 0.4 cm in y).
+    Without the trim the pitch spreads by more than half a degree; without the aim the contact by more than
+    a centimetre somewhere."""
     import perchbench
 
-    planner, ls = _planner(thrust_margin=0.0, body_rate_max_radps=20.0)
-    for la in ls.generate(5, 31):
-        plan = planner.plan(la)
-        assert plan.direct_pitch_trim is not None and plan.direct_pitch_trim[1] == planner.config["pitch_trim_distance_m"]
-    pitch = {}
-    for trim in (False, True):
+    flown = {}
+    for aim, trim in ((True, True), (True, False), (False, True)):
         df = perchbench.run(planners=["rl"], trackers=["policy"], n=20, seed=31,
-                            policy={"rate_hz": 100.0, "use_plan_trim": trim})
+                            policy={"preflight_aim": aim, "preflight_trim": trim})
         assert df.success.all()
-        pitch[trim] = df.pitch_deg.to_numpy()
-    assert np.max(np.abs(pitch[True] - 90)) < 0.3, pitch[True]
-    assert np.std(pitch[False]) > 0.5, pitch[False]
+        flown[aim, trim] = df
+    both = flown[True, True]
+    assert np.max(np.abs(both.pitch_deg - 90)) < 0.3, both.pitch_deg
+    assert np.max(np.hypot(both.contact_y_cm, both.contact_z_cm)) < 0.5
+    assert both.contact_y_cm.std() <= 0.2 and both.contact_z_cm.std() <= 0.2
+    assert np.std(flown[True, False].pitch_deg) > 0.5
+    no_aim = flown[False, True]
+    assert np.max(np.hypot(no_aim.contact_y_cm, no_aim.contact_z_cm)) > 1.0
 
 
 def test_policy_tracker_needs_the_rl_planner(capsys):

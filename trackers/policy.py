@@ -7,23 +7,30 @@ delay and the plant's mass, inertia and motor lag), while the policy itself only
 vehicle. Note that the policy was trained at its own control period (``env.dt_s`` of the policy file,
 10 ms for the shipped one); here it is evaluated at the plant's rate (1 kHz by default).
 
-The policy is told to perch at the plan's aim point (``use_plan_aim = true``): the point the ``rl``
-planner's re-aimed rollout was told (``aim_corrections`` in ``rl.toml``), so that both sides of the
-comparison use the same goal; ``false`` tells it the perch point itself. Where the planner held its
-rollout to planning margins (``thrust_margin`` and the rest in ``rl.toml``), which this tracker does not
-fly under, the policy is told the aim of the rollout without them (``Trajectory.direct_aim_point_m``).
+Before each flight the tracker rolls the policy out once more, itself, on the nominal model of the flown
+vehicle, at its own rate (:meth:`perchbench.planners.rl.RLPlanner.policy_aim` on an ``rl`` planner with
+``rollout_period_s = 1 / rate_hz`` and no planning margins, the rest as in ``rl.toml``). That is the
+``rl`` planner's re-aim, braking and pitch trim, done for the policy as it flies here: without the
+margins the plan is held to, every ``1 / rate_hz`` rather than every 10 ms. So both sides of the
+comparison get the same help from a nominal model, and only who flies the motors differs.
+
+* ``preflight_aim = true``: the policy is told the re-aimed point of that rollout (it lands where its
+  nominal rollout lands); ``false``: the perch point itself.
+* ``preflight_trim = true``: the policy's commands also get that rollout's pitch trim, a constant pitch
+  angular acceleration within ``pitch_trim_distance_m`` of the wall
+  (:func:`perchbench.command_limits.pitch_trim_commands`, before the limits, as in the rollout), so that
+  it reaches the wall as upright as the rollout does; ``false``: the policy alone.
+* A replan (:meth:`PolicyTracker.switch_plan`) rolls out again from the new plan's first state (the
+  state it was planned from), first aimed where the policy is aimed now.
+
 A policy trained under action limits (``action_*`` in its environment metadata) flies under the same
 limits (:func:`perchbench.command_limits.limit_commands` at this tracker's period): they are part of its
 action.
-
-With ``use_plan_trim = true`` the policy's commands also get the planner's pitch trim for that flight
-(``Trajectory.direct_pitch_trim``: a constant pitch angular acceleration within the trim's distance of
-the wall, :func:`perchbench.command_limits.pitch_trim_commands`, before the limits, as in the
-planner's rollout), so that the policy flying the motors reaches the wall as upright as the plan does.
 """
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -41,8 +48,8 @@ class PolicySettings(TrackerSettings):
     """The settings of ``policy`` (defaults in ``policy.toml``)."""
 
     policy: str = setting()
-    use_plan_aim: bool = setting()
-    use_plan_trim: bool = setting()
+    preflight_aim: bool = setting()
+    preflight_trim: bool = setting()
 
 
 class PolicyTracker(Tracker):
@@ -56,6 +63,7 @@ class PolicyTracker(Tracker):
     def __init__(self, vehicle, target, config=None):
         super().__init__(vehicle, target, config)
         resolve_policy(str(self.config["policy"]), vehicle, warn=False)  # a bad file fails before any work
+        self._preflight = None
 
     def reset(self, trajectories, launches, horizon_s: float) -> None:
         policy, _ = resolve_policy(str(self.config["policy"]), self.vehicle)
@@ -63,30 +71,50 @@ class PolicyTracker(Tracker):
         self._limits = trained_limits(policy.env)
         self._n = len(launches)
         perch = np.asarray(self.target.point_m, dtype=float)
-        use_aim = bool(self.config["use_plan_aim"])
-        self._aims = np.array([self._plan_aim(tr, perch) if use_aim else perch for tr in trajectories]).reshape(-1, 3)
-        self._trims = np.array([self._plan_trim(tr) for tr in trajectories]).reshape(-1, 2)
+        self._aims = np.tile(perch, (self._n, 1))
+        self._trims = np.zeros((self._n, 2))
+        for i, launch in enumerate(launches):
+            self._aim_from(i, launch.state(self.vehicle), perch)
         self._wall_x = float(perch[0])
 
-    def _plan_trim(self, trajectory) -> tuple[float, float]:
-        """(alpha, distance) of the plan's trim for the policy flying the motors; (0, 0): none."""
-        trim = getattr(trajectory, "direct_pitch_trim", None)
-        return (0.0, 0.0) if trim is None or not bool(self.config["use_plan_trim"]) else tuple(trim)
+    def preflight_planner(self):
+        """The ``rl`` planner whose :meth:`~perchbench.planners.rl.RLPlanner.policy_aim` the tracker uses:
+        this tracker's policy rolled out on the flown vehicle's nominal model at ``1 / rate_hz``, without
+        planning margins; the other settings are ``rl.toml``'s (built once)."""
+        if self._preflight is None:
+            from perchbench.planners.rl import RLPlanner
 
-    @staticmethod
-    def _plan_aim(trajectory, perch: np.ndarray) -> np.ndarray:
-        """The aim point of a plan for the policy flying without planning margins (the perch point if none)."""
-        for aim in (getattr(trajectory, "direct_aim_point_m", None), getattr(trajectory, "aim_point_m", None)):
-            if aim is not None:
-                return np.asarray(aim, dtype=float)
-        return perch
+            planner = RLPlanner(self.vehicle, self.target, {
+                "policy": str(self.config["policy"]), "rollout_vehicle": "run", "rollout_period_s": 1.0 / self.rate_hz,
+                "thrust_margin": 0.0, "body_rate_max_radps": float(self.vehicle.body_rate_max_radps),
+                "angular_acceleration_max_radps2": 0.0, "model_motor_time_constant_s": 0.0})
+            with warnings.catch_warnings():  # resolve_policy's warning for another vehicle: __init__ gave it
+                warnings.simplefilter("ignore")
+                planner.setup()
+            self._preflight = planner
+        return self._preflight
+
+    def _aim_from(self, index: int, state: np.ndarray, aim: np.ndarray) -> None:
+        """Flight ``index``'s aim and trim from the pre-flight rollout from ``state`` (22,) first aimed at
+        ``aim`` (3,); where that rollout does not reach the wall, ``aim`` and no trim."""
+        use_aim, use_trim = bool(self.config["preflight_aim"]), bool(self.config["preflight_trim"])
+        if not (use_aim or use_trim):
+            return
+        found, trim = self.preflight_planner().policy_aim(state, aim)
+        if use_aim:
+            self._aims[index] = aim if found is None else found
+        self._trims[index] = trim if use_trim and trim is not None else (0.0, 0.0)
 
     def switch_plan(self, index: int, trajectory, from_t_s: float, until_t_s: float) -> None:
         """A replan changes only the aim point and the trim the policy is given (the policy ignores the plan
-        itself)."""
-        if bool(self.config["use_plan_aim"]):
-            self._aims[index] = self._plan_aim(trajectory, self._aims[index])
-        self._trims[index] = self._plan_trim(trajectory)
+        itself): found again from the new plan's state at ``from_t_s``, motors at hover thrust."""
+        sample = trajectory.sample(from_t_s)
+        state = np.empty(22)
+        state[0:3], state[3:6] = sample.position_m, sample.velocity_mps
+        state[6:15] = np.asarray(sample.attitude, dtype=float).reshape(9)
+        state[15:18] = sample.body_rate_radps
+        state[18:22] = self.vehicle.hover_thrust_n / 4
+        self._aim_from(index, state, self._aims[index].copy())
 
     def command(self, t_s: float, state: State) -> np.ndarray:
         u = self._net.thrust(state.array, self._aims, self.vehicle.thrust_min_n, self.vehicle.thrust_max_n)
