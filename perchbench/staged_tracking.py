@@ -12,14 +12,21 @@ switching_condition alone.
 In stage III the paper drops the plan's rate reference (``Omega_ref = 0``). A plan that reaches the wall
 still pitching up at a rate ``omega`` then has its rotation braked by the rate loop over the last
 ``epsilon_m`` and arrives short of upright (about 0.9 deg at 3 rad/s on the ``default`` vehicle).
-With ``perch_rate_feedforward`` stage III follows the plan's own rotation, moved to end at ``R_P``::
+With ``perch_rate_feedforward`` stage III follows the plan's own rotation, moved to end with the perch
+thrust axis ``b_P = R_P e3`` (= -x)::
 
-    R_d(t) = R_P R_ref(T)^T R_ref(t),   Omega_d = Omega_ref(t),   dOmega_d = dOmega_ref(t)   (t < T)
+    R_d(t) = Q R_ref(t),   Omega_d = Omega_ref(t),   dOmega_d = dOmega_ref(t)   (t < T)
+    Q = the smallest rotation taking R_ref(T) e3 onto b_P  (rotations.tilt_to_thrust_axis)
 
 (body rates do not change under a constant rotation on the left, so the feed-forward is the plan's own).
-Where the plan ends at ``R_P`` (minsnap, collocation) this is the plan's attitude without the position
-loop's tilt; where it ends short of it (an rl rollout reaching the wall at 88 deg) the whole rotation is
-moved by that shortfall. Past the plan's end ``R_d = R_P`` and the rates are 0 either way.
+Where the plan ends with its thrust axis on ``b_P`` (minsnap, collocation, trimmed rl rollouts) this is
+the plan's attitude without the position loop's tilt; where it ends short of it (an rl rollout reaching
+the wall at 88 deg) the whole rotation is moved by that shortfall and by nothing else. ``Q`` is not
+``R_P R_ref(T)^T``: ``R_P`` takes its turn about the thrust axis from the heading ``psi_ref(t)``, which
+an rl rollout turns by up to 180 deg while it flips and which need not match the rollout's own turn
+about that axis. That difference, a rotation about the wall normal, would tilt the thrust axis of every
+earlier ``R_ref(t)`` sideways by up to the same angle. Past the plan's end ``R_d = R_P`` and the rates
+are 0 either way.
 :class:`StagedReferenceTracker` holds the table and the switch; a subclass implements ``command``
 with the batched rotation helpers below.
 
@@ -60,7 +67,7 @@ from perchbench.config import NON_NEGATIVE, Range, setting
 from perchbench.launches import Launch, Target
 from perchbench.model import numpy_backend
 from perchbench.reference import ReferenceTable
-from perchbench.rotations import rotation_from_thrust_axis
+from perchbench.rotations import rotation_from_thrust_axis, tilt_to_thrust_axis
 from perchbench.tracking import Tracker, TrackerSettings
 from perchbench.trajectory import Trajectory
 from perchbench.vehicle import Vehicle
@@ -252,7 +259,8 @@ class StagedReferenceTracker(Tracker):
     def perch_reference(self, t_s: float, perch_attitude: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Stage III's attitude target at ``t_s`` from ``R_P`` (N, 3, 3), and the (N,) mask of the flights
         that keep the plan's body rate and angular acceleration as feed-forward (module docstring):
-        ``R_P R_ref(T)^T R_ref(t)`` for those, ``R_P`` for the others."""
+        ``Q R_ref(t)``, ``Q`` the smallest rotation taking the plan's final thrust axis onto ``R_P e3``,
+        for those; ``R_P`` for the others."""
         tab = self.table
         keep = np.zeros(len(tab.duration_s), dtype=bool)
         if self.config["perch_rate_feedforward"]:
@@ -260,7 +268,8 @@ class StagedReferenceTracker(Tracker):
         if not np.any(keep):
             return perch_attitude, keep
         r_ref = tab.attitude[:, self._reference(t_s)]
-        anchored = perch_attitude @ transpose(tab.end_attitude) @ r_ref
+        q = tilt_to_thrust_axis(tab.end_attitude, perch_attitude[:, :, 2]) @ transpose(tab.end_attitude)
+        anchored = q @ r_ref
         return np.where(keep[:, None, None], anchored, perch_attitude), keep
 
     def _reference(self, t_s: float):

@@ -3,8 +3,10 @@ motor thrusts, is rolled out deterministically (mean action) in the nominal mode
 until the centre of mass crosses the wall; the rollout is the plan.
 
 The rollout is compiled (:mod:`perchbench.planners.rl_rollout`: the model of :mod:`perchbench.model`)
-with the integrator the policy was trained with and its control period (its file's metadata, ``env.integrator``
-and ``env.dt_s``; ``rollout_period_s`` replaces the period), motors starting at hover thrust as in training. Every control step is one knot of a :class:`~perchbench.trajectory.SampledTrajectory`:
+with the integrator the policy was trained with and its control period (its file's metadata,
+``env.integrator`` and ``env.dt_s``; ``rollout_period_s`` replaces the period), motors starting at
+hover thrust as in training. Every control step is one knot of a
+:class:`~perchbench.trajectory.SampledTrajectory`:
 
 * position and velocity of the rollout;
 * acceleration from the model, ``a = R e3 T / m + g`` (not by differentiating positions), with T the

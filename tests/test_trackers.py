@@ -246,8 +246,10 @@ def test_stage_three_with_the_plans_rate_reaches_the_perch_attitude_of_a_turning
 @pytest.mark.parametrize("name", sorted(TRACKERS))
 def test_stage_three_follows_a_plan_that_ends_short_of_upright_moved_to_end_at_the_perch_attitude(name):
     """A plan that reaches the wall at pitch 86 deg, turning at 3 rad/s (an rl rollout, say): with
-    ``perch_rate_feedforward`` stage III's target is ``R_P R_ref(T)^T R_ref(t)``: it ends at R_P, and
-    between two times it turns as the plan does; without the setting it is R_P throughout."""
+    ``perch_rate_feedforward`` stage III's target is ``Q R_ref(t)``, Q the smallest rotation taking the
+    plan's last thrust axis onto R_P's (here, the plan and R_P sharing their heading, ``R_P R_ref(T)^T``):
+    it ends at R_P, and between two times it turns as the plan does; without the setting it is R_P
+    throughout."""
     from perchbench.rotations import perch_attitude
 
     th = math.radians(86.0)
@@ -273,6 +275,37 @@ def test_stage_three_follows_a_plan_that_ends_short_of_upright_moved_to_end_at_t
     target, keep = tracker.perch_reference(2.002, r_p)  # past the plan's end: R_P
     assert not keep[0]
     np.testing.assert_array_equal(target, r_p)
+
+
+@pytest.mark.parametrize("name", sorted(TRACKERS))
+def test_stage_three_moves_the_plan_by_the_smallest_tilt_whatever_its_turn_about_the_thrust_axis(name):
+    """A plan whose attitude is turned about its own thrust axis by 40 deg from R_P's heading (an rl
+    rollout turns its heading while it flips): stage III's target keeps the plan's thrust axis in the
+    plan's own vertical plane at every time and ends on R_P's; ``R_P R_ref(T)^T R_ref(t)`` would tilt it
+    sideways, by about 40 deg x sin of the pitch still to come."""
+    from perchbench.rotations import axis_angle, perch_attitude
+
+    th = math.radians(86.0)
+    z = np.zeros(3)
+    end = np.stack([TARGET.point_m, [1.0, 0.0, 0.0], [-G * math.sin(th), 0.0, G * math.cos(th) - G], [0.0, 0.0, -3.0 * G]])
+    flat = septic(np.stack([[-1.0, 0.0, 0.0], z, z, z]), end, 2.0)
+    t = np.linspace(0.0, 2.0, 401)
+    s = flat.sample(t)
+    twist = axis_angle(np.array([0.0, 0.0, 1.0]), np.array(math.radians(40.0)))
+    plan = SampledTrajectory(t, s.position_m, s.velocity_mps, s.acceleration_mps2, s.jerk_mps3,
+                             attitude=flat_state(VEHICLE, s).attitude @ twist)
+    r_p = perch_attitude(0.0)[None]
+    tracker = TRACKERS[name](VEHICLE, TARGET)
+    tracker.reset([plan], [launch_on(plan, 0)], plan.duration)
+    end_axis = tracker.table.end_attitude[0][:, 2]
+    for when in (1.8, 1.95, 1.998):
+        target, keep = tracker.perch_reference(when, r_p)
+        assert keep[0]
+        assert abs(target[0, 1, 2]) < 1e-9  # b_z has no y component
+        r_ref = tracker.table.attitude[0, tracker.table.index(when)]
+        np.testing.assert_allclose(target[0] @ r_ref.T @ end_axis, [-1.0, 0.0, 0.0], atol=1e-12)
+        old = r_p[0] @ tracker.table.end_attitude[0].T @ r_ref
+        assert abs(old[1, 2]) > 1e-3  # what R_P R_ref(T)^T R_ref(t) would command
 
 
 @pytest.mark.parametrize("name", sorted(TRACKERS))
@@ -327,7 +360,7 @@ def test_gains_come_from_the_config_file_and_can_be_overridden(name):
     cls = TRACKERS[name]
     default = cls(VEHICLE, TARGET)
     assert default.rate_hz == 500.0
-    assert 0 < default.epsilon_m < 0.05
+    assert default.epsilon_m == pytest.approx(0.1)
     manual = {"gains": "manual"} if name == "pd-geometric" else {}  # pd-geometric derives k_x unless manual
     custom = cls(VEHICLE, TARGET, {"epsilon_m": 0.02, "k_x": [1.0, 2.0, 3.0], **manual})
     assert custom.epsilon_m == 0.02
