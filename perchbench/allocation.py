@@ -106,8 +106,9 @@ def motor_thrusts(vehicle: Vehicle, torque_nm: np.ndarray, thrust_n: np.ndarray,
     thrust = np.atleast_1d(np.asarray(thrust_n, dtype=float))
     lo, hi = vehicle.thrust_min_n, vehicle.thrust_max_n
     a_inv = vehicle.inverse_allocation_matrix  # (4, 4): columns tau_x, tau_y, tau_z, T
-    roll_pitch = torque[:, :2] @ a_inv[:, :2].T
-    yaw = torque[:, 2:3] @ a_inv[:, 2:3].T
+    # einsum, not a BLAS product: each flight's thrusts then do not depend on how many fly in the batch
+    roll_pitch = np.einsum("nk,mk->nm", torque[:, :2], a_inv[:, :2])
+    yaw = np.einsum("nk,mk->nm", torque[:, 2:3], a_inv[:, 2:3])
     if priority == "thrust":
         collective = np.clip(thrust, 4 * lo, 4 * hi)
         base = np.repeat((collective / 4.0)[:, None], 4, axis=1)

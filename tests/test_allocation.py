@@ -96,6 +96,20 @@ def test_random_requests_respect_every_rule_and_batch_matches_rows():
 
 
 @pytest.mark.parametrize("priority", PRIORITIES)
+def test_a_flights_thrusts_do_not_depend_on_the_batch_it_is_in(priority):
+    """Bit for bit: a flight's motor thrusts are the same alone, in a pair or in a batch of 500, so that a
+    resumed run (whose re-flown batches may be smaller) writes the rows the first run would have."""
+    rng = np.random.default_rng(11)
+    request = rng.normal(0, 0.5, size=(500, 3)) * np.array([1.0, 1.0, 0.3])
+    thrust = rng.uniform(0.0, 30.0, size=500)
+    u = motor_thrusts(VEHICLE, request, thrust, priority)
+    for i in range(0, 500, 7):
+        np.testing.assert_array_equal(motor_thrusts(VEHICLE, request[i:i + 1], thrust[i:i + 1], priority)[0], u[i])
+        j = slice(max(i - 1, 0), i + 1)
+        np.testing.assert_array_equal(motor_thrusts(VEHICLE, request[j], thrust[j], priority)[-1], u[i])
+
+
+@pytest.mark.parametrize("priority", PRIORITIES)
 @pytest.mark.parametrize("preset", ["default", "crazyflie"])
 def test_hover_request_gives_equal_motors(preset, priority):
     v = load_vehicle(preset)
