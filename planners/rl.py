@@ -332,8 +332,8 @@ class RLPlanner(Planner):
         rollout reaches the wall too fast; ``aim`` itself with ``aim_corrections = 0``. The trim,
         (alpha rad/s^2, distance m) or None, is :meth:`_trim_pitch`'s for that same rollout, not for one
         rolled out at the re-aimed point (which would cost a rollout more); flown at the rollout's period,
-        the policy told this aim and given this trim reaches the wall at 90.01 +- 0.05 deg, 0.01 +- 0.09 cm
-        from the perch point in y (docs/rl.md, "--tracker policy"). (None, None) where it does not reach
+        the policy told this aim and given this trim reaches the wall at 90.01 +- 0.06 deg, 0.02 +- 0.10 cm
+        from the perch point in y (1000 held-out launches; docs/rl.md, "--tracker policy"). (None, None) where it does not reach
         the wall."""
         self._ensure()
         compiled = self._compiled if self._as_trained is None else self._as_trained

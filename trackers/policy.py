@@ -40,6 +40,7 @@ from perchbench.command_limits import limit_commands, pitch_trim_commands, train
 from perchbench.config import setting
 from perchbench.learning.policy_file import resolve_policy
 from perchbench.model import State
+from perchbench.replanning import reference_state
 from perchbench.tracking import Tracker, TrackerSettings
 
 
@@ -107,12 +108,11 @@ class PolicyTracker(Tracker):
 
     def switch_plan(self, index: int, trajectory, from_t_s: float, until_t_s: float) -> None:
         """A replan changes only the aim point and the trim the policy is given (the policy ignores the plan
-        itself): found again from the new plan's state at ``from_t_s``, motors at hover thrust."""
-        sample = trajectory.sample(from_t_s)
-        state = np.empty(22)
-        state[0:3], state[3:6] = sample.position_m, sample.velocity_mps
-        state[6:15] = np.asarray(sample.attitude, dtype=float).reshape(9)
-        state[15:18] = sample.body_rate_radps
+        itself): found again from the state the new plan assumes at ``from_t_s``
+        (:func:`perchbench.replanning.reference_state`), motors at hover thrust as in the launch state."""
+        if not (bool(self.config["preflight_aim"]) or bool(self.config["preflight_trim"])):
+            return
+        state = reference_state(self.vehicle, trajectory, from_t_s)
         state[18:22] = self.vehicle.hover_thrust_n / 4
         self._aim_from(index, state, self._aims[index].copy())
 
