@@ -400,6 +400,22 @@ def test_a_replan_re_aims_the_policy_from_the_new_plans_state():
     assert miss["new"] <= 0.1 < miss["old"], miss
 
 
+def test_a_replan_without_the_plans_attitude_re_aims_from_flatness():
+    """A plan with no attitude of its own (a retimed one may have none) is re-aimed from the state flatness
+    gives it, as ``replanning.reference_state`` does for every replan: a finite aim within 1 cm of the one
+    found from the launch state."""
+    from perchbench.trajectory import SampledTrajectory
+
+    planner, ls, launch, plan, tracker = _policy_tracker_on_one_plan()
+    s = plan.sample(np.asarray(plan.knot_t_s))
+    bare = SampledTrajectory(plan.knot_t_s, s.position_m, s.velocity_mps, s.acceleration_mps2, s.jerk_mps3,
+                             yaw_rad=s.yaw_rad)
+    aim = tracker._aims[0].copy()
+    tracker.switch_plan(0, bare, 0.0, bare.duration)
+    assert np.all(np.isfinite(tracker._aims[0]))
+    assert 100 * np.hypot(*(tracker._aims[0][1:] - aim[1:])) < 1.0
+
+
 def test_a_rollout_period_holds_each_command_that_long():
     """``rollout_period_s``: the plan's knots (one per held command) are that far apart, and the plan still
     reaches the perch point; out of its range the setting is refused."""
