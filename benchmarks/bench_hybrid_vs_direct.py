@@ -2,7 +2,7 @@
 against the policy flying the motors itself (direct: rl + policy), on the nominal plant, each `mismatch`
 factor alone, the full preset, `latency`, `noise`, `wind`, and on other vehicles.
 
-    python benchmarks/bench_hybrid_vs_direct.py --n 1000 --seed 7 [--set rl.policy=PATH] --out runs/hybrid
+    python benchmarks/bench_hybrid_vs_direct.py --n 1000 --seed 7 [--set rl.policy=PATH] [--settings FILE] --out runs/hybrid
 
 Runs `perchbench compare` once per vehicle (the scenarios as TOML files in the output folder) and prints a
 Markdown table: perched / n with its Wilson 95 % interval, per tracker, scenario and vehicle.
@@ -35,6 +35,7 @@ def run() -> None:
     parser.add_argument("--trackers", default="pd-geometric,se3,policy")
     parser.add_argument("--vehicles", default=",".join(VEHICLES))
     parser.add_argument("--set", action="append", default=[], dest="assignments")
+    parser.add_argument("--settings", action="append", default=[], metavar="FILE", help="as perchbench compare's")
     parser.add_argument("--workers", default="2")
     parser.add_argument("--out", type=Path, required=True)
     args = parser.parse_args()
@@ -48,7 +49,8 @@ def run() -> None:
     table = []
     for vehicle in args.vehicles.split(","):
         out = args.out / vehicle
-        extra = [a for text in args.assignments for a in ("--set", text)]
+        extra = ([a for path in args.settings for a in ("--settings", path)]
+                 + [a for text in args.assignments for a in ("--set", text)])
         status = main(["compare", "--planners", "rl", "--trackers", args.trackers, "--scenarios", ",".join(scenarios),
                        "--vehicle", VEHICLES.get(vehicle, vehicle), "--n", str(args.n), "--seed", str(args.seed),
                        "--workers", args.workers, "--out", str(out), "--quiet", "--force", *extra])

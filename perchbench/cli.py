@@ -16,7 +16,7 @@ import sys
 import warnings
 from pathlib import Path
 
-from perchbench.config import parse_assignment
+from perchbench.config import load_settings_file, merge_overrides, parse_assignment
 from perchbench.errors import RunFault, UserInputError
 
 RETIME_METHODS = ("none", "toppra")
@@ -98,6 +98,10 @@ def _common(p: argparse.ArgumentParser) -> None:
                    help="override a parameter: a planner or tracker name, 'criteria', 'simulation', 'replan' or (with "
                         "--retime toppra) 'retime' as SCOPE (e.g. --set pd-geometric.epsilon_m=0.05; a key of a "
                         "table: --set pd-geometric.design.attitude_zeta=0.9); repeatable")
+    p.add_argument("--settings", action="append", default=[], type=Path, metavar="FILE", dest="settings_files",
+                   help="a TOML file of settings, one table per SCOPE ([rl], [pd-geometric], [criteria], ...), "
+                        "as if each key were given with --set (e.g. benchmarks/settings/rl_robust.toml); "
+                        "repeatable, a later file and any --set win")
     p.add_argument("--retime", choices=RETIME_METHODS, default=None,
                    help="toppra: re-parameterise every plan in time before tracking, as fast as the --vehicle's "
                         "collective thrust allows (a fraction of it, retime.thrust_fraction) and never faster "
@@ -254,9 +258,12 @@ def _overrides(assignments: list[str]) -> dict[str, dict]:
 
 
 def _run_overrides(args) -> dict[str, dict]:
-    """``--set`` assignments, with ``--replan`` and ``--replan-latency`` as ``replan.hz`` and
-    ``replan.latency`` (the flags win over a ``--set`` of the same key)."""
-    out = _overrides(args.assignments)
+    """``--settings`` files, then ``--set`` assignments, with ``--replan`` and ``--replan-latency`` as
+    ``replan.hz`` and ``replan.latency`` (each later source wins for the same key)."""
+    out: dict[str, dict] = {}
+    for path in args.settings_files:
+        merge_overrides(out, load_settings_file(path))
+    merge_overrides(out, _overrides(args.assignments))
     flags = {"hz": args.replan, "latency": args.replan_latency}
     for key, value in flags.items():
         if value is not None:

@@ -236,6 +236,29 @@ def parse_assignment(text: str) -> tuple[str, str, str]:
     return scope.strip(), key.strip(), value.strip()
 
 
+def load_settings_file(path) -> dict[str, dict]:
+    """A ``--settings`` file: a TOML document of one table per scope, the same overrides as ``--set``
+    (``[rl]`` / ``thrust_margin = 0.25`` is ``--set rl.thrust_margin=0.25``; a nested table such as
+    ``[pd-geometric.design]`` is a key of a table). Values keep their TOML types; the run checks them
+    against the defaults as it checks ``--set``. A key outside a table raises :class:`UserInputError`."""
+    data = load_toml(path)
+    for scope, table in data.items():
+        if not isinstance(table, dict):
+            raise UserInputError(f"settings file {path}: '{scope}' is a value outside any table; put each setting "
+                                 "under the table of its scope, e.g. [rl] or [pd-geometric]")
+    return data
+
+
+def merge_overrides(base: dict, extra: dict) -> dict:
+    """``base`` updated in place by ``extra`` (nested tables merge, ``extra`` wins); returns ``base``."""
+    for key, value in extra.items():
+        if isinstance(value, dict) and isinstance(base.get(key), dict):
+            merge_overrides(base[key], value)
+        else:
+            base[key] = copy.deepcopy(value)
+    return base
+
+
 def parse_key_values(items: list[str] | None) -> dict[str, str]:
     """``["KEY=VALUE", ...]`` -> {KEY: VALUE} (strings; :func:`merge_config` converts and checks them)."""
     out = {}

@@ -130,6 +130,66 @@ def test_one_number_sets_a_gain_on_every_axis(tmp_path: Path):
         merge_config({"r": [0.9, 1.1]}, {"r": 1.0}, "t")  # a range is not per axis
 
 
+def test_a_settings_file_is_the_same_as_its_set_options(tmp_path: Path):
+    """``--settings FILE`` gives each key as ``--set`` would, nested tables included; a later file wins over
+    an earlier one and ``--set`` over both; the run records what it flew with."""
+    import json
+    first = tmp_path / "first.toml"
+    first.write_text('[criteria]\ncontact_error_max_cm = 0.0001\n\n[pd-geometric]\nrate_hz = 250\n'
+                     '\n[pd-geometric.design]\nattitude_zeta = 0.9\n')
+    second = tmp_path / "second.toml"
+    second.write_text("[pd-geometric]\nrate_hz = 400\nepsilon_m = 0.05\n")
+    out = tmp_path / "file"
+    assert main(["run", "--planner", "minsnap", "--n", "2", "--out", str(out), "--quiet", "--settings", str(first),
+                 "--settings", str(second), "--set", "pd-geometric.epsilon_m=0.03"]) == 0
+    cfg = json.loads((out / "config.json").read_text())
+    assert cfg["criteria"]["contact_error_max_cm"] == 0.0001
+    tracker = cfg["trackers"]["pd-geometric"]["config"]
+    assert tracker["rate_hz"] == 400 and tracker["epsilon_m"] == 0.03 and tracker["design"]["attitude_zeta"] == 0.9
+    assert all(r["reason"] != "perched" for r in _rows(out / "results.csv"))  # the 1e-4 cm criterion reached the run
+    by_set = tmp_path / "set"
+    assert main(["run", "--planner", "minsnap", "--n", "2", "--out", str(by_set), "--quiet",
+                 "--set", "criteria.contact_error_max_cm=0.0001", "--set", "pd-geometric.rate_hz=400",
+                 "--set", "pd-geometric.epsilon_m=0.03", "--set", "pd-geometric.design.attitude_zeta=0.9"]) == 0
+    untimed = [[{k: v for k, v in row.items() if k not in TIMING_COLUMNS} for row in _rows(run / "results.csv")]
+               for run in (out, by_set)]
+    assert untimed[0] == untimed[1]
+
+
+@pytest.mark.parametrize("text, message", [
+    ("thrust_margin = 0.2\n", "'thrust_margin' is a value outside any table"),
+    ("[rl\n", "malformed TOML"),
+    ("[pd-geometric]\nno_such_key = 1\n", "unknown parameter 'no_such_key'"),
+    ("[pd-geometric]\nrate_hz = \"fast\"\n", "rate_hz' must be a finite number"),
+    ("[nope]\nx = 1\n", "scope 'nope' is not in this run"),
+])
+def test_a_bad_settings_file_is_one_line_and_exit_2(tmp_path: Path, text: str, message: str):
+    path = tmp_path / "bad.toml"
+    path.write_text(text)
+    proc = subprocess.run([sys.executable, "-m", "perchbench.cli", "run", "--planner", "minsnap", "--n", "1",
+                           "--out", str(tmp_path / "out"), "--quiet", "--settings", str(path)],
+                          capture_output=True, text=True)
+    assert proc.returncode == 2, proc.stderr
+    assert proc.stderr.count("\n") == 1 and "Traceback" not in proc.stderr and message in proc.stderr
+    missing = subprocess.run([sys.executable, "-m", "perchbench.cli", "run", "--planner", "minsnap", "--n", "1",
+                              "--quiet", "--settings", str(tmp_path / "absent.toml")], capture_output=True, text=True)
+    assert missing.returncode == 2 and "absent.toml" in missing.stderr and "Traceback" not in missing.stderr
+
+
+def test_the_shipped_settings_files_load_and_name_only_known_settings():
+    """Every file in benchmarks/settings parses, and each of its keys is a setting of its scope."""
+    from perchbench.config import load_settings_file, merge_config
+    from perchbench.registry import planner_class, planner_names, tracker_class
+    from perchbench.tomlio import load_toml
+    files = sorted((Path(__file__).resolve().parents[1] / "benchmarks" / "settings").glob("*.toml"))
+    assert files
+    for path in files:
+        for scope, table in load_settings_file(path).items():
+            cls = planner_class(scope) if scope in planner_names() else tracker_class(scope)
+            defaults = load_toml(Path(sys.modules[cls.__module__].__file__).with_suffix(".toml"))
+            merge_config(defaults, table, scope)
+
+
 def test_console_script_no_traceback(tmp_path: Path):
     proc = subprocess.run([sys.executable, "-m", "perchbench.cli", "run", "--planner", "nope"],
                           capture_output=True, text=True)

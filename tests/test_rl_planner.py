@@ -3,6 +3,7 @@
 import csv
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -540,6 +541,42 @@ def test_shipped_policy_with_pd_geometric_perches_19_of_20(tmp_path):
     """The acceptance check: ``--planner rl`` with the default tracker (plan attitude and angular-acceleration
     feed-forward) perches >= 19 of 20 on a seed not used in training (measured 20/20)."""
     assert _perched(tmp_path, "pd-geometric") >= 19
+
+
+ROBUST_SETTINGS = Path(__file__).resolve().parents[1] / "benchmarks" / "settings" / "rl_robust.toml"
+
+
+def test_the_robust_settings_perch_on_the_mismatch_plant_where_the_defaults_do_not(tmp_path):
+    """``benchmarks/settings/rl_robust.toml`` (the randomised policy, rolled out under margins tighter than
+    it was trained with) flown under ``mismatch`` on 20 launches of a seed used for no tuning: the hybrid
+    perches >= 18 of 20 with each staged tracker (measured 20 and 20), where the shipped defaults perch
+    <= 2 (measured 0 and 0). Each robust plan keeps the file's margins: motor commands inside the 25 %
+    margin, |dOmega/dt| <= 50 rad/s^2 between knots (to the knots' rounding)."""
+    from perchbench.config import load_settings_file
+
+    perched = {}
+    for name, extra in (("robust", ["--settings", str(ROBUST_SETTINGS)]), ("defaults", [])):
+        out = tmp_path / name
+        assert main(["compare", "--planners", "rl", "--trackers", "pd-geometric,se3", "--scenarios", "mismatch",
+                     "--n", "20", "--seed", "31", "--out", str(out), "--quiet", *extra]) == 0
+        rows = _rows(out / "results.csv")
+        for tracker in ("pd-geometric", "se3"):
+            perched[name, tracker] = sum(r["reason"] == "perched" for r in rows if r["tracker"] == tracker)
+    assert min(perched["robust", t] for t in ("pd-geometric", "se3")) >= 18, perched
+    assert max(perched["defaults", t] for t in ("pd-geometric", "se3")) <= 2, perched
+
+    settings = load_settings_file(ROBUST_SETTINGS)["rl"]
+    planner, ls = _planner(**settings)
+    planner.setup()
+    vehicle = planner.model_vehicle
+    span = vehicle.thrust_max_n - vehicle.thrust_min_n
+    margin = settings["thrust_margin"]
+    for launch in ls.generate(5, 31):
+        traj = planner.plan(launch)
+        assert np.all(traj.knot_thrust >= 4 * (vehicle.thrust_min_n + margin * span) - 1e-9)
+        assert np.all(traj.knot_thrust <= 4 * (vehicle.thrust_max_n - margin * span) + 1e-9)
+        rate = np.diff(traj.knot_body_rate, axis=0) / np.diff(traj.knot_t_s)[:, None]
+        assert np.max(np.linalg.norm(rate, axis=1)) <= settings["angular_acceleration_max_radps2"] * 1.02
 
 
 def test_rl_trajectory_carries_the_rollout_heading():
