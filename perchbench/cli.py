@@ -131,7 +131,9 @@ EXAMPLES = {
            "  perchbench run --planner rl --tracker se3 --scenario mismatch --set se3.epsilon_m=0.03\n"
            "  perchbench run --planner minsnap --scenario severe --replan 50",
     "compare": "perchbench compare --planners minsnap,collocation,rl --trackers pd-geometric,se3 "
-               "--scenarios nominal,mismatch --n 200\n  perchbench compare --resume runs/<folder>",
+               "--scenarios nominal,mismatch --n 200\n"
+               "  perchbench compare --planners rl --scenarios nominal,mismatch --settings benchmarks/settings/rl_robust.toml\n"
+               "  perchbench compare --resume runs/<folder>",
     "sweep": "perchbench sweep --planners minsnap --param motor_time_constant_s=0:0.05:6\n"
              "  perchbench sweep --scenario severe --planners rl,minsnap --param replan_hz=0:100:5\n"
              "  perchbench sweep --scenario mismatch --planners collocation --param collocation.weight_time=0.05:0.2:4",
