@@ -16,7 +16,7 @@ import sys
 import warnings
 from pathlib import Path
 
-from perchbench.config import load_settings_file, merge_overrides, parse_assignment
+from perchbench.config import load_settings_file, parse_assignment
 from perchbench.errors import RunFault, UserInputError
 
 RETIME_METHODS = ("none", "toppra")
@@ -262,10 +262,12 @@ def _overrides(assignments: list[str]) -> dict[str, dict]:
 def _run_overrides(args) -> dict[str, dict]:
     """``--settings`` files, then ``--set`` assignments, with ``--replan`` and ``--replan-latency`` as
     ``replan.hz`` and ``replan.latency`` (each later source wins for the same key)."""
+    from perchbench.run_spec import merge_overrides
+
     out: dict[str, dict] = {}
     for path in args.settings_files:
-        merge_overrides(out, load_settings_file(path))
-    merge_overrides(out, _overrides(args.assignments))
+        out = merge_overrides(out, load_settings_file(path))
+    out = merge_overrides(out, _overrides(args.assignments))
     flags = {"hz": args.replan, "latency": args.replan_latency}
     for key, value in flags.items():
         if value is not None:

@@ -249,16 +249,6 @@ def load_settings_file(path) -> dict[str, dict]:
     return data
 
 
-def merge_overrides(base: dict, extra: dict) -> dict:
-    """``base`` updated in place by ``extra`` (nested tables merge, ``extra`` wins); returns ``base``."""
-    for key, value in extra.items():
-        if isinstance(value, dict) and isinstance(base.get(key), dict):
-            merge_overrides(base[key], value)
-        else:
-            base[key] = copy.deepcopy(value)
-    return base
-
-
 def parse_key_values(items: list[str] | None) -> dict[str, str]:
     """``["KEY=VALUE", ...]`` -> {KEY: VALUE} (strings; :func:`merge_config` converts and checks them)."""
     out = {}

@@ -147,7 +147,7 @@ class Harness:
         for scope in spec.overrides:
             if scope not in known:
                 raise UserInputError(
-                    f"--set scope '{scope}' is not in this run; allowed: {', '.join(sorted(known))}"
+                    f"--set / --settings scope '{scope}' is not in this run; allowed: {', '.join(sorted(known))}"
                 )
         components = set(spec.planners) | set(spec.trackers)
         names = self._scenario_names()

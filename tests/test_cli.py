@@ -171,6 +171,7 @@ def test_a_bad_settings_file_is_one_line_and_exit_2(tmp_path: Path, text: str, m
                           capture_output=True, text=True)
     assert proc.returncode == 2, proc.stderr
     assert proc.stderr.count("\n") == 1 and "Traceback" not in proc.stderr and message in proc.stderr
+    assert not (tmp_path / "out").exists()  # nothing created
     missing = subprocess.run([sys.executable, "-m", "perchbench.cli", "run", "--planner", "minsnap", "--n", "1",
                               "--quiet", "--settings", str(tmp_path / "absent.toml")], capture_output=True, text=True)
     assert missing.returncode == 2 and "absent.toml" in missing.stderr and "Traceback" not in missing.stderr
@@ -178,16 +179,14 @@ def test_a_bad_settings_file_is_one_line_and_exit_2(tmp_path: Path, text: str, m
 
 def test_the_shipped_settings_files_load_and_name_only_known_settings():
     """Every file in benchmarks/settings parses, and each of its keys is a setting of its scope."""
-    from perchbench.config import load_settings_file, merge_config
+    from perchbench.config import load_defaults, load_settings_file, merge_config
     from perchbench.registry import planner_class, planner_names, tracker_class
-    from perchbench.tomlio import load_toml
     files = sorted((Path(__file__).resolve().parents[1] / "benchmarks" / "settings").glob("*.toml"))
     assert files
     for path in files:
         for scope, table in load_settings_file(path).items():
             cls = planner_class(scope) if scope in planner_names() else tracker_class(scope)
-            defaults = load_toml(Path(sys.modules[cls.__module__].__file__).with_suffix(".toml"))
-            merge_config(defaults, table, scope)
+            merge_config(load_defaults(cls.config_file), table, scope)
 
 
 def test_console_script_no_traceback(tmp_path: Path):

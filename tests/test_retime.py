@@ -294,7 +294,7 @@ def test_bad_retime_is_a_one_line_error(capsys):
 def test_retime_scope_needs_retime(tmp_path, capsys):
     args = ["run", "--planner", "minsnap", "--n", "1", "--out", str(tmp_path / "x"), "--quiet"]
     assert main(args + ["--set", "retime.thrust_fraction=0.9"]) == 2
-    assert "--set scope 'retime' is not in this run" in capsys.readouterr().err
+    assert "--set / --settings scope 'retime' is not in this run" in capsys.readouterr().err
     assert main(args + ["--retime", "toppra", "--set", "retime.bogus=1"]) == 2
     assert "retime: unknown parameter 'bogus'" in capsys.readouterr().err
 
