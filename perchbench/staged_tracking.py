@@ -27,6 +27,16 @@ an rl rollout turns by up to 180 deg while it flips and which need not match the
 about that axis. That difference, a rotation about the wall normal, would tilt the thrust axis of every
 earlier ``R_ref(t)`` sideways by up to the same angle. Past the plan's end ``R_d = R_P`` and the rates
 are 0 either way.
+
+``perch_turn = "step"`` takes ``Q`` whole at the switch, so the target jumps by its angle ``theta``: by
+nothing for plans that end on ``b_P``, by up to 20 deg for rl rollouts that reach the wall with the
+thrust axis turned to the side. ``"blend"`` spreads it over the rest of the plan::
+
+    R_d(t) = Q(s) R_ref(t),   Q(s) = exp(s theta n),   s = (t - t_switch) / (T - t_switch) in [0, 1]
+    Omega_d = Omega_ref + R_d^T n theta / (T - t_switch),   dOmega_d = dOmega_ref - Omega_ref x (Omega_d - Omega_ref)
+
+(``theta n`` the rotation vector of ``Q``, a fixed world axis turned at a constant rate), so the target
+starts on the plan's attitude and ends on ``b_P`` at the plan's end.
 :class:`StagedReferenceTracker` holds the table and the switch; a subclass implements ``command``
 with the batched rotation helpers below.
 
@@ -67,7 +77,7 @@ from perchbench.config import NON_NEGATIVE, Range, setting
 from perchbench.launches import Launch, Target
 from perchbench.model import numpy_backend
 from perchbench.reference import ReferenceTable
-from perchbench.rotations import rotation_from_thrust_axis, tilt_to_thrust_axis
+from perchbench.rotations import axis_angle, rotation_from_thrust_axis, tilt_to_thrust_axis
 from perchbench.tracking import Tracker, TrackerSettings
 from perchbench.trajectory import Trajectory
 from perchbench.vehicle import Vehicle
@@ -77,6 +87,9 @@ _MIN_THRUST_DIRECTION_MPS2 = 1e-6
 
 STAGE_PATH = 2
 STAGE_PERCH = 3
+
+PERCH_TURNS = ("step", "blend")
+"""Values of ``perch_turn`` (module docstring)."""
 
 OFFSET_MODELS = ("additive", "thrust_scaled")
 """Values of ``switch_offset_model`` (module docstring)."""
@@ -126,6 +139,8 @@ class StagedTrackerSettings(TrackerSettings):
         perch_rate_feedforward: stage III follows the plan's rotation moved to end at ``R_P``, with its
             body rate and angular acceleration as feed-forward, until the plan's end; ``False`` is the
             paper's ``R_P`` with ``Omega_ref = 0`` (module docstring).
+        perch_turn: ``"step"`` (that move taken at the switch) or ``"blend"`` (taken gradually from the
+            switch to the plan's end, with its rate; module docstring).
         use_plan_attitude: tabulate the plan's own attitude, body rates and thrust where it has them
             (else flatness).
         switch_offset_decay_s: time constant (s) of the acceleration offset that keeps the command
@@ -142,6 +157,7 @@ class StagedTrackerSettings(TrackerSettings):
 
     epsilon_m: float = setting(NON_NEGATIVE)
     perch_rate_feedforward: bool = setting()
+    perch_turn: str = setting(choices=PERCH_TURNS)
     use_plan_attitude: bool = setting()
     switch_offset_decay_s: float = setting(NON_NEGATIVE)
     switch_offset_model: str = setting(choices=OFFSET_MODELS)
@@ -175,6 +191,7 @@ class StagedReferenceTracker(Tracker):
         self.table = ReferenceTable.build(trajectories, self.vehicle, 1.0 / self.rate_hz, horizon_s,
                                           use_plan_attitude=bool(self.config["use_plan_attitude"]))
         self._stage = np.full(len(trajectories), STAGE_PATH)
+        self._t_switch = np.full(len(trajectories), np.inf)
         self._offset = np.zeros((len(trajectories), 3))
         self._offset_scale = np.zeros(len(trajectories))
         self._offset_t = np.zeros(len(trajectories))
@@ -253,24 +270,47 @@ class StagedReferenceTracker(Tracker):
         window = float(self.config["switch_window_s"])
         if window > 0:
             close &= t_s >= self.table.duration_s - window
+        self._t_switch = np.where((self._stage != STAGE_PERCH) & close, t_s, self._t_switch)
         self._stage = np.where((self._stage == STAGE_PERCH) | close, STAGE_PERCH, STAGE_PATH)
         return self._stage == STAGE_PERCH
 
-    def perch_reference(self, t_s: float, perch_attitude: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Stage III's attitude target at ``t_s`` from ``R_P`` (N, 3, 3), and the (N,) mask of the flights
-        that keep the plan's body rate and angular acceleration as feed-forward (module docstring):
-        ``Q R_ref(t)``, ``Q`` the smallest rotation taking the plan's final thrust axis onto ``R_P e3``,
-        for those; ``R_P`` for the others."""
+    def perch_reference(self, t_s: float, perch_attitude: np.ndarray, plan_rate_radps: np.ndarray):
+        """Stage III's attitude target at ``t_s`` from ``R_P`` (N, 3, 3) (module docstring), and its
+        feed-forward: ``(R_d (N, 3, 3), keep (N,), Omega_d (N, 3), dOmega_d (N, 3))``. ``keep`` marks the
+        flights that follow the plan's rotation, ``Q R_ref(t)`` with ``Q`` the smallest rotation taking the
+        plan's final thrust axis onto ``R_P e3`` (``perch_turn = "step"``), or that turn taken gradually,
+        ``Q(s) = exp(s theta n)``, ``s`` from 0 at the switch to 1 at the plan's end (``"blend"``); their
+        rates are the plan's ``plan_rate_radps`` (N, 3) plus those of ``Q(s)``. The others get ``R_P``
+        and zero rates."""
         tab = self.table
-        keep = np.zeros(len(tab.duration_s), dtype=bool)
+        n = len(tab.duration_s)
+        keep = np.zeros(n, dtype=bool)
         if self.config["perch_rate_feedforward"]:
             keep = t_s < tab.duration_s
+        zero = np.zeros((n, 3))
         if not np.any(keep):
-            return perch_attitude, keep
+            return perch_attitude, keep, zero, zero
         r_ref = tab.attitude[:, self._reference(t_s)]
-        q = tilt_to_thrust_axis(tab.end_attitude, perch_attitude[:, :, 2]) @ transpose(tab.end_attitude)
+        if self.config["perch_turn"] == "step":
+            q = tilt_to_thrust_axis(tab.end_attitude, perch_attitude[:, :, 2]) @ transpose(tab.end_attitude)
+            rate, accel = plan_rate_radps, zero
+        else:
+            a, b = tab.end_attitude[:, :, 2], perch_attitude[:, :, 2]
+            cross = np.cross(a, b)
+            sin = np.linalg.norm(cross, axis=-1)
+            angle = np.arctan2(sin, np.sum(a * b, axis=-1))
+            axis = np.where((sin > 1e-12)[:, None], cross / np.maximum(sin, 1e-12)[:, None], tab.end_attitude[:, :, 0])
+            span = np.maximum(tab.duration_s - np.minimum(self._t_switch, t_s), tab.dt_s)
+            s = np.clip((t_s - self._t_switch) / span, 0.0, 1.0)
+            q = axis_angle(axis, s * angle)
+            turn_world = axis * (np.where(s < 1.0, angle / span, 0.0))[:, None]
+            turn = matvec(transpose(q @ r_ref), turn_world)  # Q(s)'s rate in the target's body axes
+            rate = plan_rate_radps + turn
+            accel = -np.cross(plan_rate_radps, turn)  # d/dt (R_d^T w) for a fixed world rate w
         anchored = q @ r_ref
-        return np.where(keep[:, None, None], anchored, perch_attitude), keep
+        keep3 = keep[:, None]
+        return (np.where(keep[:, None, None], anchored, perch_attitude), keep,
+                np.where(keep3, rate, 0.0), np.where(keep3, accel, 0.0))
 
     def _reference(self, t_s: float):
         """Reference tick index for time ``t_s``."""

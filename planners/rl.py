@@ -29,7 +29,7 @@ earlier, while the rollout still runs to the real wall (``brake_corrections``). 
 acceleration added to the policy's commands, found by secant steps, so that the plan reaches the wall
 upright (:meth:`RLPlanner._trim_pitch`). The rollout is held to the planning margins of ``rl.toml``;
 where they keep it from the contact criteria it is made again as the policy was trained
-(``margins_fallback``). :meth:`RLPlanner.policy_aim` is the same re-aim, braking and trim for the
+(``margins_fallback``), and where that fails too, by a second policy (``fallback_policy``), the same way. :meth:`RLPlanner.policy_aim` is the same re-aim, braking and trim for the
 policy flying the motors itself, without the margins: the ``policy`` tracker calls it before each flight,
 on a planner whose rollout runs at the tracker's own rate.
 No torch: the policy's weights run in the compiled rollout.
@@ -62,6 +62,7 @@ class RLSettings:
     to ``model_motor_time_constant_s``) are checked by :meth:`RLPlanner.planning_limits`."""
 
     policy: str = setting()
+    fallback_policy: str = setting()
     rollout_vehicle: str = setting(choices=("policy", "run"))
     aim_corrections: int = setting(Range(0, 100))
     aim_tolerance_cm: float = setting(Range(0.0, 100.0))
@@ -76,12 +77,17 @@ class RLSettings:
     contact_error_max_cm: float = setting(POSITIVE)
     pitch_error_max_deg: float = setting(Range(0.0, 180.0, low_open=True))
     normal_speed_max_mps: float = setting(POSITIVE)
+    normal_speed_min_mps: float = setting(Range(0.0, 100.0))
     thrust_margin: float = setting()
     body_rate_max_radps: float = setting()
     angular_acceleration_max_radps2: float = setting()
     model_motor_time_constant_s: float = setting()
     rollout_period_s: float = setting(Range(0.0, 1.0))
 
+
+MARGIN_SETTINGS = ("thrust_margin", "body_rate_max_radps", "angular_acceleration_max_radps2",
+                   "model_motor_time_constant_s")
+"""The planning margins of ``rl.toml``; the fallback policy's planner keeps the file's values of these."""
 
 INITIAL_TRIM_RADPS2_PER_DEG = 13.0
 """First secant guess of the pitch trim over ``INITIAL_TRIM_DISTANCE_M``: rad/s^2 of trim per degree of pitch
@@ -165,6 +171,8 @@ class RLPlanner(Planner):
         super().__init__(vehicle, target, config)
         self._rollout_mode()
         resolve_policy(str(self.config["policy"]), vehicle, warn=False)  # a bad file fails before any work
+        if str(self.config["fallback_policy"]) != "none":
+            resolve_policy(str(self.config["fallback_policy"]), vehicle, warn=False)
         self.planning_limits()  # bad margins are one-line errors before any work
 
     def needs_compiling(self) -> bool:
@@ -194,10 +202,25 @@ class RLPlanner(Planner):
                              trained_limits(self.policy.env))
         self._as_trained = (rl_rollout.CompiledRollout(self.policy.weights, self.model_vehicle, self.policy.env,
                                                        as_trained, period) if as_trained != self.limits else None)
+        self._fallback = self._fallback_planner()
         if other_vehicle:
             warnings.warn(f"planner 'rl': the plans are the policy's rollouts on its own vehicle "
                           f"'{self.model_vehicle.name}', flown on '{self.vehicle.name}'; --retime toppra fits "
                           "them to the flown vehicle's thrust limits", UserWarning, stacklevel=2)
+
+    def _fallback_planner(self) -> "RLPlanner | None":
+        """The planner of ``fallback_policy``, or None: this planner's settings with that policy and the
+        planning margins of ``rl.toml`` (``MARGIN_SETTINGS``; margins chosen for one policy need not suit
+        another: the shipped policy cannot pitch up in time under an angular-acceleration limit)."""
+        name = str(self.config["fallback_policy"])
+        if name == "none":
+            return None
+        kept = {k: v for k, v in self.config.items() if k not in MARGIN_SETTINGS}
+        fallback = RLPlanner(self.vehicle, self.target, dict(kept, policy=name, fallback_policy="none"))
+        with warnings.catch_warnings():  # this planner has warned about the vehicle already
+            warnings.simplefilter("ignore")
+            fallback.setup()
+        return fallback
 
     def _ensure(self) -> None:
         if not hasattr(self, "policy"):
@@ -316,11 +339,19 @@ class RLPlanner(Planner):
         """The rollout from x0 (22,) first aimed at ``aim``, re-aimed and checked (see :meth:`plan`); under
         the planning margins, or without them where that rollout fails (``margins_fallback``)."""
         try:
-            return self._checked_plan(x0, aim, self._compiled)
-        except PlanFailed:
-            if self._as_trained is None or not self.config["margins_fallback"]:
+            try:
+                return self._checked_plan(x0, aim, self._compiled)
+            except PlanFailed:
+                if self._as_trained is None or not self.config["margins_fallback"]:
+                    raise
+                return self._checked_plan(x0, aim, self._as_trained)
+        except PlanFailed as failed:
+            if self._fallback is None:
                 raise
-            return self._checked_plan(x0, aim, self._as_trained)
+            try:
+                return self._fallback._plan_from(x0, aim)
+            except PlanFailed as also:
+                raise PlanFailed(f"{failed}; fallback policy: {also}") from None
 
     def policy_aim(self, x0: np.ndarray, aim: np.ndarray) -> tuple[np.ndarray | None, tuple[float, float] | None]:
         """The aim point and pitch trim for the policy flying the motors itself, without planning margins,
@@ -399,6 +430,8 @@ class RLPlanner(Planner):
             raise PlanFailed(f"policy rollout reaches the wall at pitch {pitch:.1f} deg")
         if xc[3] > self.config["normal_speed_max_mps"]:
             raise PlanFailed(f"policy rollout hits the wall at {xc[3]:.2f} m/s")
+        if xc[3] < self.config["normal_speed_min_mps"]:
+            raise PlanFailed(f"policy rollout reaches the wall at only {xc[3]:.2f} m/s")
         traj = build()
         traj.aim_point_m = best_aim
         return traj

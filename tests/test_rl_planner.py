@@ -544,6 +544,7 @@ def test_shipped_policy_with_pd_geometric_perches_19_of_20(tmp_path):
 
 
 ROBUST_SETTINGS = Path(__file__).resolve().parents[1] / "benchmarks" / "settings" / "rl_robust.toml"
+RANDOMISED_POLICY = Path(__file__).resolve().parents[1] / "benchmarks" / "policies" / "rl_randomized.npz"
 
 
 def test_the_robust_settings_perch_on_the_mismatch_plant_where_the_defaults_do_not(tmp_path):
@@ -577,6 +578,43 @@ def test_the_robust_settings_perch_on_the_mismatch_plant_where_the_defaults_do_n
         assert np.all(traj.knot_thrust <= 4 * (vehicle.thrust_max_n - margin * span) + 1e-9)
         rate = np.diff(traj.knot_body_rate, axis=0) / np.diff(traj.knot_t_s)[:, None]
         assert np.max(np.linalg.norm(rate, axis=1)) <= settings["angular_acceleration_max_radps2"] * 1.02
+
+
+def test_a_rollout_slower_than_normal_speed_min_at_the_wall_is_plan_failed():
+    """``normal_speed_min_mps``: a rollout that reaches the wall slower than the bound is plan_failed
+    (with the reason), one faster keeps its plan to the bit; 0 is no bound."""
+    ls = load_launch_set("paper")
+    launch = ls.generate(1, 11)[0]
+    plan = _planner()[0].plan(launch)
+    speed = float(plan.sample(np.array([plan.duration])).velocity_mps[0, 0])
+    with pytest.raises(PlanFailed, match=f"reaches the wall at only {speed:.2f} m/s"):
+        _planner(normal_speed_min_mps=speed + 0.01)[0].plan(launch)
+    same = _planner(normal_speed_min_mps=speed - 0.01)[0].plan(launch)
+    np.testing.assert_array_equal(same.knot_values[0], plan.knot_values[0])
+
+
+def test_the_fallback_policy_plans_the_launches_the_policy_cannot_with_its_own_margins():
+    """``fallback_policy``: launches 39 and 65 of seed 31 (the 300 launches there hold 5 such) are
+    plan_failed for the randomised policy under an angular-acceleration limit of 50 rad/s^2 and a thrust
+    margin of 0.25 (it turns back and times out); with ``fallback_policy = ""`` they are planned by the
+    shipped policy at ``rl.toml``'s margins, the very plan the defaults make, and a launch the policy
+    plans itself keeps its own plan. A missing fallback file is a one-line error at construction."""
+    ls = load_launch_set("paper")
+    launches = ls.generate(300, 31)
+    robust = {"policy": str(RANDOMISED_POLICY), "angular_acceleration_max_radps2": 50.0, "thrust_margin": 0.25}
+    alone, _ = _planner(**robust)
+    with_fallback, _ = _planner(**robust, fallback_policy="")
+    defaults, _ = _planner()
+    for index in (39, 65):
+        with pytest.raises(PlanFailed, match="timeout"):
+            alone.plan(launches[index])
+        got, want = with_fallback.plan(launches[index]), defaults.plan(launches[index])
+        np.testing.assert_array_equal(got.knot_t_s, want.knot_t_s)
+        np.testing.assert_array_equal(got.knot_values[0], want.knot_values[0])
+    own, again = alone.plan(launches[0]), with_fallback.plan(launches[0])
+    np.testing.assert_array_equal(own.knot_values[0], again.knot_values[0])
+    with pytest.raises(UserInputError, match="no-such.npz"):
+        _planner(fallback_policy="no-such.npz")
 
 
 def test_rl_trajectory_carries_the_rollout_heading():

@@ -259,20 +259,20 @@ def test_stage_three_follows_a_plan_that_ends_short_of_upright_moved_to_end_at_t
     r_p = perch_attitude(0.0)[None]
     paper = TRACKERS[name](VEHICLE, TARGET, {"perch_rate_feedforward": False})
     paper.reset([plan], [launch_on(plan, 0)], plan.duration)
-    target, keep = paper.perch_reference(1.99, r_p)
+    target, keep, _, _ = paper.perch_reference(1.99, r_p, np.zeros((1, 3)))
     assert not keep[0]
     np.testing.assert_array_equal(target, r_p)
-    tracker = TRACKERS[name](VEHICLE, TARGET)  # the default
+    tracker = TRACKERS[name](VEHICLE, TARGET, {"perch_turn": "step"})  # the blend: the test below
     assert tracker.config["perch_rate_feedforward"]
     tracker.reset([plan], [launch_on(plan, 0)], plan.duration)
-    (a, keep_a), (b, keep_b) = tracker.perch_reference(1.98, r_p), tracker.perch_reference(1.998, r_p)
+    (a, keep_a, *_), (b, keep_b, *_) = (tracker.perch_reference(t, r_p, np.zeros((1, 3))) for t in (1.98, 1.998))
     assert keep_a[0] and keep_b[0]
     r_plan = flat_state(VEHICLE, plan.sample(np.array([1.98, 1.998, 2.0]))).attitude
     assert pitch_deg(r_plan[2]) == pytest.approx(86.0, abs=1e-6)
     np.testing.assert_allclose(a[0].T @ b[0], r_plan[0].T @ r_plan[1], atol=1e-9)  # the plan's own rotation
     np.testing.assert_allclose(b[0], r_p[0] @ r_plan[2].T @ r_plan[1], atol=1e-9)
     assert pitch_deg(b[0]) == pytest.approx(90.0 - 3.0 * 0.002 * 180 / math.pi, abs=0.05)  # 2 ms before R_P
-    target, keep = tracker.perch_reference(2.002, r_p)  # past the plan's end: R_P
+    target, keep, _, _ = tracker.perch_reference(2.002, r_p, np.zeros((1, 3)))  # past the plan's end: R_P
     assert not keep[0]
     np.testing.assert_array_equal(target, r_p)
 
@@ -295,17 +295,70 @@ def test_stage_three_moves_the_plan_by_the_smallest_tilt_whatever_its_turn_about
     plan = SampledTrajectory(t, s.position_m, s.velocity_mps, s.acceleration_mps2, s.jerk_mps3,
                              attitude=flat_state(VEHICLE, s).attitude @ twist)
     r_p = perch_attitude(0.0)[None]
-    tracker = TRACKERS[name](VEHICLE, TARGET)
+    tracker = TRACKERS[name](VEHICLE, TARGET, {"perch_turn": "step"})
     tracker.reset([plan], [launch_on(plan, 0)], plan.duration)
     end_axis = tracker.table.end_attitude[0][:, 2]
     for when in (1.8, 1.95, 1.998):
-        target, keep = tracker.perch_reference(when, r_p)
+        target, keep, _, _ = tracker.perch_reference(when, r_p, np.zeros((1, 3)))
         assert keep[0]
         assert abs(target[0, 1, 2]) < 1e-9  # b_z has no y component
         r_ref = tracker.table.attitude[0, tracker.table.index(when)]
         np.testing.assert_allclose(target[0] @ r_ref.T @ end_axis, [-1.0, 0.0, 0.0], atol=1e-12)
         old = r_p[0] @ tracker.table.end_attitude[0].T @ r_ref
         assert abs(old[1, 2]) > 1e-3  # what R_P R_ref(T)^T R_ref(t) would command
+
+
+@pytest.mark.parametrize("name", sorted(TRACKERS))
+def test_stage_three_blend_turns_onto_the_perch_axis_from_the_switch_to_the_plans_end(name):
+    """A plan that reaches the wall with its thrust axis 8 deg to the side of the wall normal (the
+    randomised policy's rollouts do): ``perch_turn = "step"`` moves the target by all of Q at the switch;
+    ``"blend"`` starts on the plan's own attitude (no jump), is turned by half of Q's angle half-way to the
+    plan's end and by all of it at the end, and its feed-forward rate adds to the plan's the rate of the
+    target's turn away from the plan (finite differences over one control tick, to 1e-3 rad/s)."""
+    from perchbench.rotations import axis_angle, perch_attitude, rotation_angle, vee
+    from scipy.linalg import logm
+
+    th = math.radians(86.0)
+    z = np.zeros(3)
+    end = np.stack([TARGET.point_m, [1.0, 0.0, 0.0], [-G * math.sin(th), 0.0, G * math.cos(th) - G], [0.0, 0.0, -3.0 * G]])
+    flat = septic(np.stack([[-1.0, 0.0, 0.0], z, z, z]), end, 2.0)
+    t = np.linspace(0.0, 2.0, 401)
+    s = flat.sample(t)
+    side = axis_angle(np.array([0.0, 0.0, 1.0]), np.array(math.radians(8.0)))
+    plan = SampledTrajectory(t, s.position_m, s.velocity_mps, s.acceleration_mps2, s.jerk_mps3,
+                             attitude=side @ flat_state(VEHICLE, s).attitude)
+    r_p = perch_attitude(0.0)[None]
+    near = np.array([[TARGET.point_m[0] - 0.05, 0.0, 0.0]])
+    targets = {}
+    for turn in ("step", "blend"):
+        tracker = TRACKERS[name](VEHICLE, TARGET, {"perch_turn": turn})
+        tracker.reset([plan], [launch_on(plan, 0)], plan.duration)
+        tab = tracker.table
+        assert tracker._update_stage(near, 1.9)[0]
+        full = np.degrees(np.arccos(-tab.end_attitude[0][0, 2]))
+        assert full == pytest.approx(math.degrees(math.acos(math.cos(math.radians(8.0)) * math.sin(th))), abs=1e-6)
+        for when in (1.9, 1.95, 1.998):
+            k = tab.index(when)
+            target, keep, rate, _ = tracker.perch_reference(when, r_p, tab.body_rate_radps[:, k])
+            assert keep[0]
+            turned = float(np.degrees(rotation_angle(target[0], tab.attitude[0, k])))
+            targets[turn, when] = turned, target[0], rate[0], k
+        h = tab.dt_s
+        if turn == "step":
+            assert all(targets["step", w][0] == pytest.approx(full, abs=1e-9) for w in (1.9, 1.95, 1.998))
+            continue
+        assert targets["blend", 1.9][0] < 1e-9  # no jump at the switch
+        assert targets["blend", 1.95][0] == pytest.approx(full * 0.5, abs=full * 0.5 * h / 0.1 + 1e-9)
+        assert targets["blend", 1.998][0] == pytest.approx(full, abs=full * 2 * h / 0.1)
+        k = targets["blend", 1.95][3]
+        when = tab.dt_s * k  # on a tick
+        a = tracker.perch_reference(when, r_p, tab.body_rate_radps[:, k])
+        b = tracker.perch_reference(when + h, r_p, tab.body_rate_radps[:, k + 1])
+        rates = [vee(np.real(logm(r0.T @ r1))) / h
+                 for r0, r1 in ((a[0][0], b[0][0]), (tab.attitude[0, k], tab.attitude[0, k + 1]))]
+        added = 0.5 * (a[2][0] + b[2][0]) - 0.5 * (tab.body_rate_radps[0, k] + tab.body_rate_radps[0, k + 1])
+        assert np.linalg.norm(added) > 1.0  # Q's 8 deg over 0.1 s
+        np.testing.assert_allclose(rates[0] - rates[1], added, atol=1e-3)
 
 
 @pytest.mark.parametrize("name", sorted(TRACKERS))
@@ -339,7 +392,7 @@ def test_pd_geometric_perch_thrust_when_short_of_the_wall(mode):
 
     ramp = PiecewisePolynomialTrajectory(np.array([0.0, 1.0]),
                                          np.array([[[-1.01, 1.0], [0.0, 0.0], [0.0, 0.0]]]))
-    tracker = PDGeometricTracker(VEHICLE, TARGET, {"perch_thrust": mode})
+    tracker = PDGeometricTracker(VEHICLE, TARGET, {"perch_thrust": mode, "perch_turn": "step"})  # R_P at once
     tracker.reset([ramp], [launch_on(ramp, 0)], 1.0)
     state = State.make(np.array([[-0.01, 0.0, 0.0]]), np.zeros((1, 3)), perch_attitude(0.0)[None])
     t = 0.99  # reference at x = -0.02, 1 m/s towards the wall, inside the switch window

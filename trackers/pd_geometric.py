@@ -22,7 +22,8 @@ counts thrust along body -z). Here ``a_c`` is the desired acceleration of the ce
 x, a flight switches from stage II to stage III at the first tick with ``d_x < epsilon_m`` and stays in
 stage III. In stage III ``R_c = R_P = perch_attitude(psi_ref)`` and ``Omega_ref = 0`` (with
 ``perch_rate_feedforward``: the plan's rotation moved to end at ``R_P``, with its rates, until the
-plan's end); the position
+plan's end, the move taken gradually with ``perch_turn = "blend"``; ``perchbench/staged_tracking.py``);
+the position
 loop still sets the thrust, with ``perch_thrust = "projected"`` (default) as the part of ``f`` along
 the body's thrust axis, ``T_c = max(f . R e3, 0)``: the perched axis ``b_z = -x`` cannot push towards
 the wall, and a vehicle short of it then coasts on instead of being driven back by ``|f|``. With
@@ -41,12 +42,13 @@ the wall, and a vehicle short of it then coasts on instead of being driven back 
     [T1..T4]  = perchbench.allocation.motor_thrusts(vehicle, tau, T_c, saturation_priority, thrust_boost_max)
 
 plus, with ``angular_acceleration_feedforward = true`` (default; not in the paper), the reference's
-angular acceleration ``dOmega_c += R^T R_c dOmega_ref`` (re-expressed like ``Omega_ref`` below, zero in
-stage III), so that the rate loop does not lag a plan that accelerates its rotation. With
+angular acceleration ``dOmega_c += R^T R_c dOmega_ref`` (re-expressed like ``Omega_ref`` below; in
+stage III the stage's own, zero without ``perch_rate_feedforward``), so that the rate loop does not lag a plan that accelerates its rotation. With
 ``use_plan_attitude = true`` (default) ``R_ref``, ``Omega_ref`` and ``dOmega_ref`` are the plan's own
-where it has them (``rl``, ``collocation``), else flatness. ``desired_attitude = "plan"`` replaces the
-heading construction of ``R_c`` (and ``R_P``) by the plan's attitude tilted onto ``b_zc`` (onto ``-x``)
-by the smallest rotation. Measurements: ``docs/trackers.md``.
+where it has them (``rl``, ``collocation``), else flatness. ``desired_attitude = "plan"`` (default)
+replaces the heading construction of ``R_c`` (and ``R_P``) by the plan's attitude tilted onto ``b_zc``
+(onto ``-x``) by the smallest rotation, so that the vehicle follows the plan's own turn about its thrust
+axis; ``"heading"`` is the paper's construction. Measurements: ``docs/trackers.md``.
 
 The inner loop is discretised at the control period ``h``: the integral is a forward sum ``I += h e_Omega`` clamped to
 ``+-integrator_limit_rad`` per axis; the derivative is the backward difference of ``e_Omega`` passed
@@ -213,10 +215,10 @@ class PDGeometricTracker(StagedReferenceTracker):
         if np.any(perch):
             r_p = (tilt_to_thrust_axis(r_ref, np.broadcast_to([-1.0, 0.0, 0.0], f.shape)) if self.attitude_from_plan
                    else perch_attitudes(yaw_ref))
-            r_p, keep = self.perch_reference(t_s, r_p)
+            r_p, keep, perch_omega, perch_dw = self.perch_reference(t_s, r_p, plan_omega)
             keep = keep[:, None]
             r_c = np.where(perch[:, None, None], r_p, r_c)
-            omega_ref = np.where(perch[:, None], np.where(keep, plan_omega, 0.0), omega_ref)
+            omega_ref = np.where(perch[:, None], perch_omega, omega_ref)
             if self.project_perch_thrust:  # what the body axis can make of f: none of a pull towards the wall
                 along = np.maximum(np.sum(f * r[:, :, 2], axis=-1), 0.0)
                 thrust = np.where(perch, along, thrust)
@@ -241,7 +243,7 @@ class PDGeometricTracker(StagedReferenceTracker):
             if self.reexpress:
                 dw = matvec(transpose(r_c) @ r_ref, dw)
             if np.any(perch):
-                dw = np.where(perch[:, None], np.where(keep, plan_dw, 0.0), dw)
+                dw = np.where(perch[:, None], np.where(keep, plan_dw + perch_dw, 0.0), dw)
             domega_c = domega_c + matvec(r_t @ r_c, dw)
 
         torque = numpy_backend.body_torque(veh.inertia_kgm2, omega, domega_c)

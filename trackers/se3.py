@@ -33,7 +33,8 @@ the reference's world angular velocity in the current body frame (see ``trackers
 **Stage III** (the paper's eq. switching_condition, shared with ``pd-geometric``): at the first tick
 where ``x*_x - x_x < epsilon_m`` a flight switches to ``R_d = R_P = perch_attitude(psi_d)``,
 ``Omega_d = dOmega_d = 0`` (with ``perch_rate_feedforward``: the plan's rotation moved to end at ``R_P``
-and its rates, until the plan's end; ``perchbench/staged_tracking.py``) and stays there; the position
+and its rates, until the plan's end, the move taken gradually with ``perch_turn = "blend"``;
+``perchbench/staged_tracking.py``) and stays there; the position
 loop still sets ``f``.
 
 Parameters in ``se3.toml`` beside this module; tuning in ``docs/trackers.md``.
@@ -131,11 +132,11 @@ class SE3Tracker(StagedReferenceTracker):
         # stage II -> III
         perch = self._update_stage(x, t_s)
         if np.any(perch):
-            r_p, keep = self.perch_reference(t_s, perch_attitudes(yaw_d))
+            r_p, keep, perch_omega, perch_domega = self.perch_reference(t_s, perch_attitudes(yaw_d), plan_omega)
             keep = keep[:, None]
             r_d = np.where(perch[:, None, None], r_p, r_d)
-            omega_d = np.where(perch[:, None], np.where(keep, plan_omega, 0.0), omega_d)
-            domega_d = np.where(perch[:, None], np.where(keep, plan_domega, 0.0), domega_d)
+            omega_d = np.where(perch[:, None], perch_omega, omega_d)
+            domega_d = np.where(perch[:, None], np.where(keep, plan_domega + perch_domega, 0.0), domega_d)
 
         # rotational part
         r_t = transpose(r)
