@@ -82,12 +82,15 @@ class RLSettings:
     body_rate_max_radps: float = setting()
     angular_acceleration_max_radps2: float = setting()
     model_motor_time_constant_s: float = setting()
+    fallback_thrust_margin: float = setting()
+    fallback_body_rate_max_radps: float = setting()
+    fallback_angular_acceleration_max_radps2: float = setting()
     rollout_period_s: float = setting(Range(0.0, 1.0))
 
 
-MARGIN_SETTINGS = ("thrust_margin", "body_rate_max_radps", "angular_acceleration_max_radps2",
-                   "model_motor_time_constant_s")
-"""The planning margins of ``rl.toml``; the fallback policy's planner keeps the file's values of these."""
+FALLBACK_MARGINS = {"thrust_margin": "fallback_thrust_margin", "body_rate_max_radps": "fallback_body_rate_max_radps",
+                    "angular_acceleration_max_radps2": "fallback_angular_acceleration_max_radps2"}
+"""The planning margins of the fallback policy's planner: each setting takes the value of its ``fallback_*``."""
 
 INITIAL_TRIM_RADPS2_PER_DEG = 13.0
 """First secant guess of the pitch trim over ``INITIAL_TRIM_DISTANCE_M``: rad/s^2 of trim per degree of pitch
@@ -171,8 +174,7 @@ class RLPlanner(Planner):
         super().__init__(vehicle, target, config)
         self._rollout_mode()
         resolve_policy(str(self.config["policy"]), vehicle, warn=False)  # a bad file fails before any work
-        if str(self.config["fallback_policy"]) != "none":
-            resolve_policy(str(self.config["fallback_policy"]), vehicle, warn=False)
+        self._fallback_planner()  # a bad fallback policy or margin too
         self.planning_limits()  # bad margins are one-line errors before any work
 
     def needs_compiling(self) -> bool:
@@ -203,24 +205,24 @@ class RLPlanner(Planner):
         self._as_trained = (rl_rollout.CompiledRollout(self.policy.weights, self.model_vehicle, self.policy.env,
                                                        as_trained, period) if as_trained != self.limits else None)
         self._fallback = self._fallback_planner()
+        if self._fallback is not None:
+            with warnings.catch_warnings():  # this planner warns about the vehicle below
+                warnings.simplefilter("ignore")
+                self._fallback.setup()
         if other_vehicle:
             warnings.warn(f"planner 'rl': the plans are the policy's rollouts on its own vehicle "
                           f"'{self.model_vehicle.name}', flown on '{self.vehicle.name}'; --retime toppra fits "
                           "them to the flown vehicle's thrust limits", UserWarning, stacklevel=2)
 
     def _fallback_planner(self) -> "RLPlanner | None":
-        """The planner of ``fallback_policy``, or None: this planner's settings with that policy and the
-        planning margins of ``rl.toml`` (``MARGIN_SETTINGS``; margins chosen for one policy need not suit
-        another: the shipped policy cannot pitch up in time under an angular-acceleration limit)."""
+        """The planner (not set up) of ``fallback_policy``, or None: this planner's settings with that policy and the
+        ``fallback_*`` planning margins (``FALLBACK_MARGINS``; margins chosen for one policy need not suit
+        another: the nominal policy cannot pitch up in time under an angular-acceleration limit)."""
         name = str(self.config["fallback_policy"])
         if name == "none":
             return None
-        kept = {k: v for k, v in self.config.items() if k not in MARGIN_SETTINGS}
-        fallback = RLPlanner(self.vehicle, self.target, dict(kept, policy=name, fallback_policy="none"))
-        with warnings.catch_warnings():  # this planner has warned about the vehicle already
-            warnings.simplefilter("ignore")
-            fallback.setup()
-        return fallback
+        margins = {key: self.config[own] for key, own in FALLBACK_MARGINS.items()}
+        return RLPlanner(self.vehicle, self.target, dict(self.config, policy=name, fallback_policy="none", **margins))
 
     def _ensure(self) -> None:
         if not hasattr(self, "policy"):

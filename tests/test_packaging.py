@@ -42,7 +42,8 @@ def test_the_wheel_has_one_top_level_package(installed):
         entry_points = next(z.read(n).decode() for n in z.namelist() if n.endswith("entry_points.txt"))
         names = set(z.namelist())
     assert tops == {"perchbench", wheel.name.split("-")[0] + "-" + wheel.name.split("-")[1] + ".dist-info"}
-    assert "perchbench/planners/rl_policy.npz" in names and "perchbench/trackers/se3.toml" in names
+    assert {"perchbench/planners/rl_policy.npz", "perchbench/planners/rl_policy_randomized.npz",
+            "perchbench/trackers/se3.toml"} <= names
     for line in entry_points.splitlines():
         if "=" in line:
             assert line.split("=")[1].strip().startswith("perchbench."), line

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from perchbench.cli import main
+from perchbench.config import load_settings_file
 from perchbench.errors import PlanFailed, UserInputError
 from perchbench.launches import load_launch_set
 from perchbench.learning.policy_file import load_policy, save_policy
@@ -19,9 +20,29 @@ from perchbench.learning.policy_file import SHIPPED_POLICY
 from perchbench.planners.rl import RLPlanner
 
 
+SETTINGS = Path(__file__).resolve().parents[1] / "benchmarks" / "settings"
+NOMINAL = load_settings_file(SETTINGS / "rl_nominal.toml")["rl"]
+"""The nominal policy at its own margins: the planner's mechanics (re-aim, braking, trim) are tested on it."""
+
+
 def _planner(**cfg):
+    """The rl planner with the nominal policy's settings (``NOMINAL``) and ``cfg`` over them."""
     ls = load_launch_set("paper")
-    return RLPlanner(load_vehicle("default"), ls.target, cfg or None), ls
+    return RLPlanner(load_vehicle("default"), ls.target, {**NOMINAL, **cfg}), ls
+
+
+def test_policies_are_named_by_packaged_name_or_path():
+    """``"randomized"`` (the planner's default) and ``"nominal"`` (also ``""``) name the two packaged
+    policy files; anything else is a path, and a missing one is a one-line error naming it."""
+    from perchbench.learning.policy_file import RANDOMIZED_POLICY, resolve_policy
+
+    vehicle = load_vehicle("default")
+    assert resolve_policy("randomized", vehicle)[1] == RANDOMIZED_POLICY
+    assert resolve_policy("nominal", vehicle)[1] == resolve_policy("", vehicle)[1] == SHIPPED_POLICY
+    assert resolve_policy(str(RANDOMISED_POLICY), vehicle)[0].metadata == resolve_policy("randomized", vehicle)[0].metadata
+    assert RLPlanner(vehicle, load_launch_set("paper").target, None).config["policy"] == "randomized"
+    with pytest.raises(UserInputError, match="nominl"):
+        resolve_policy("nominl", vehicle)
 
 
 def test_shipped_policy_has_its_metadata():
@@ -201,14 +222,14 @@ def test_rollout_vehicle_run_plans_on_the_flown_vehicle_and_policy_on_the_policy
     small = load_vehicle("crazyflie")
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        run = RLPlanner(small, ls.target, None)
+        run = RLPlanner(small, ls.target, NOMINAL)
         run.setup()
     assert run.model_vehicle == small
     plan = run.plan(launch)
     thrust = plan.sample(plan.knot_t_s).thrust_n
     assert np.all(thrust <= 4 * small.thrust_max_n + 1e-9)
     assert 0.5 < np.median(thrust) / small.hover_thrust_n < 2.0
-    own = RLPlanner(small, ls.target, {"rollout_vehicle": "policy"})
+    own = RLPlanner(small, ls.target, {**NOMINAL, "rollout_vehicle": "policy"})
     with pytest.warns(UserWarning, match="rollouts on its own vehicle 'default', flown on 'crazyflie'"):
         own.setup()
     assert own.model_vehicle.name == "default"
@@ -216,8 +237,8 @@ def test_rollout_vehicle_run_plans_on_the_flown_vehicle_and_policy_on_the_policy
     big = plan.sample(plan.knot_t_s).thrust_n
     assert 0.5 < np.median(big) / own.model_vehicle.hover_thrust_n < 2.0
     assert np.median(big) > 10 * np.median(thrust)
-    a = RLPlanner(load_vehicle("default"), ls.target, {"rollout_vehicle": "run"}).plan(launch)
-    b = RLPlanner(load_vehicle("default"), ls.target, {"rollout_vehicle": "policy"}).plan(launch)
+    a = RLPlanner(load_vehicle("default"), ls.target, {**NOMINAL, "rollout_vehicle": "run"}).plan(launch)
+    b = RLPlanner(load_vehicle("default"), ls.target, {**NOMINAL, "rollout_vehicle": "policy"}).plan(launch)
     np.testing.assert_array_equal(a.sample(a.knot_t_s).position_m, b.sample(b.knot_t_s).position_m)
 
 
@@ -280,8 +301,8 @@ def test_a_rollout_too_fast_for_the_wall_is_re_aimed_nearer():
     launch = ls.generate(200, 101)[32]
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        plain = RLPlanner(load_vehicle("crazyflie"), ls.target, {"brake_corrections": 0})
-        braking = RLPlanner(load_vehicle("crazyflie"), ls.target, None)
+        plain = RLPlanner(load_vehicle("crazyflie"), ls.target, {**NOMINAL, "brake_corrections": 0})
+        braking = RLPlanner(load_vehicle("crazyflie"), ls.target, NOMINAL)
         plain.setup()
         braking.setup()
     with pytest.raises(PlanFailed, match="hits the wall at"):
@@ -330,8 +351,8 @@ def test_a_launch_the_margins_keep_from_the_wall_is_planned_without_them():
     vehicle = load_vehicle(str(Path(__file__).parents[1] / "benchmarks" / "vehicles" / "default_low_margin.toml"))
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        strict = RLPlanner(vehicle, ls.target, {"margins_fallback": False})
-        planner = RLPlanner(vehicle, ls.target, None)
+        strict = RLPlanner(vehicle, ls.target, {**NOMINAL, "margins_fallback": False})
+        planner = RLPlanner(vehicle, ls.target, NOMINAL)
         strict.setup()
         planner.setup()
     with pytest.raises(PlanFailed, match="misses the perch point"):
@@ -544,40 +565,41 @@ def test_shipped_policy_with_pd_geometric_perches_19_of_20(tmp_path):
 
 
 ROBUST_SETTINGS = Path(__file__).resolve().parents[1] / "benchmarks" / "settings" / "rl_robust.toml"
-RANDOMISED_POLICY = Path(__file__).resolve().parents[1] / "benchmarks" / "policies" / "rl_randomized.npz"
+RANDOMISED_POLICY = Path(__file__).resolve().parents[1] / "planners" / "rl_policy_randomized.npz"
 
 
-def test_the_robust_settings_perch_on_the_mismatch_plant_where_the_defaults_do_not(tmp_path):
-    """``benchmarks/settings/rl_robust.toml`` (the randomised policy, rolled out under margins tighter than
-    it was trained with) flown under ``mismatch`` on 20 launches of a seed used for no tuning: the hybrid
-    perches >= 18 of 20 with each staged tracker (measured 20 and 20), where the shipped defaults perch
-    <= 2 (measured 0 and 0). Each robust plan keeps the file's margins: motor commands inside the 25 %
-    margin, |dOmega/dt| <= 50 rad/s^2 between knots (to the knots' rounding)."""
-    from perchbench.config import load_settings_file
-
+def test_the_defaults_perch_on_the_mismatch_plant_where_the_nominal_policy_does_not(tmp_path):
+    """The defaults (the randomised policy, rolled out under margins tighter than it was trained with;
+    ``benchmarks/settings/rl_robust.toml`` writes them out) flown under ``mismatch`` on 20 launches of a
+    seed used for no tuning: the hybrid perches >= 18 of 20 with each staged tracker (measured 20 and 20),
+    where the nominal policy at its own margins (``rl_nominal.toml``) perches <= 2 (measured 0 and 0).
+    Each default plan keeps the margins: motor commands inside the 25 % margin, |dOmega/dt| <= 50 rad/s^2
+    between knots (to the knots' rounding). The settings file holds the defaults' values."""
     perched = {}
-    for name, extra in (("robust", ["--settings", str(ROBUST_SETTINGS)]), ("defaults", [])):
+    for name, extra in (("defaults", []), ("nominal", ["--settings", str(SETTINGS / "rl_nominal.toml")])):
         out = tmp_path / name
         assert main(["compare", "--planners", "rl", "--trackers", "pd-geometric,se3", "--scenarios", "mismatch",
                      "--n", "20", "--seed", "31", "--out", str(out), "--quiet", *extra]) == 0
         rows = _rows(out / "results.csv")
         for tracker in ("pd-geometric", "se3"):
             perched[name, tracker] = sum(r["reason"] == "perched" for r in rows if r["tracker"] == tracker)
-    assert min(perched["robust", t] for t in ("pd-geometric", "se3")) >= 18, perched
-    assert max(perched["defaults", t] for t in ("pd-geometric", "se3")) <= 2, perched
+    assert min(perched["defaults", t] for t in ("pd-geometric", "se3")) >= 18, perched
+    assert max(perched["nominal", t] for t in ("pd-geometric", "se3")) <= 2, perched
 
+    ls = load_launch_set("paper")
+    planner = RLPlanner(load_vehicle("default"), ls.target, None)
     settings = load_settings_file(ROBUST_SETTINGS)["rl"]
-    planner, ls = _planner(**settings)
+    assert {k: planner.config[k] for k in settings} == settings
     planner.setup()
     vehicle = planner.model_vehicle
     span = vehicle.thrust_max_n - vehicle.thrust_min_n
-    margin = settings["thrust_margin"]
+    margin = planner.config["thrust_margin"]
     for launch in ls.generate(5, 31):
         traj = planner.plan(launch)
         assert np.all(traj.knot_thrust >= 4 * (vehicle.thrust_min_n + margin * span) - 1e-9)
         assert np.all(traj.knot_thrust <= 4 * (vehicle.thrust_max_n - margin * span) + 1e-9)
         rate = np.diff(traj.knot_body_rate, axis=0) / np.diff(traj.knot_t_s)[:, None]
-        assert np.max(np.linalg.norm(rate, axis=1)) <= settings["angular_acceleration_max_radps2"] * 1.02
+        assert np.max(np.linalg.norm(rate, axis=1)) <= planner.config["angular_acceleration_max_radps2"] * 1.02
 
 
 def test_a_rollout_slower_than_normal_speed_min_at_the_wall_is_plan_failed():
@@ -597,14 +619,16 @@ def test_the_fallback_policy_plans_the_launches_the_policy_cannot_with_its_own_m
     """``fallback_policy``: launches 39 and 65 of seed 31 (the 300 launches there hold 5 such) are
     plan_failed for the randomised policy under an angular-acceleration limit of 50 rad/s^2 and a thrust
     margin of 0.25 (it turns back and times out); with ``fallback_policy = ""`` they are planned by the
-    shipped policy at ``rl.toml``'s margins, the very plan the defaults make, and a launch the policy
-    plans itself keeps its own plan. A missing fallback file is a one-line error at construction."""
+    nominal policy at the ``fallback_*`` margins, the very plan that policy makes at those margins, and a
+    launch the first policy plans itself keeps its own plan. A missing fallback file is a one-line error
+    at construction."""
     ls = load_launch_set("paper")
     launches = ls.generate(300, 31)
     robust = {"policy": str(RANDOMISED_POLICY), "angular_acceleration_max_radps2": 50.0, "thrust_margin": 0.25}
     alone, _ = _planner(**robust)
-    with_fallback, _ = _planner(**robust, fallback_policy="")
-    defaults, _ = _planner()
+    with_fallback, _ = _planner(**robust, fallback_policy="", fallback_thrust_margin=NOMINAL["thrust_margin"],
+                                fallback_angular_acceleration_max_radps2=NOMINAL["angular_acceleration_max_radps2"])
+    defaults, _ = _planner()  # the nominal policy at its margins
     for index in (39, 65):
         with pytest.raises(PlanFailed, match="timeout"):
             alone.plan(launches[index])

@@ -498,14 +498,20 @@ def test_se3_gains_follow_the_vehicle():
 
 @pytest.mark.slow
 def test_torque_first_saturation_keeps_se3_on_the_rl_plans_pitch_up():
-    """rl plans saturate the motors during their pitch-up: keeping the torque there (the default) holds se3's
-    contact pitch to the plans' (SD <= 0.5 deg, the nominal target); keeping the thrust leaves a tail of
-    flights that reach the wall more than 1 deg off (measured on these launches: 9 of 150 against 1)."""
-    import perchbench
+    """The nominal policy's rl plans saturate the motors during their pitch-up: keeping the torque there (the
+    default) holds se3's contact pitch to the plans' (SD <= 0.5 deg, the nominal target); keeping the thrust
+    leaves a tail of flights that reach the wall more than 1 deg off (measured on these launches: 9 of 150
+    against 1)."""
+    from pathlib import Path
 
+    import perchbench
+    from perchbench.config import load_settings_file
+
+    nominal = load_settings_file(Path(__file__).resolve().parents[1] / "benchmarks" / "settings" / "rl_nominal.toml")
     spread, far = {}, {}
     for priority in ("thrust", "torque"):
-        df = perchbench.run(planners=["rl"], trackers=["se3"], n=150, seed=3, se3={"saturation_priority": priority})
+        df = perchbench.run(planners=["rl"], trackers=["se3"], n=150, seed=3, se3={"saturation_priority": priority},
+                            **nominal)
         assert df.success.all()
         spread[priority] = df.pitch_deg.std()
         far[priority] = int(((df.pitch_deg - 90).abs() > 1.0).sum())

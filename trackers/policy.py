@@ -86,7 +86,8 @@ class PolicyTracker(Tracker):
             from perchbench.planners.rl import RLPlanner
 
             planner = RLPlanner(self.vehicle, self.target, {
-                "policy": str(self.config["policy"]), "rollout_vehicle": "run", "rollout_period_s": 1.0 / self.rate_hz,
+                "policy": str(self.config["policy"]), "fallback_policy": "none",
+                "rollout_vehicle": "run", "rollout_period_s": 1.0 / self.rate_hz,
                 "thrust_margin": 0.0, "body_rate_max_radps": float(self.vehicle.body_rate_max_radps),
                 "angular_acceleration_max_radps2": 0.0, "model_motor_time_constant_s": 0.0})
             with warnings.catch_warnings():  # resolve_policy's warning for another vehicle: __init__ gave it

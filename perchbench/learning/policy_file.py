@@ -11,8 +11,9 @@ and ``metadata`` (a 0-d string array holding JSON) with at least::
 A missing, corrupt or mismatched file raises :class:`~perchbench.errors.UserInputError` naming the file
 and the problem; :func:`check_vehicle` warns when the policy is used on another vehicle.
 
-The ``rl`` planner and the ``policy`` tracker name their policy by a ``policy`` setting ("" = the
-shipped :data:`SHIPPED_POLICY`); :func:`resolve_policy` loads it (once per version of the file) and
+The ``rl`` planner and the ``policy`` tracker name their policy by a ``policy`` setting: a path, or one
+of the two shipped policies, ``"nominal"`` (also ``""``, :data:`SHIPPED_POLICY`) and ``"randomized"``
+(:data:`RANDOMIZED_POLICY`); :func:`resolve_policy` loads it (once per version of the file) and
 :func:`policy_vehicle` gives the vehicle it was trained for.
 """
 
@@ -38,7 +39,15 @@ VERSION = 1
 ACT_SIZE = 4
 
 SHIPPED_POLICY = Path(str(files("perchbench.planners").joinpath("rl_policy.npz")))
-"""The policy shipped with the ``rl`` planner (package data beside it)."""
+"""The policy trained on the nominal model (package data beside the ``rl`` planner): ``"nominal"``, and
+``""``, the ``policy`` tracker's default."""
+
+RANDOMIZED_POLICY = Path(str(files("perchbench.planners").joinpath("rl_policy_randomized.npz")))
+"""The policy trained under a randomised plant (``perchbench/learning/train_robust.toml``, seed 0):
+``"randomized"``, the ``rl`` planner's default."""
+
+PACKAGED_POLICIES = {"": SHIPPED_POLICY, "nominal": SHIPPED_POLICY, "randomized": RANDOMIZED_POLICY}
+"""The names a ``policy`` setting may give instead of a path."""
 
 
 @dataclass
@@ -152,9 +161,9 @@ def _cached_policy(path: str, mtime: float) -> PolicyFile:
 
 
 def resolve_policy(path_text: str, vehicle, warn: bool = True) -> tuple[PolicyFile, Path]:
-    """The policy named by a config value ("" = the shipped one), checked against ``vehicle`` (warns
-    unless ``warn`` is false)."""
-    path = Path(path_text) if path_text else SHIPPED_POLICY
+    """The policy named by a config value (a name of :data:`PACKAGED_POLICIES` or a path), checked
+    against ``vehicle`` (warns unless ``warn`` is false)."""
+    path = PACKAGED_POLICIES.get(path_text) or Path(path_text)
     mtime = path.stat().st_mtime if path.exists() else 0.0
     policy = _cached_policy(str(path), mtime)
     if warn:
