@@ -29,8 +29,9 @@ earlier, while the rollout still runs to the real wall (``brake_corrections``). 
 acceleration added to the policy's commands, found by secant steps, so that the plan reaches the wall
 upright (:meth:`RLPlanner._trim_pitch`). The rollout is held to the planning margins of ``rl.toml``;
 where they keep it from the contact criteria it is made again as the policy was trained
-(``margins_fallback``), and where that fails too, by a second policy (``fallback_policy``), the same way. :meth:`RLPlanner.policy_aim` is the same re-aim, braking and trim for the
-policy flying the motors itself, without the margins: the ``policy`` tracker calls it before each flight,
+(``margins_fallback``), and where that fails too, by a second policy (``fallback_policy``, at its own
+``fallback_*`` margins), the same way. :meth:`RLPlanner.policy_aim` is the same re-aim, braking and trim
+for the policy flying the motors itself, without the margins: the ``policy`` tracker calls it before each flight,
 on a planner whose rollout runs at the tracker's own rate.
 No torch: the policy's weights run in the compiled rollout.
 """
@@ -215,9 +216,10 @@ class RLPlanner(Planner):
                           "them to the flown vehicle's thrust limits", UserWarning, stacklevel=2)
 
     def _fallback_planner(self) -> "RLPlanner | None":
-        """The planner (not set up) of ``fallback_policy``, or None: this planner's settings with that policy and the
-        ``fallback_*`` planning margins (``FALLBACK_MARGINS``; margins chosen for one policy need not suit
-        another: the nominal policy cannot pitch up in time under an angular-acceleration limit)."""
+        """The planner (not set up) of ``fallback_policy``, or None: this planner's settings with that
+        policy and the ``fallback_*`` planning margins (``FALLBACK_MARGINS``; margins chosen for one policy
+        need not suit another: the nominal policy cannot pitch up in time under an angular-acceleration
+        limit)."""
         name = str(self.config["fallback_policy"])
         if name == "none":
             return None
@@ -339,7 +341,9 @@ class RLPlanner(Planner):
 
     def _plan_from(self, x0: np.ndarray, aim: np.ndarray) -> SampledTrajectory:
         """The rollout from x0 (22,) first aimed at ``aim``, re-aimed and checked (see :meth:`plan`); under
-        the planning margins, or without them where that rollout fails (``margins_fallback``)."""
+        the planning margins, or without them where that rollout fails (``margins_fallback``), or the
+        fallback policy's plan where both fail (``fallback_policy``; PlanFailed with both reasons if it
+        fails too)."""
         try:
             try:
                 return self._checked_plan(x0, aim, self._compiled)

@@ -43,7 +43,8 @@ the wall, and a vehicle short of it then coasts on instead of being driven back 
 
 plus, with ``angular_acceleration_feedforward = true`` (default; not in the paper), the reference's
 angular acceleration ``dOmega_c += R^T R_c dOmega_ref`` (re-expressed like ``Omega_ref`` below; in
-stage III the stage's own, zero without ``perch_rate_feedforward``), so that the rate loop does not lag a plan that accelerates its rotation. With
+stage III the stage's own, zero without ``perch_rate_feedforward``), so that the rate loop does not lag
+a plan that accelerates its rotation. With
 ``use_plan_attitude = true`` (default) ``R_ref``, ``Omega_ref`` and ``dOmega_ref`` are the plan's own
 where it has them (``rl``, ``collocation``), else flatness. ``desired_attitude = "plan"`` (default)
 replaces the heading construction of ``R_c`` (and ``R_P``) by the plan's attitude tilted onto ``b_zc``
