@@ -224,7 +224,13 @@ class RLPlanner(Planner):
         if name == "none":
             return None
         margins = {key: self.config[own] for key, own in FALLBACK_MARGINS.items()}
-        return RLPlanner(self.vehicle, self.target, dict(self.config, policy=name, fallback_policy="none", **margins))
+        try:
+            return RLPlanner(self.vehicle, self.target, dict(self.config, policy=name, fallback_policy="none", **margins))
+        except UserInputError as err:  # name the setting the user gave
+            text = str(err)
+            for key, own in FALLBACK_MARGINS.items():
+                text = text.replace(f"{key} must", f"{own} must")
+            raise UserInputError(text.replace("policy file", "fallback_policy: policy file", 1)) from None
 
     def _ensure(self) -> None:
         if not hasattr(self, "policy"):

@@ -637,8 +637,10 @@ def test_the_fallback_policy_plans_the_launches_the_policy_cannot_with_its_own_m
         np.testing.assert_array_equal(got.knot_values[0], want.knot_values[0])
     own, again = alone.plan(launches[0]), with_fallback.plan(launches[0])
     np.testing.assert_array_equal(own.knot_values[0], again.knot_values[0])
-    with pytest.raises(UserInputError, match="no-such.npz"):
+    with pytest.raises(UserInputError, match="fallback_policy: policy file no-such.npz"):
         _planner(fallback_policy="no-such.npz")
+    with pytest.raises(UserInputError, match=r"fallback_thrust_margin must be in \[0, 0.5\), got 0.7"):
+        _planner(fallback_policy="", fallback_thrust_margin=0.7)
 
 
 def test_rl_trajectory_carries_the_rollout_heading():

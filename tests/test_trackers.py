@@ -277,6 +277,20 @@ def test_stage_three_follows_a_plan_that_ends_short_of_upright_moved_to_end_at_t
     np.testing.assert_array_equal(target, r_p)
 
 
+def perch_at_86_deg(left=np.eye(3), right=np.eye(3)):
+    """A septic polynomial from hover 1 m out to the perch point, reaching it at pitch 86 deg, sampled at
+    5 ms with the attitude ``left @ R_flat(t) @ right`` (a world rotation on the left, a body one on the
+    right)."""
+    th = math.radians(86.0)
+    z = np.zeros(3)
+    end = np.stack([TARGET.point_m, [1.0, 0.0, 0.0], [-G * math.sin(th), 0.0, G * math.cos(th) - G], [0.0, 0.0, -3.0 * G]])
+    flat = septic(np.stack([[-1.0, 0.0, 0.0], z, z, z]), end, 2.0)
+    t = np.linspace(0.0, 2.0, 401)
+    s = flat.sample(t)
+    return SampledTrajectory(t, s.position_m, s.velocity_mps, s.acceleration_mps2, s.jerk_mps3,
+                             attitude=left @ flat_state(VEHICLE, s).attitude @ right)
+
+
 @pytest.mark.parametrize("name", sorted(TRACKERS))
 def test_stage_three_moves_the_plan_by_the_smallest_tilt_whatever_its_turn_about_the_thrust_axis(name):
     """A plan whose attitude is turned about its own thrust axis by 40 deg from R_P's heading (an rl
@@ -285,15 +299,8 @@ def test_stage_three_moves_the_plan_by_the_smallest_tilt_whatever_its_turn_about
     sideways, by about 40 deg x sin of the pitch still to come."""
     from perchbench.rotations import axis_angle, perch_attitude
 
-    th = math.radians(86.0)
-    z = np.zeros(3)
-    end = np.stack([TARGET.point_m, [1.0, 0.0, 0.0], [-G * math.sin(th), 0.0, G * math.cos(th) - G], [0.0, 0.0, -3.0 * G]])
-    flat = septic(np.stack([[-1.0, 0.0, 0.0], z, z, z]), end, 2.0)
-    t = np.linspace(0.0, 2.0, 401)
-    s = flat.sample(t)
     twist = axis_angle(np.array([0.0, 0.0, 1.0]), np.array(math.radians(40.0)))
-    plan = SampledTrajectory(t, s.position_m, s.velocity_mps, s.acceleration_mps2, s.jerk_mps3,
-                             attitude=flat_state(VEHICLE, s).attitude @ twist)
+    plan = perch_at_86_deg(right=twist)
     r_p = perch_attitude(0.0)[None]
     tracker = TRACKERS[name](VEHICLE, TARGET, {"perch_turn": "step"})
     tracker.reset([plan], [launch_on(plan, 0)], plan.duration)
@@ -319,14 +326,7 @@ def test_stage_three_blend_turns_onto_the_perch_axis_from_the_switch_to_the_plan
     from scipy.linalg import logm
 
     th = math.radians(86.0)
-    z = np.zeros(3)
-    end = np.stack([TARGET.point_m, [1.0, 0.0, 0.0], [-G * math.sin(th), 0.0, G * math.cos(th) - G], [0.0, 0.0, -3.0 * G]])
-    flat = septic(np.stack([[-1.0, 0.0, 0.0], z, z, z]), end, 2.0)
-    t = np.linspace(0.0, 2.0, 401)
-    s = flat.sample(t)
-    side = axis_angle(np.array([0.0, 0.0, 1.0]), np.array(math.radians(8.0)))
-    plan = SampledTrajectory(t, s.position_m, s.velocity_mps, s.acceleration_mps2, s.jerk_mps3,
-                             attitude=side @ flat_state(VEHICLE, s).attitude)
+    plan = perch_at_86_deg(left=axis_angle(np.array([0.0, 0.0, 1.0]), np.array(math.radians(8.0))))
     r_p = perch_attitude(0.0)[None]
     near = np.array([[TARGET.point_m[0] - 0.05, 0.0, 0.0]])
     targets = {}
