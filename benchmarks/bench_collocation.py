@@ -32,8 +32,8 @@ import numpy as np
 from perchbench.errors import PlanFailed
 from perchbench.config import parse_key_values
 from perchbench.feasibility import check_feasibility
-from perchbench.launches import load_launch_set
-from perchbench.vehicle import load_vehicle
+from perchbench.problem.launches import load_launch_set
+from perchbench.problem.vehicle import load_vehicle
 from perchbench.planners.collocation import CollocationPlanner
 
 

@@ -31,11 +31,11 @@ import numpy as np
 
 from perchbench.config import parse_key_values
 from perchbench.errors import PlanFailed
-from perchbench.launches import load_launch_set
+from perchbench.problem.launches import load_launch_set
 from perchbench.planners.collocation import CollocationPlanner
 from perchbench.replanning import reference_state
 from perchbench.trajectory import ShiftedTrajectory
-from perchbench.vehicle import load_vehicle
+from perchbench.problem.vehicle import load_vehicle
 
 DEFAULT_VARIANTS = ("replans-grid-20=", "launch-grid-40=replan_intervals:0")
 

@@ -16,7 +16,7 @@ import torch
 
 from perchbench.learning.env import EnvConfig, PerchEnv, action_from_thrust
 from perchbench.learning.networks import Actor
-from perchbench.vehicle import load_vehicle
+from perchbench.problem.vehicle import load_vehicle
 
 
 def main() -> None:

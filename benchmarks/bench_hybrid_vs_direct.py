@@ -17,7 +17,7 @@ from pathlib import Path
 from perchbench.cli import main
 from perchbench.reports.tables import wilson_interval
 
-FACTORS = {  # scenario names: letters, digits and _ . + = ; : , @ - (perchbench.scenario)
+FACTORS = {  # scenario names: letters, digits and _ . + = ; : , @ - (perchbench.problem.scenario)
     "mass+15pct": "mass_scale = 1.15\n",
     "inertia+20pct": "inertia_scale = 1.20\n",
     "lag-30ms": "motor_time_constant_s = 0.03\n",

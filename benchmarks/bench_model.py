@@ -35,7 +35,7 @@ import time, torch
 torch.set_num_threads(1)
 from perchbench.learning.env import EnvConfig, PerchEnv, action_from_thrust
 from perchbench.learning.networks import Actor
-from perchbench.vehicle import load_vehicle
+from perchbench.problem.vehicle import load_vehicle
 n = {n}
 v = load_vehicle("default")
 env = PerchEnv(v, n, EnvConfig(), seed=0)
@@ -54,9 +54,9 @@ with torch.inference_mode():
 
 PLAN = """
 import time, numpy as np
-from perchbench.launches import load_launch_set
+from perchbench.problem.launches import load_launch_set
 from perchbench.planning import PlanFailed
-from perchbench.vehicle import load_vehicle
+from perchbench.problem.vehicle import load_vehicle
 import importlib.util, os
 spec = importlib.util.find_spec("perchbench.planners")
 if spec is not None and spec.origin.startswith(os.environ["PYTHONPATH"].split(os.pathsep)[0]):
@@ -83,7 +83,7 @@ try:  # a tree with the numpy plant step
     from perchbench.dynamics import State, step
 except ImportError:
     from perchbench.model import State, step
-from perchbench.vehicle import load_vehicle
+from perchbench.problem.vehicle import load_vehicle
 v = load_vehicle("default")
 n = {n}
 rng = np.random.default_rng(0)

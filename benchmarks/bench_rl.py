@@ -18,8 +18,8 @@ import time
 import numpy as np
 
 from perchbench.errors import PlanFailed, UserInputError
-from perchbench.launches import load_launch_set
-from perchbench.vehicle import load_vehicle
+from perchbench.problem.launches import load_launch_set
+from perchbench.problem.vehicle import load_vehicle
 from perchbench.planners.rl import RLPlanner
 
 

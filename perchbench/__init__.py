@@ -1,4 +1,4 @@
-"""perchbench: benchmark trajectory planners for quadrotors perching on vertical walls.
+"""perchbench: benchmark trajectory planners for quadrotors perching on surfaces.
 
 Data path (one module per step)::
 
@@ -25,3 +25,32 @@ def __getattr__(name: str):
 
 def __dir__() -> list[str]:
     return sorted([*globals(), *_API])
+
+
+_MOVED = {f"perchbench.{m}": f"perchbench.problem.{m}" for m in ("vehicle", "scenario", "launches", "task", "contact")}
+"""Modules that live in a sub-package; their old names stay importable (plugins written against them)."""
+
+
+class _MovedModuleFinder:
+    """Imports ``perchbench.<old name>`` as the module it moved to (the same module object)."""
+
+    @staticmethod
+    def find_spec(name, path=None, target=None):
+        if name not in _MOVED:
+            return None
+        import importlib.util
+        return importlib.util.spec_from_loader(name, _MovedModuleFinder)
+
+    @staticmethod
+    def create_module(spec):
+        import importlib
+        return importlib.import_module(_MOVED[spec.name])
+
+    @staticmethod
+    def exec_module(module):
+        """The module is already executed under its new name."""
+
+
+import sys as _sys  # noqa: E402
+
+_sys.meta_path.append(_MovedModuleFinder)

@@ -1,6 +1,6 @@
 """Inverse control allocation with saturation: body torques and collective thrust -> motor thrusts.
 
-The allocation matrix ``A`` of :class:`perchbench.vehicle.Vehicle` maps motor thrusts to the wrench,
+The allocation matrix ``A`` of :class:`perchbench.problem.vehicle.Vehicle` maps motor thrusts to the wrench,
 ``[tau_x, tau_y, tau_z, T] = A [T1..T4]``. Without limits the inverse is ``u = A^-1 [tau; T]``. With
 per-motor limits ``[T_min, T_max]`` the wrench is not always reachable, and :func:`motor_thrusts`
 gives up the less important parts first, in the order
@@ -57,7 +57,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from perchbench.vehicle import Vehicle
+from perchbench.problem.vehicle import Vehicle
 
 __all__ = ["PRIORITIES", "motor_thrusts", "largest_scale"]
 

@@ -21,7 +21,7 @@ from pathlib import Path
 from typing import Any, Sequence
 
 from perchbench.errors import UserInputError
-from perchbench.launches import Launch
+from perchbench.problem.launches import Launch
 
 
 def _settings(settings: dict[str, Any]) -> dict[str, dict]:
@@ -38,13 +38,15 @@ def _settings(settings: dict[str, Any]) -> dict[str, dict]:
 
 def run(planners: str | Sequence[str], trackers: str | Sequence[str] = ("pd-geometric",),
         scenarios: str | Sequence[str] = ("nominal",), n: int = 50, seed: int = 0, *,
-        launches: str = "paper", vehicle: str = "default", retime: str = "none", out: str | Path | None = None,
+        launches: str = "paper", vehicle: str = "default", surface: str = "wall", retime: str = "none",
+        out: str | Path | None = None,
         force: bool = False, save_flights: bool = False, workers: int = 1, progress: bool = False,
         **settings) -> "pandas.DataFrame":  # noqa: F821
     """Fly every planner x tracker x scenario on the same ``n`` launches of ``seed``; returns the rows of
     ``results.csv`` as a typed DataFrame (:func:`perchbench.load`). ``out``: also keep the results
     folder there (summary, figures, flights); None: a temporary folder, removed afterwards. Trackers
-    tied to another planner are skipped, as in ``compare``."""
+    tied to another planner are skipped, as in ``compare``. ``surface``: a preset (``wall``, ``floor``,
+    ``incline-60``, ...) or a surface TOML file (:mod:`perchbench.problem.surface`)."""
     from perchbench.harness import Harness, RunSpec
     from perchbench.results_schema import load
 
@@ -55,7 +57,7 @@ def run(planners: str | Sequence[str], trackers: str | Sequence[str] = ("pd-geom
         out = scratch / "run"
     try:
         spec = RunSpec(planners=as_list(planners), trackers=as_list(trackers), scenarios=as_list(scenarios), n=n,
-                       seed=seed, launches=launches, vehicle=vehicle, out=Path(out), force=force,
+                       seed=seed, launches=launches, vehicle=vehicle, surface=surface, out=Path(out), force=force,
                        save_flights=save_flights, overrides=_settings(settings), progress=progress, workers=workers,
                        retime=retime, skip_incompatible=True, command="perchbench.run(...)")
         folder = Harness(spec).run()
@@ -87,32 +89,34 @@ class Flight:
 
 
 def fly(planner: str, tracker: str = "pd-geometric", launch: Launch | int | None = None, scenario: str = "nominal",
-        vehicle: str = "default", seed: int = 0, *, launches: str = "paper", n: int | None = None,
-        **settings) -> Flight:
+        vehicle: str = "default", seed: int = 0, *, launches: str = "paper", surface: str = "wall",
+        n: int | None = None, **settings) -> Flight:
     """Plan and fly one launch. ``launch``: a :class:`Launch`, an index into the ``launches`` set of ``n``
     launches drawn with ``seed``, or None for its first launch. A launch depends on the size of the set
-    it is drawn in (:meth:`perchbench.launches.LaunchSet.generate`): pass a run's ``--n`` as ``n`` to fly
-    the launch of its row ``launch``; None draws a set of ``launch + 1``. Settings as in :func:`run`
+    it is drawn in (:meth:`perchbench.problem.launches.LaunchSet.generate`): pass a run's ``--n`` as ``n`` to fly
+    the launch of its row ``launch``; None draws a set of ``launch + 1``. ``surface`` as in :func:`run`
+    (the launches drawn in front of it). Settings as in :func:`run`
     (``replan={"hz": 25}`` replans during the flight, ``docs/replanning.md``)."""
     import numpy as np
     import pandas as pd
 
     from perchbench.config import merge_config
     from perchbench.harness import FEASIBILITY_MARGIN, base_row, plan_launches
-    from perchbench.launches import load_launch_set
+    from perchbench.problem.launches import load_launch_set
+    from perchbench.problem.surface import load_surface
     from perchbench.metrics import SuccessCriteria, flight_metrics
     from perchbench.registry import planner_class, tracker_class
     from perchbench.replanning import Replanner, ReplanSettings
     from perchbench.results import FLIGHT_COLUMNS, flight_table
-    from perchbench.scenario import load_scenario
+    from perchbench.problem.scenario import load_scenario
     from perchbench.simulation import SimulationConfig
     from perchbench.simulation import fly as fly_batch
-    from perchbench.vehicle import load_vehicle
+    from perchbench.problem.vehicle import load_vehicle
     from perchbench.work_units import replan_function
 
     overrides = _settings(settings)
     veh = load_vehicle(vehicle)
-    launch_set = load_launch_set(launches)
+    launch_set = load_launch_set(launches).on_surface(load_surface(surface))
     target = launch_set.target
     if launch is None or isinstance(launch, (int, np.integer)):
         index = 0 if launch is None else int(launch)
@@ -129,11 +133,11 @@ def fly(planner: str, tracker: str = "pd-geometric", launch: Launch | int | None
     sim = SimulationConfig(**merge_config(asdict(SimulationConfig()), overrides.get("simulation"), "simulation"))
     plan_obj.setup()
     record = plan_launches(plan_obj, [launch], veh, FEASIBILITY_MARGIN)[0]  # timed and checked as in a run
-    base = base_row(planner, tracker, sc.name, seed, record)
+    base = base_row(planner, tracker, sc.name, seed, record, target)
     if record.trajectory is None:
         return Flight(launch, None, {**base, "success": False, "reason": "plan_failed"}, None, None)
     replanning = ReplanSettings.from_overrides(overrides.get("replan"))
-    replanner = (Replanner(replanning, replan_function(plan_obj, veh, None), veh, float(target.point_m[0]),
+    replanner = (Replanner(replanning, replan_function(plan_obj, veh, None), veh, target,
                            planner_stop_time_s=plan_obj.replan_stop_time_s) if replanning.enabled else None)
     result = fly_batch(track, sc.plant_vehicle(veh), sc, target, [record.trajectory], [launch], sim, record=[0],
                        seed=seed, replanner=replanner)[0]

@@ -79,7 +79,7 @@ def _replan_latency(text: str) -> str:
         raise argparse.ArgumentTypeError(str(err).split(": ", 1)[-1]) from None
 
 
-RUN_DEFAULTS = {"n": 50, "seed": 0, "launches": "paper", "vehicle": "default", "retime": "none"}
+RUN_DEFAULTS = {"n": 50, "seed": 0, "launches": "paper", "vehicle": "default", "surface": "wall", "retime": "none"}
 
 
 def _common(p: argparse.ArgumentParser) -> None:
@@ -90,6 +90,9 @@ def _common(p: argparse.ArgumentParser) -> None:
                    help="launch set: 'paper' or a TOML file (default paper)")
     p.add_argument("--vehicle", default=None, metavar="PRESET|FILE",
                    help="vehicle preset (default, crazyflie) or a TOML file (default: default)")
+    p.add_argument("--surface", default=None, metavar="PRESET|FILE",
+                   help="perch surface: wall (default), floor, incline-30, incline-60, overhang-120, overhang-150, "
+                        "ceiling or a TOML file (docs/surfaces.md); the launches are drawn in front of it")
     p.add_argument("--out", type=Path, default=None, metavar="DIR",
                    help="results folder (default runs/<UTC time>-<planner>)")
     p.add_argument("--save-flights", action="store_true", help="write flights/<...>.csv for every launch")
@@ -203,6 +206,8 @@ def build_parser() -> argparse.ArgumentParser:
     anim.add_argument("--planner", default=None, help="planner of the flight (default: the first traced)")
     anim.add_argument("--tracker", default=None, help="tracker of the flight (default: the first traced)")
     anim.add_argument("--scenario", default=None, help="scenario of the flight (default: the first traced)")
+    anim.add_argument("--surface", default=None, metavar="PRESET|FILE",
+                      help="the surface to draw (default: the run's, from its config.json)")
     anim.add_argument("--out", type=Path, default=None, metavar="FILE",
                       help="GIF to write (default DIR/animation-<planner>-<tracker>-<scenario>-<launch>.gif)")
 
@@ -278,7 +283,7 @@ def _run_overrides(args) -> dict[str, dict]:
 def _given(args, planners, trackers, scenarios) -> dict:
     """The run settings the user gave on the command line (None: not given)."""
     return {"planners": planners, "trackers": trackers, "scenarios": scenarios, "n": args.n,
-            "seed": args.seed, "launches": args.launches, "vehicle": args.vehicle,
+            "seed": args.seed, "launches": args.launches, "vehicle": args.vehicle, "surface": args.surface,
             "save_flights": True if args.save_flights else None, "retime": args.retime,
             "overrides": _run_overrides(args) or None}
 
@@ -305,7 +310,8 @@ def _run(args, planners, trackers, scenarios, extra_config=None, point_overrides
                        scenarios=scenarios or ["nominal"], n=args.n or RUN_DEFAULTS["n"],
                        seed=RUN_DEFAULTS["seed"] if args.seed is None else args.seed,
                        launches=args.launches or RUN_DEFAULTS["launches"],
-                       vehicle=args.vehicle or RUN_DEFAULTS["vehicle"], out=args.out,
+                       vehicle=args.vehicle or RUN_DEFAULTS["vehicle"],
+                       surface=args.surface or RUN_DEFAULTS["surface"], out=args.out,
                        save_flights=args.save_flights, force=args.force, overrides=_run_overrides(args),
                        progress=not args.quiet, command=command, skip_incompatible=args.command != "run",
                        workers=workers, extra_config=extra_config or {}, batch_size=args.batch_size,
@@ -329,7 +335,7 @@ def _sweep(args, planners, trackers) -> int:
         return _run(args, planners, trackers, None)
     if not args.params:
         raise UserInputError("sweep needs at least one --param NAME=START:STOP:COUNT")
-    from perchbench.scenario import load_scenario
+    from perchbench.problem.scenario import load_scenario
     params = [parse_param(text) for text in args.params]
     base = load_scenario(args.scenario or "nominal")
     scenarios, points = sweep_scenarios(base, params)
@@ -364,9 +370,17 @@ def _animate(args) -> int:
     out = args.out or args.dir / f"animation-{flight.stem}.gif"
     if out.suffix.lower() != ".gif":
         raise UserInputError(f"--out {out}: expected a .gif file")
-    point = (read_config(args.dir / "config.json", required=False).get("launch_set", {})
-             .get("target", {}).get("point", [0.0, 0.0, 0.0]))
-    print(f"animation: {animate(flight, out, point=tuple(point))}")
+    from perchbench.problem.surface import Surface, load_surface
+    config = read_config(args.dir / "config.json", required=False)
+    point = config.get("launch_set", {}).get("target", {}).get("point", [0.0, 0.0, 0.0])
+    if args.surface is not None:
+        surface = load_surface(args.surface)
+    else:
+        stored = config.get("surface") or {}
+        plate = stored.get("plate_size")
+        surface = Surface(str(stored.get("name", "wall")), float(stored.get("incline_deg", 90.0)),
+                          float(stored.get("heading_deg", 180.0)), None if plate is None else tuple(plate))
+    print(f"animation: {animate(flight, out, point=tuple(point), surface=surface)}")
     return 0
 
 
@@ -416,15 +430,17 @@ class _WarningPrinter:
 def _main(parser: argparse.ArgumentParser, args) -> int:
     try:
         if args.command == "list":
-            from perchbench.launches import launch_set_presets
+            from perchbench.problem.launches import launch_set_presets
             from perchbench.registry import planner_names, tracker_names
-            from perchbench.scenario import scenario_presets
-            from perchbench.vehicle import vehicle_presets
+            from perchbench.problem.scenario import scenario_presets
+            from perchbench.problem.surface import surface_presets
+            from perchbench.problem.vehicle import vehicle_presets
             print("planners:   " + ", ".join(planner_names()))
             print("trackers:   " + ", ".join(tracker_names()))
             print("scenarios:  " + ", ".join(scenario_presets()))
             print("vehicles:   " + ", ".join(vehicle_presets()))
             print("launch sets: " + ", ".join(launch_set_presets()))
+            print("surfaces:   " + ", ".join(surface_presets()))
             from perchbench.sweep import SWEEP_PARAMS
             print("sweep --param (plant): " + ", ".join(SWEEP_PARAMS))
             print("sweep --param (settings): SCOPE.KEY, any numeric setting of a planner or tracker of the run "

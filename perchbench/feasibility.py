@@ -26,7 +26,7 @@ from perchbench.model import numpy_backend
 
 from perchbench.flatness import flat_state
 from perchbench.trajectory import Trajectory
-from perchbench.vehicle import Vehicle
+from perchbench.problem.vehicle import Vehicle
 
 
 @dataclass(frozen=True)

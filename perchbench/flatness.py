@@ -25,7 +25,7 @@ from perchbench.model import numpy_backend
 
 from perchbench.rotations import rotation_from_thrust_axis, vee
 from perchbench.trajectory import FlatOutput
-from perchbench.vehicle import Vehicle
+from perchbench.problem.vehicle import Vehicle
 
 _DIRECTIONAL_STEP_S = 1e-4
 

@@ -55,7 +55,8 @@ from perchbench.errors import RunFault, UserInputError
 from perchbench.executors import (EXECUTORS, RAY_CONNECT_TIMEOUT_S, TaskError, WorkerDied, check_executor,
                                   check_ray_address, run_tasks)
 from perchbench.folder_lock import locked_folder
-from perchbench.launches import MAX_LAUNCHES, load_launch_set
+from perchbench.problem.launches import MAX_LAUNCHES, load_launch_set
+from perchbench.problem.surface import load_surface
 from perchbench.metrics import SuccessCriteria
 from perchbench.registry import planner_class, tracker_class
 from perchbench.replanning import ReplanSettings
@@ -66,11 +67,11 @@ from perchbench.retime import RetimeConfig, check_method
 from perchbench.run_spec import (FEASIBILITY_MARGIN, SPEC_DEFAULTS, SPEC_KEYS, SPEC_TYPES, RunSpec,
                                  default_out_dir, merge_overrides, resolved_settings, resume_spec,
                                  settings_difference)
-from perchbench.scenario import Scenario, load_scenario, scenario_from_dict
+from perchbench.problem.scenario import Scenario, load_scenario, scenario_from_dict
 from perchbench.simulation import FlightLog, SimulationConfig
 from perchbench.work_units import FIGURE_LAUNCHES, PlanRecord, Task, TaskResult, base_row, plan_launches, run_task
 from perchbench.timing import THREAD_VARIABLES, load_average, machine_info
-from perchbench.vehicle import load_vehicle
+from perchbench.problem.vehicle import load_vehicle
 
 __all__ = [
     # the harness
@@ -128,7 +129,8 @@ class Harness:
         """The vehicle, the launch set (and its target) and the scenarios, which must have distinct names."""
         spec = self.spec
         self.vehicle = load_vehicle(spec.vehicle)
-        self.launch_set = load_launch_set(spec.launches)
+        self.surface = load_surface(spec.surface)
+        self.launch_set = load_launch_set(spec.launches).on_surface(self.surface)
         self.target = self.launch_set.target
         self.scenarios = [_resolve_scenario(s) for s in spec.scenarios]
         names = self._scenario_names()
@@ -256,6 +258,7 @@ class Harness:
             "seed": spec.seed,
             "n": spec.n,
             "launch_set": self.launch_set.to_dict(),
+            "surface": self.surface.to_dict(),
             "vehicle": self.vehicle.to_dict(),
             "planners": {name: {"config": cfg, "build_time_ms": self.build_time_ms.get(name)}
                          for name, cfg in self.planner_configs.items()},

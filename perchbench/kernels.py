@@ -2,7 +2,7 @@
 the training environment's batched transition.
 
 They call the model (:mod:`perchbench.model.numba_backend`, the equations of
-:mod:`perchbench.model.equations`) and the task rules (:mod:`perchbench.task`) and add only what is
+:mod:`perchbench.model.equations`) and the task rules (:mod:`perchbench.problem.task`) and add only what is
 theirs: the policy's forward pass, the order of one control step, the reward. Compiled with
 :func:`perchbench.model.compile.compiled`, whose cache follows every source they inline.
 
@@ -11,7 +11,7 @@ theirs: the policy's forward pass, the order of one control step, the reward. Co
 * :func:`pitch_trim_one`: the pitch trim of the ``rl`` planner's rollout near the wall (and of the
   ``policy`` tracker that flies it);
 * :func:`rollout_one`: the deterministic policy rolled out from one state until the wall, the floor,
-  the box or the time limit (:class:`perchbench.task.Outcome` codes);
+  the box or the time limit (:class:`perchbench.problem.task.Outcome` codes);
 * :func:`crossing_one`: the state on the wall inside the crossing step, integrated with the model;
 * :func:`transition_kernel`: ``PerchEnv.transition`` for N vehicles, each on its own plant;
 * :func:`launch_states`, :func:`restart_episodes`: launch states from uniform draws, and the training
@@ -29,7 +29,7 @@ from perchbench.model import equations
 from perchbench.model.compile import AVAILABLE, compiled, is_cached, jitable, prange
 from perchbench.model.numba_backend import NO_FORCE, step_one
 from perchbench.model.parameters import ModelParameters
-from perchbench.task import (OBS_SIZE, Bounds, classify_step, crosses_wall, crossing_fraction, judge_contact, observe_one,
+from perchbench.problem.task import (OBS_SIZE, Bounds, classify_step, crosses_wall, crossing_fraction, judge_contact, observe_one,
                              pitch_deg_of, thrust_axis_error_rad, thrust_from_action)
 
 __all__ = ["AVAILABLE", "is_cached", "limit_commands_one", "limit_commands_batch", "policy_thrust", "rollout_one",
@@ -124,7 +124,7 @@ def rollout_one(x0, aim, wall_x, trim, weights, lo, hi, dt, rk4, n_steps, bounds
     of the wall the policy's commands get the pitch angular acceleration ``alpha`` of
     :func:`pitch_trim_one` (0: none). ``limits`` = (command low, command high, body-rate
     bound, angular-acceleration bound, on) applied by :func:`limit_commands_one` when on > 0, after the trim;
-    ``bounds`` a :class:`perchbench.task.Bounds` about ``aim``. Returns (:class:`perchbench.task.Outcome`
+    ``bounds`` a :class:`perchbench.problem.task.Bounds` about ``aim``. Returns (:class:`perchbench.problem.task.Outcome`
     code, index k of the last step taken, crossing fraction)."""
     scratch = np.empty((5, 22))
     for i in range(22):
@@ -188,7 +188,7 @@ class TransitionOutputs(NamedTuple):
     reward: np.ndarray
     """(N,) rewards."""
     outcome: np.ndarray
-    """(N,) int64 :class:`perchbench.task.Outcome` codes."""
+    """(N,) int64 :class:`perchbench.problem.task.Outcome` codes."""
     success: np.ndarray
     """(N,) bool: a contact the success rule accepts."""
     applied: np.ndarray

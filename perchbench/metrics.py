@@ -1,45 +1,68 @@
 """From a flight's end to a result row: contact error, pitch at contact, speeds, and the reason.
 
 ``reason`` is one of ``perched, missed, bad_attitude, too_fast, floor, diverged, spin, timeout, plan_failed``.
-A contact is ``perched`` when all three success criteria hold; otherwise the first failed one in the
-order contact error (``missed``), attitude (``bad_attitude``), normal speed (``too_fast``).
+A contact is ``perched`` when every success criterion holds; otherwise the first failed one in the
+order contact error (``missed``), attitude (``bad_attitude``), speeds and body rate (``too_fast``).
 Defaults (``SuccessCriteria``): contact error <= 5 cm, |pitch - 90| <= 10 deg, normal speed <= 2 m/s;
-override with ``--set criteria.KEY=VALUE``.
+the optional ones (attitude error, normal speed floor, tangential speed, body rate) are off; override
+with ``--set criteria.KEY=VALUE``.
+
+Everything is measured in the surface's frame (:mod:`perchbench.problem.surface`; n the outward normal,
+u and v the in-plane axes, ``b`` the thrust axis at contact):
+
+* ``contact_u_cm, contact_v_cm``: ``(u, v) . (p_c - p*)``; ``contact_error_cm`` their norm (a contact
+  outside the surface's plate is ``missed`` whatever its error);
+* ``pitch_deg = atan2(b . n, b . v)``: 90 when the thrust axis is on the normal, the wall's pitch
+  ``atan2(-b_x, b_z)`` on the wall; ``attitude_error_deg``: the angle between b and n;
+* ``normal_speed_mps = -n . v_c`` (towards the surface), ``tangential_speed_mps = |(u, v) . v_c|``;
+* ``contact_y_cm, contact_z_cm``: the world y and z of ``p_c - p*`` (on the wall: u and v).
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import asdict, dataclass
 
 import numpy as np
 
 from perchbench.config import merge_config
 from perchbench.errors import UserInputError
-from perchbench.launches import Target
-from perchbench.rotations import attitude_error_deg, pitch_deg
+from perchbench.problem.launches import Target
 from perchbench.replanning import NO_REPLANS
 from perchbench.simulation import FlightResult
-from perchbench.task import Outcome, Verdict, judge_contact
+from perchbench.problem.task import Outcome, Verdict, judge_contact
 
 REASONS = (tuple(v.label for v in Verdict)
            + tuple(o.label for o in Outcome if o not in (Outcome.RUNNING, Outcome.CONTACT)) + ("plan_failed",))
-"""Every ``reason`` a result row may have: a contact's :class:`perchbench.task.Verdict`, how a flight without
-contact ended (:class:`perchbench.task.Outcome`), or a plan that failed."""
+"""Every ``reason`` a result row may have: a contact's :class:`perchbench.problem.task.Verdict`, how a flight without
+contact ended (:class:`perchbench.problem.task.Outcome`), or a plan that failed."""
 
 
 @dataclass(frozen=True)
 class SuccessCriteria:
-    """Thresholds a contact must meet to count as perched."""
+    """Thresholds a contact must meet to count as perched. The last four are off at their defaults
+    (``attitude_error_max_deg = 180``, ``normal_speed_min_mps = 0``, ``tangential_speed_max_mps = 1000``,
+    ``body_rate_max_radps = 10000``: no flight reaches them)."""
 
     contact_error_max_cm: float = 5.0
     pitch_error_max_deg: float = 10.0
     normal_speed_max_mps: float = 2.0
+    attitude_error_max_deg: float = 180.0
+    normal_speed_min_mps: float = 0.0
+    tangential_speed_max_mps: float = 1e3
+    body_rate_max_radps: float = 1e4
 
     def __post_init__(self) -> None:
-        for key, high in (("contact_error_max_cm", 1e4), ("pitch_error_max_deg", 180.0), ("normal_speed_max_mps", 1e3)):
+        for key, high in (("contact_error_max_cm", 1e4), ("pitch_error_max_deg", 180.0), ("normal_speed_max_mps", 1e3),
+                          ("attitude_error_max_deg", 180.0), ("tangential_speed_max_mps", 1e3),
+                          ("body_rate_max_radps", 1e4)):
             value = getattr(self, key)
-            if not (isinstance(value, (int, float)) and 0 < value <= high):
+            if not (isinstance(value, (int, float)) and not isinstance(value, bool) and 0 < value <= high):
                 raise UserInputError(f"criteria: '{key}' must be a number in (0, {high:g}], got {value!r:.40}")
+        value = self.normal_speed_min_mps
+        if not (isinstance(value, (int, float)) and not isinstance(value, bool) and 0 <= value < self.normal_speed_max_mps):
+            raise UserInputError(f"criteria: 'normal_speed_min_mps' must be a number in [0, normal_speed_max_mps = "
+                                 f"{self.normal_speed_max_mps:g}), got {value!r:.40}")
 
     @classmethod
     def from_overrides(cls, overrides: dict | None) -> "SuccessCriteria":
@@ -51,7 +74,8 @@ class SuccessCriteria:
 
 
 CONTACT_COLUMNS = ("time_to_contact_s", "contact_y_cm", "contact_z_cm", "contact_error_cm", "pitch_deg",
-                   "attitude_error_deg", "normal_speed_mps", "tangential_speed_mps", "body_rate_radps")
+                   "attitude_error_deg", "normal_speed_mps", "tangential_speed_mps", "body_rate_radps",
+                   "contact_u_cm", "contact_v_cm")
 
 
 def flight_metrics(result: FlightResult, target: Target, criteria: SuccessCriteria) -> dict:
@@ -63,24 +87,47 @@ def flight_metrics(result: FlightResult, target: Target, criteria: SuccessCriter
     if result.outcome != "contact":
         row.update(success=False, reason=result.outcome)
         return row
-    dy, dz = (result.position_m[1:] - target.point_m[1:])
-    error_cm = 100.0 * float(np.hypot(dy, dz))
-    pitch = float(pitch_deg(result.rotation))
-    normal = float(result.velocity_mps[0])
+    surface = target.surface
+    n, u, v = surface.normal, surface.tangent_u, surface.tangent_v
+    offset = result.position_m - target.point_m
+    du, dv = _dot(u, offset), _dot(v, offset)
+    error_cm = 100.0 * float(np.hypot(du, dv))
+    b = np.asarray(result.rotation)[:, 2]
+    pitch = float(np.degrees(np.arctan2(np.float64(_dot(n, b)), np.float64(_dot(v, b)))))
+    b = b / np.linalg.norm(b, axis=-1, keepdims=True)
+    normal = -_dot(n, result.velocity_mps)
+    tangential = float(np.hypot(_dot(u, result.velocity_mps), _dot(v, result.velocity_mps)))
+    rate = float(np.linalg.norm(result.body_rate_radps))
+    attitude = float(np.degrees(np.arccos(np.clip(np.float64(_dot(n, b)), -1.0, 1.0))))
     row.update(
         time_to_contact_s=result.time_s,
-        contact_y_cm=100.0 * float(dy),
-        contact_z_cm=100.0 * float(dz),
+        contact_y_cm=100.0 * float(offset[1]),
+        contact_z_cm=100.0 * float(offset[2]),
         contact_error_cm=error_cm,
         pitch_deg=pitch,
-        attitude_error_deg=float(attitude_error_deg(result.rotation)),
+        attitude_error_deg=attitude,
         normal_speed_mps=normal,
-        tangential_speed_mps=float(np.hypot(result.velocity_mps[1], result.velocity_mps[2])),
-        body_rate_radps=float(np.linalg.norm(result.body_rate_radps)),
+        tangential_speed_mps=tangential,
+        body_rate_radps=rate,
+        contact_u_cm=100.0 * du,
+        contact_v_cm=100.0 * dv,
     )
-    reason = Verdict(judge_contact(error_cm, pitch, normal, criteria.contact_error_max_cm, criteria.pitch_error_max_deg,
-                                   criteria.normal_speed_max_mps)).label
+    on_plate = surface.plate_size_m is None or (2 * abs(du) <= surface.plate_size_m[0]
+                                                and 2 * abs(dv) <= surface.plate_size_m[1])
+    error_judged = error_cm if on_plate else math.inf
+    reason = Verdict(judge_contact(error_judged, pitch, normal, criteria.contact_error_max_cm,
+                                   criteria.pitch_error_max_deg, criteria.normal_speed_max_mps)).label
+    if reason == "perched" and attitude > criteria.attitude_error_max_deg:
+        reason = Verdict.BAD_ATTITUDE.label
+    if reason == "perched" and (normal < criteria.normal_speed_min_mps or tangential > criteria.tangential_speed_max_mps
+                                or rate > criteria.body_rate_max_radps):
+        reason = Verdict.TOO_FAST.label
     row.update(success=reason == "perched", reason=reason)
     return row
+
+
+def _dot(a: np.ndarray, b: np.ndarray) -> float:
+    """``a . b`` of two (3,) vectors, summed in axis order (on the wall's frame, each component exactly)."""
+    return float(a[0] * b[0] + a[1] * b[1] + a[2] * b[2])
 
 

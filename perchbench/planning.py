@@ -21,9 +21,9 @@ import numpy as np
 
 from perchbench.config import checked_settings, load_defaults, merge_config
 from perchbench.errors import PlanFailed  # noqa: F401  (re-exported for planner authors)
-from perchbench.launches import Launch, Target
+from perchbench.problem.launches import Launch, Target
 from perchbench.trajectory import Trajectory
-from perchbench.vehicle import Vehicle
+from perchbench.problem.vehicle import Vehicle
 
 
 class Planner(ABC):

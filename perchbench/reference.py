@@ -14,7 +14,7 @@ import numpy as np
 
 from perchbench.flatness import flat_state
 from perchbench.trajectory import Trajectory
-from perchbench.vehicle import Vehicle
+from perchbench.problem.vehicle import Vehicle
 
 
 @dataclass(frozen=True)

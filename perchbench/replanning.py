@@ -2,8 +2,8 @@
 plan takes over after a simulated planning latency.
 
 Every ``1 / hz`` seconds of flight (``hz`` replans per second; on the tracker's clock, the first one
-period after launch), every flight that is still farther than ``stop_distance_m`` from the wall along x
-(measured), whose plan in effect reaches the wall ``stop_time_s`` or more after ``t`` (or the planner's
+period after launch), every flight that is still farther than ``stop_distance_m`` from the surface along its normal
+(measured), whose plan in effect reaches the surface ``stop_time_s`` or more after ``t`` (or the planner's
 own :attr:`~perchbench.planning.Planner.replan_stop_time_s`, if longer: the length of its perch
 manoeuvre), and that has no replan under way starts one at the control tick ``t``:
 
@@ -39,7 +39,7 @@ import math
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Callable
+from typing import TYPE_CHECKING, Callable
 
 import numpy as np
 
@@ -47,7 +47,10 @@ from perchbench.config import load_defaults, merge_config
 from perchbench.errors import UserInputError
 from perchbench.flatness import attitude_and_rates, flat_state
 from perchbench.trajectory import ShiftedTrajectory, Trajectory
-from perchbench.vehicle import Vehicle
+from perchbench.problem.vehicle import Vehicle
+
+if TYPE_CHECKING:
+    from perchbench.problem.launches import Target
 
 CONFIG_FILE = Path(__file__).with_name("replanning.toml")
 LATENCY_MODES = ("period", "measured")
@@ -67,8 +70,8 @@ class ReplanSettings:
         hz: replans per second of flight; 0 = none (the launch plan is flown to the end).
         latency: ``"period"``, ``"measured"`` or a time in seconds written as a string (``"0.02"``).
         start: ``"measured"`` or ``"reference"`` (see the module docstring).
-        stop_distance_m: no replan starts once the measured distance to the wall along x is below this.
-        stop_time_s: no replan starts once the plan in effect reaches the wall in less than this (s).
+        stop_distance_m: no replan starts once the measured distance to the surface along its normal is below this.
+        stop_time_s: no replan starts once the plan in effect reaches the surface in less than this (s).
     """
 
     hz: float = 0.0
@@ -204,14 +207,14 @@ class Replanner:
         settings: the ``replan`` settings (``settings.enabled`` must be true).
         plan_function: makes one replan (:data:`PlanFunction`).
         vehicle: the nominal vehicle (flatness of the ``"reference"`` start state).
-        wall_x_m: x of the wall.
+        target: the perch target (its surface's signed distance decides the stop distance).
         clock: wall-clock function for the replan times (seconds); ``time.perf_counter`` by default.
         planner_stop_time_s: the planner's own stop time
             (:attr:`perchbench.planning.Planner.replan_stop_time_s`); the larger of it and
             ``settings.stop_time_s`` applies.
     """
 
-    def __init__(self, settings: ReplanSettings, plan_function: PlanFunction, vehicle: Vehicle, wall_x_m: float,
+    def __init__(self, settings: ReplanSettings, plan_function: PlanFunction, vehicle: Vehicle, target: Target,
                  clock: Callable[[], float] = time.perf_counter, planner_stop_time_s: float = 0.0):
         if not settings.enabled:
             raise ValueError("Replanner needs replan.hz > 0")
@@ -220,7 +223,7 @@ class Replanner:
         """The stop time in effect: ``settings.stop_time_s`` or the planner's own, the larger."""
         self.plan_function = plan_function
         self.vehicle = vehicle
-        self.wall_x_m = float(wall_x_m)
+        self.target = target
         self.clock = clock
 
     def reset(self, trajectories: list[Trajectory], control_dt_s: float) -> None:
@@ -253,8 +256,8 @@ class Replanner:
         return sorted(switched.items())
 
     def _may_start(self, i: int, t: float, measured: np.ndarray) -> bool:
-        """Whether flight ``i`` is still far enough from the wall, in distance and in time, to replan."""
-        far = self.wall_x_m - measured[0] >= self.settings.stop_distance_m
+        """Whether flight ``i`` is still far enough from the surface, in distance and in time, to replan."""
+        far = float(self.target.distance_m(measured[0:3])) >= self.settings.stop_distance_m
         return far and self.newest[i].duration - t >= self.stop_time_s
 
     def _take_over(self, tick: int, active: np.ndarray) -> dict[int, Trajectory]:

@@ -29,9 +29,11 @@ RESULT_COLUMNS = (
     "attitude_error_deg", "normal_speed_mps", "tangential_speed_mps", "body_rate_radps", "tracking_rms_cm",
     "x0", "y0", "z0", "vx0", "vy0", "vz0", "plan_duration_s",
     "replans", "replan_ms_median", "replan_ms_max", "replan_overruns", "replan_failures",
+    "surface", "incline_deg", "contact_u_cm", "contact_v_cm",
 )
 REPLAN_COLUMNS = ("replans", "replan_ms_median", "replan_ms_max", "replan_overruns", "replan_failures")
-LATER_COLUMNS = ("retime_ms", "plan_cpu_ms") + REPLAN_COLUMNS
+SURFACE_COLUMNS = ("surface", "incline_deg", "contact_u_cm", "contact_v_cm")
+LATER_COLUMNS = ("retime_ms", "plan_cpu_ms") + REPLAN_COLUMNS + SURFACE_COLUMNS
 """Columns a file written by an earlier perchbench may lack (they read as empty)."""
 
 NAME_COLUMNS = ("planner", "tracker", "scenario")
@@ -39,7 +41,7 @@ REQUIRED_NUMBERS = ("plan_time_ms", "x0", "y0", "z0", "vx0", "vy0", "vz0")
 NON_NEGATIVE_NUMBERS = ("plan_time_ms", "plan_cpu_ms", "retime_ms", "time_to_contact_s", "contact_error_cm", "attitude_error_deg",
                         "tangential_speed_mps", "body_rate_radps", "tracking_rms_cm", "plan_duration_s") + REPLAN_COLUMNS
 OPTIONAL_NUMBERS = tuple(c for c in RESULT_COLUMNS if c not in NAME_COLUMNS + REQUIRED_NUMBERS
-                         + ("seed", "launch", "success", "reason", "detail", "feasible"))
+                         + ("seed", "launch", "success", "reason", "detail", "feasible", "surface"))
 LAUNCH_COLUMNS = ("x0", "y0", "z0", "vx0", "vy0", "vz0")
 
 
@@ -196,6 +198,8 @@ def to_frame(rows: list[dict]):
     for c in ("seed", "launch"):
         frame[c] = frame[c].astype("int64")
     frame["success"] = frame["success"] == "True"
+    frame["surface"] = frame["surface"].fillna("wall")  # a file older than surfaces flew the wall
+    frame["incline_deg"] = frame["incline_deg"].replace("", None).fillna(90.0)
     frame["feasible"] = frame["feasible"].map({"True": True, "False": False, "": None}).astype("boolean")
     for c in REQUIRED_NUMBERS + OPTIONAL_NUMBERS:
         frame[c] = pd.to_numeric(frame[c].replace("", None), errors="raise").astype("float64")
@@ -235,6 +239,7 @@ CONFIG_SHAPE: dict[str, Any] = {
     "launch_set": {"name": str, "target": {"point": [NUMBER], "floor_z": NUMBER}},
     "vehicle": {"name": str},
     "criteria": {"contact_error_max_cm": NUMBER, "pitch_error_max_deg": NUMBER, "normal_speed_max_mps": NUMBER},
+    "surface": {"name": str, "incline_deg": NUMBER, "heading_deg": NUMBER},
     "planners": {"*": {"build_time_ms": (int, float, type(None))}},
     "retime": {"method": str, "config": (dict, type(None))},
     "sweep": {"base_scenario": str, "params": [{"name": str, "values": [NUMBER], "label": str}],

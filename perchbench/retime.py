@@ -76,7 +76,7 @@ from perchbench.rotations import rotation_from_thrust_axis, tilt_to_thrust_axis,
 from perchbench.toppra_path import (make_disc_thrust_constraint, make_speed_bound, plan_time_path_class,
                                     toppra_modules)
 from perchbench.trajectory import SampledTrajectory, Trajectory
-from perchbench.vehicle import Vehicle
+from perchbench.problem.vehicle import Vehicle
 
 CONFIG_FILE = Path(__file__).with_name("retime.toml")
 RETIME_METHODS = ("none", "toppra")

@@ -15,18 +15,18 @@ from pathlib import Path
 from perchbench.errors import UserInputError
 from perchbench.results_schema import ResultsFileError, read_config
 
-SPEC_KEYS = ("planners", "trackers", "scenarios", "n", "seed", "launches", "vehicle", "save_flights",
+SPEC_KEYS = ("planners", "trackers", "scenarios", "n", "seed", "launches", "vehicle", "surface", "save_flights",
              "overrides", "feasibility_margin", "retime", "point_overrides")
 """The settings that define a run's results (stored in config.json, checked on resume)."""
 
 FEASIBILITY_MARGIN = 0.05
 """Default margin of the feasibility check of every plan (``perchbench.feasibility``)."""
 
-SPEC_DEFAULTS = {"retime": "none", "point_overrides": {}}
+SPEC_DEFAULTS = {"retime": "none", "point_overrides": {}, "surface": "wall"}
 """Values of settings that older config.json files do not store (their runs had them at this value)."""
 
 SPEC_TYPES = {"planners": list, "trackers": list, "scenarios": list, "n": int, "seed": int, "launches": str,
-              "vehicle": str, "save_flights": bool, "overrides": dict, "feasibility_margin": (int, float),
+              "vehicle": str, "surface": str, "save_flights": bool, "overrides": dict, "feasibility_margin": (int, float),
               "retime": str, "point_overrides": dict}
 """The type of every stored setting (checked on resume)."""
 
@@ -35,8 +35,10 @@ SPEC_TYPES = {"planners": list, "trackers": list, "scenarios": list, "n": int, "
 class RunSpec:
     """Everything that defines a run (the CLI builds one from its flags).
 
-    ``scenarios`` holds preset names, TOML paths or :class:`~perchbench.scenario.Scenario` objects
+    ``scenarios`` holds preset names, TOML paths or :class:`~perchbench.problem.scenario.Scenario` objects
     (sweeps build those).
+    ``surface``: a surface preset or TOML file (:mod:`perchbench.problem.surface`); the launches are drawn
+    in front of it.
     ``retime``: ``none`` or ``toppra`` (every plan re-parameterised for the flown vehicle, perchbench.retime).
     ``threads_per_worker``: the BLAS / OpenMP / numba threads of each worker, for planning timings that do
     not depend on ``workers`` (:mod:`perchbench.timing`).
@@ -51,6 +53,7 @@ class RunSpec:
     seed: int = 0
     launches: str = "paper"
     vehicle: str = "default"
+    surface: str = "wall"
     out: Path | None = None
     save_flights: bool = False
     force: bool = False
@@ -113,7 +116,7 @@ def check_stored_spec(stored: dict, where: str) -> None:
             raise ResultsFileError(f"{where}: spec.{key} must map names to tables")
 
 
-RESOLVED_KEYS = ("launch_set", "vehicle", "planners", "trackers", "scenarios", "simulation", "criteria", "retime",
+RESOLVED_KEYS = ("launch_set", "surface", "vehicle", "planners", "trackers", "scenarios", "simulation", "criteria", "retime",
                  "replanning", "feasibility_margin")
 """The sections of ``config.json`` holding the resolved settings (defaults included) that decide the rows;
 a resumed run must resolve to the same ones (:func:`settings_difference`)."""

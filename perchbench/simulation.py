@@ -10,8 +10,8 @@ its batch. With a :class:`~perchbench.replanning.Replanner` the planner is calle
 flight and each new plan takes over at a control tick (:mod:`perchbench.replanning`).
 Each flight ends at the first of:
 
-* ``contact``: the centre of mass crosses the wall ``x = x*``; time and state are interpolated between
-  the two plant steps around the crossing (``perchbench.contact``);
+* ``contact``: the centre of mass crosses the surface plane (``n . (p - p*)`` from > 0 to <= 0); time and state are interpolated between
+  the two plant steps around the crossing (``perchbench.problem.contact``);
 * ``floor``: ``z <= floor_z``;
 * ``diverged``: a non-finite state, or the vehicle farther than ``diverge_distance_m`` from the perch
   point;
@@ -30,17 +30,17 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.signal import lfilter
 
-from perchbench.contact import interpolate_crossing
+from perchbench.problem.contact import interpolate_crossing
 from perchbench.model import Integrator, State, step
 from perchbench.errors import UserInputError
-from perchbench.launches import Launch, Target
+from perchbench.problem.launches import Launch, Target
 from perchbench.replanning import Replanner, ReplanRecord
 from perchbench.rotations import expm_so3
-from perchbench.scenario import Scenario
-from perchbench.task import Outcome, crosses_wall
+from perchbench.problem.scenario import Scenario
+from perchbench.problem.task import Outcome, crosses_surface
 from perchbench.tracking import Tracker
 from perchbench.trajectory import Trajectory
-from perchbench.vehicle import Vehicle
+from perchbench.problem.vehicle import Vehicle
 
 
 INTEGRATORS = tuple(i.value for i in Integrator)
@@ -100,7 +100,7 @@ class FlightResult:
     """How one flight ended, and the state there (contact state interpolated at the wall).
 
     Attributes:
-        outcome: the :class:`perchbench.task.Outcome` label: ``contact``, ``floor``, ``diverged``, ``spin``
+        outcome: the :class:`perchbench.problem.task.Outcome` label: ``contact``, ``floor``, ``diverged``, ``spin``
             or ``timeout``.
         time_s: time of the event.
         position_m, velocity_mps, body_rate_radps: (3,); rotation: (3, 3) at that time.
@@ -172,7 +172,7 @@ class _Disturbances:
 
 
 def initial_state(vehicle: Vehicle, launches: list[Launch]) -> State:
-    """Plant state at launch (:meth:`perchbench.launches.Launch.state` of each launch)."""
+    """Plant state at launch (:meth:`perchbench.problem.launches.Launch.state` of each launch)."""
     return State(np.stack([la.state(vehicle) for la in launches]))
 
 
@@ -222,7 +222,6 @@ def fly(tracker: Tracker, plant_vehicle: Vehicle, scenario: Scenario, target: Ta
     active = np.ones(n, dtype=bool)
     results: list[FlightResult | None] = [None] * n
     command = hover.copy()
-    wall_x = target.point_m[0]
     for k in range(n_steps):
         t = k * dt
         if k % ratio == 0:
@@ -259,7 +258,7 @@ def fly(tracker: Tracker, plant_vehicle: Vehicle, scenario: Scenario, target: Ta
         new = step(plant_vehicle, state, applied, dt, config.integrator, disturbance.force(state, k))
         x_old, x_new = state.array, new.array
         finite = np.all(np.isfinite(x_new), axis=1)
-        crossed = active & finite & crosses_wall(x_old[:, 0], x_new[:, 0], wall_x)
+        crossed = active & finite & crosses_surface(target.distance_m(x_old[:, 0:3]), target.distance_m(x_new[:, 0:3]))
         floor = active & finite & ~crossed & (x_new[:, 2] <= target.floor_z_m)
         far = np.linalg.norm(x_new[:, 0:3] - target.point_m, axis=1) > config.diverge_distance_m
         diverged = active & ~crossed & ~floor & (~finite | far)
@@ -268,7 +267,7 @@ def fly(tracker: Tracker, plant_vehicle: Vehicle, scenario: Scenario, target: Ta
         timeout = active & ~crossed & ~floor & ~diverged & ~spin & (t + dt >= end_time - 1e-12)
         rms = np.sqrt(sq_err / np.maximum(n_err, 1))
         for i in np.flatnonzero(crossed):
-            c = interpolate_crossing(x_old[i], x_new[i], t, dt, wall_x)
+            c = interpolate_crossing(x_old[i], x_new[i], t, dt, target)
             results[i] = FlightResult(Outcome.CONTACT.label, c.time_s, c.position_m, c.velocity_mps, c.rotation,
                                       c.body_rate_radps, float(rms[i]))
         for outcome, mask in ((Outcome.FLOOR, floor), (Outcome.DIVERGED, diverged), (Outcome.SPIN, spin),

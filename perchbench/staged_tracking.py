@@ -2,8 +2,9 @@
 
 Both fly the plan in two stages (the paper's Section IV): stage II follows the reference, tabulated
 once per batch on the control clock (:class:`perchbench.reference.ReferenceTable`); at the first tick
-where the distance to the wall along x, ``d_x = x*_x - x_x``, is below ``epsilon_m`` (eq.
-switching_condition) a flight switches to stage III, the perch attitude ``R_P``, and stays there.
+where the distance to the surface along its normal, ``d = n . (x - x*)`` (on the wall ``x*_x - x_x``), is
+below ``epsilon_m`` (eq. switching_condition) a flight switches to stage III, the perch attitude ``R_P``
+(thrust axis along n), and stays there.
 With ``switch_window_s > 0`` the switch also waits until the flight time is within that window of the
 plan's end (or past it): a plan may come close to the wall and leave it again (a trained policy that
 reaches the wall too slowly turns back and comes round for a second approach), and latching the perch
@@ -13,7 +14,7 @@ In stage III the paper drops the plan's rate reference (``Omega_ref = 0``). A pl
 still pitching up at a rate ``omega`` then has its rotation braked by the rate loop over the last
 ``epsilon_m`` and arrives short of upright (about 0.9 deg at 3 rad/s on the ``default`` vehicle).
 With ``perch_rate_feedforward`` stage III follows the plan's own rotation, moved to end with the perch
-thrust axis ``b_P = R_P e3`` (= -x)::
+thrust axis ``b_P = R_P e3`` (= n, the wall's -x)::
 
     R_d(t) = Q R_ref(t),   Omega_d = Omega_ref(t),   dOmega_d = dOmega_ref(t)   (t < T)
     Q = the smallest rotation taking R_ref(T) e3 onto b_P  (rotations.tilt_to_thrust_axis)
@@ -74,13 +75,13 @@ import numpy as np
 
 from perchbench.allocation import PRIORITIES, motor_thrusts
 from perchbench.config import NON_NEGATIVE, Range, setting
-from perchbench.launches import Launch, Target
+from perchbench.problem.launches import Launch, Target
 from perchbench.model import numpy_backend
 from perchbench.reference import ReferenceTable
 from perchbench.rotations import axis_angle, rotation_from_thrust_axis, tilt_to_thrust_axis
 from perchbench.tracking import Tracker, TrackerSettings
 from perchbench.trajectory import Trajectory
-from perchbench.vehicle import Vehicle
+from perchbench.problem.vehicle import Vehicle
 
 _MIN_THRUST_DIRECTION_MPS2 = 1e-6
 """Below this |a_c - g| the thrust direction is undefined; the reference's own b_z is used instead."""
@@ -123,10 +124,11 @@ def thrust_attitude(vehicle: Vehicle, force_n: np.ndarray, yaw_rad: np.ndarray,
     return rotation_from_thrust_axis(b_z, yaw_rad)
 
 
-def perch_attitudes(yaw_rad: np.ndarray) -> np.ndarray:
-    """R_P for each heading (N,) -> (N, 3, 3): b_z = -x (``perchbench.rotations.perch_attitude``)."""
+def perch_attitudes(yaw_rad: np.ndarray, normal: np.ndarray = np.array([-1.0, 0.0, 0.0])) -> np.ndarray:
+    """R_P for each heading (N,) -> (N, 3, 3): b_z along the surface's outward ``normal`` (3,) (the wall's
+    -x by default; ``perchbench.rotations.perch_attitude``), the paper's heading construction."""
     yaw = np.asarray(yaw_rad, dtype=float)
-    b_z = np.broadcast_to(np.array([-1.0, 0.0, 0.0]), yaw.shape + (3,))
+    b_z = np.broadcast_to(np.asarray(normal, dtype=float), yaw.shape + (3,))
     return rotation_from_thrust_axis(b_z, yaw)
 
 
@@ -184,7 +186,7 @@ class StagedReferenceTracker(Tracker):
 
     @property
     def epsilon_m(self) -> float:
-        """Switching distance to the wall (m), eq. switching_condition."""
+        """Switching distance to the surface along its normal (m), eq. switching_condition."""
         return float(self.config["epsilon_m"])
 
     def reset(self, trajectories: list[Trajectory], launches: list[Launch], horizon_s: float) -> None:
@@ -265,8 +267,7 @@ class StagedReferenceTracker(Tracker):
     def _update_stage(self, position_m: np.ndarray, t_s: float) -> np.ndarray:
         """Apply eq. switching_condition at flight time ``t_s`` (within ``switch_window_s`` of each plan's
         end where that is > 0); returns the (N,) mask of flights in stage III."""
-        d_x = self.target.point_m[0] - position_m[:, 0]
-        close = d_x < self.epsilon_m
+        close = self.target.distance_m(position_m) < self.epsilon_m
         window = float(self.config["switch_window_s"])
         if window > 0:
             close &= t_s >= self.table.duration_s - window

@@ -5,7 +5,7 @@ START alone); several ``--param`` make a grid. Every grid point is a scenario (t
 those fields changed) named ``NAME=VALUE[;NAME=VALUE]``, and the harness flies the same seeded
 launches for every planner x tracker at every point.
 
-Parameter names are the scalar fields of :class:`perchbench.scenario.Scenario` (``SWEEP_PARAMS``),
+Parameter names are the scalar fields of :class:`perchbench.problem.scenario.Scenario` (``SWEEP_PARAMS``),
 plus ``wind_x_mps``, ``wind_y_mps``, ``wind_z_mps`` for the components of the constant wind. Wind and
 gusts act through the drag coefficient: sweep them on a base scenario that has one (``--scenario
 wind``), or sweep ``drag_coefficient_nspm`` too.
@@ -29,7 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from perchbench.errors import UserInputError
-from perchbench.scenario import Scenario
+from perchbench.problem.scenario import Scenario
 
 SWEEP_PARAMS = {
     "mass_scale": "plant mass / model mass",

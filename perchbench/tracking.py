@@ -23,9 +23,9 @@ import numpy as np
 
 from perchbench.config import Range, checked_settings, load_defaults, setting
 from perchbench.model import State
-from perchbench.launches import Launch, Target
+from perchbench.problem.launches import Launch, Target
 from perchbench.trajectory import Trajectory
-from perchbench.vehicle import Vehicle
+from perchbench.problem.vehicle import Vehicle
 
 
 RATE_RANGE = Range(0.0, 1e5, low_open=True)

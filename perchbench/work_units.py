@@ -22,17 +22,17 @@ import numpy as np
 
 from perchbench.errors import PlanFailed
 from perchbench.feasibility import check_feasibility
-from perchbench.launches import Launch, Target
+from perchbench.problem.launches import Launch, Target
 from perchbench.metrics import SuccessCriteria, flight_metrics
 from perchbench.registry import planner_class, tracker_class
 from perchbench.replanning import Replanner, ReplanSettings
 from perchbench.results import flight_filename
 from perchbench.retime import RetimeConfig, retime_toppra
 from perchbench.retime import prepare as prepare_retime
-from perchbench.scenario import Scenario
+from perchbench.problem.scenario import Scenario
 from perchbench.simulation import FlightLog, SimulationConfig, fly
 from perchbench.trajectory import Trajectory
-from perchbench.vehicle import Vehicle
+from perchbench.problem.vehicle import Vehicle
 
 FIGURE_LAUNCHES = 4
 """The first launches of every combination are always flown with a trace (for the report figures)."""
@@ -89,14 +89,16 @@ class TaskResult:
 
 
 class PlannerCache:
-    """Planners set up in this process, keyed by name and parameters (a worker builds each once)."""
+    """Planners set up in this process, keyed by name, parameters, vehicle and target (a worker builds each
+    once)."""
 
     def __init__(self):
         self._planners: dict = {}
 
     def get(self, task: Task):
         """(the set-up planner of ``task``, its build time in ms, or None when it was built before)."""
-        key = (task.planner, repr(sorted(task.overrides.get(task.planner, {}).items())), task.vehicle)
+        key = (task.planner, repr(sorted(task.overrides.get(task.planner, {}).items())), task.vehicle,
+               task.target.surface, tuple(task.target.point_m), task.target.floor_z_m)
         if key not in self._planners:
             planner = planner_class(task.planner)(task.vehicle, task.target, task.overrides.get(task.planner))
             t0 = time.perf_counter()
@@ -177,10 +179,12 @@ def _retime_plan(traj: Trajectory, vehicle: Vehicle,
 
 
 # ----------------------------------------------------------------------------------- rows
-def base_row(planner: str, tracker: str, scenario: str, seed: int, rec: PlanRecord) -> dict:
-    """The columns of a result row that come from the launch and its plan (the flight adds the rest)."""
+def base_row(planner: str, tracker: str, scenario: str, seed: int, rec: PlanRecord, target: Target) -> dict:
+    """The columns of a result row that come from the surface, the launch and its plan (the flight adds
+    the rest)."""
     la = rec.launch
     return {
+        "surface": target.surface.name, "incline_deg": float(target.surface.incline_deg),
         "planner": planner, "tracker": tracker, "scenario": scenario, "seed": seed,
         "launch": la.index, "detail": rec.detail, "plan_time_ms": rec.plan_time_ms,
         "plan_cpu_ms": rec.plan_cpu_ms, "retime_ms": rec.retime_ms,
@@ -221,7 +225,7 @@ def _fly_plans(task: Task, tracker_name: str, scenario: Scenario, scenario_index
     """The rows of one (tracker, scenario): a ``plan_failed`` row per failed plan, then a row per flight
     of the others; and the flights recorded (every one with ``save_flights``, else the figure launches).
     With ``replan.hz > 0`` on this scenario, ``planner`` replans during the flights."""
-    rows = [{**base_row(task.planner, tracker_name, scenario.name, task.seed, r), "success": False,
+    rows = [{**base_row(task.planner, tracker_name, scenario.name, task.seed, r, task.target), "success": False,
              "reason": "plan_failed"} for r in plans if r.trajectory is None]
     planned = [r for r in plans if r.trajectory is not None]
     if not planned:
@@ -231,14 +235,14 @@ def _fly_plans(task: Task, tracker_name: str, scenario: Scenario, scenario_index
     record = [i for i, r in enumerate(planned) if task.save_flights or r.launch.index < FIGURE_LAUNCHES]
     settings = task.replan[scenario_index] if task.replan else None
     replanner = (Replanner(settings, replan_function(planner, task.vehicle, task.retime), task.vehicle,
-                           float(task.target.point_m[0]), planner_stop_time_s=planner.replan_stop_time_s)
+                           task.target, planner_stop_time_s=planner.replan_stop_time_s)
                  if settings is not None and settings.enabled else None)
     flown = fly(tracker, scenario.plant_vehicle(task.vehicle), scenario, task.target,
                 [r.trajectory for r in planned], [r.launch for r in planned], task.sim_config, record=record,
                 seed=task.seed, replanner=replanner)
     flights = []
     for rec, res in zip(planned, flown):
-        row = {**base_row(task.planner, tracker_name, scenario.name, task.seed, rec),
+        row = {**base_row(task.planner, tracker_name, scenario.name, task.seed, rec, task.target),
                **flight_metrics(res, task.target, task.criteria)}
         if res.replans is not None and res.replans.details and not row["detail"]:
             row["detail"] = res.replans.details

@@ -2,13 +2,14 @@
 
 The optimal control problem (the paper's eq. constrained_optimization) over the rigid-body model of
 :mod:`perchbench.model` (in CasADi: :mod:`perchbench.model.casadi_backend`), the four motor thrusts as
-controls, free final time T::
+controls, free final time T, to the target's surface (outward normal n, in-plane axes u and v:
+:mod:`perchbench.problem.surface`; on the wall n = -x, u = y, v = z)::
 
     min  int_0^T [w_u sum_i ((T_i - T_h/4)/span)^2 + w_w |Omega|^2/Omega_max^2] dt + w_T T
     s.t. dx/dt = f(x, u),  x(0) = launch state,  b_x . e_y(psi0) = 0  (heading of the launch kept)
-         p(T) = perch point,  b_z(T) = -x  (b_x(T) = +z with terminal_yaw = "fixed")
-         v_x(T) in [v_min, v_max],  |(v_y, v_z)(T)| <= v_t,  |Omega(T)| <= Omega_T,  T_coll(T) >= T_c
-         x(t) <= x_wall (before the end),  z(t) >= floor_z + clearance,  |Omega(t)| <= (1 - m_w) Omega_max
+         p(T) = perch point,  b_z(T) = n  (b_x(T) = v with terminal_yaw = "fixed")
+         -n . v(T) in [v_min, v_max],  |(u, v) . v(T)| <= v_t,  |Omega(T)| <= Omega_T,  T_coll(T) >= T_c
+         n . (p(t) - p*) >= 0 (before the end),  z(t) >= floor_z + clearance,  |Omega(t)| <= (1 - m_w) Omega_max
          T_i(t) in [T_min + m span, T_max - m span],  T in [T_lo, T_hi]
 
 transcribed by Hermite-Simpson collocation (default; separated form, states and controls at knots and
@@ -36,11 +37,11 @@ from perchbench.config import FRACTION, NON_NEGATIVE, POSITIVE, Range, setting
 from perchbench.model import State, step
 from perchbench.errors import UserInputError
 from perchbench.flatness import flat_state
-from perchbench.launches import Launch, Target
+from perchbench.problem.launches import Launch, Target
 from perchbench.planning import PlanFailed, Planner
 from perchbench.rotations import from_quaternion, to_quaternion
 from perchbench.trajectory import KnotReferences, PiecewisePolynomialTrajectory, hermite_matrix
-from perchbench.vehicle import Vehicle
+from perchbench.problem.vehicle import Vehicle
 from perchbench.planners import collocation_nlp as nlp_parts
 from perchbench.model import casadi_backend as casadi_model
 
@@ -67,7 +68,7 @@ class CollocationSettings:
     tangential_speed_max_mps: float = setting(NON_NEGATIVE)
     terminal_yaw: str = setting(choices=("fixed", "free"))
     terminal_body_rate_max_radps: float = setting(NON_NEGATIVE)
-    terminal_thrust_min_n: float = setting(NON_NEGATIVE)
+    terminal_thrust_min_weight: float = setting(NON_NEGATIVE)
     # path constraints
     wall_constraint: bool = setting()
     floor_clearance_m: float = setting(NON_NEGATIVE)
@@ -260,14 +261,16 @@ class CollocationPlanner(Planner):
         x_index, z_index = nlp_parts.add_path_constraints(
             builder, tr, model, command_bounds_n=(self.u_lo, self.u_hi),
             body_rate_max_radps=self.body_rate_limit_radps, angular_acceleration_max_radps2=float(c["angular_acceleration_max_radps2"]),
-            heading_constraint=bool(c["heading_constraint"]))
+            heading_constraint=bool(c["heading_constraint"]), surface_normal=self.target.normal,
+            surface_constraint=bool(c["wall_constraint"]))
         nlp_parts.add_terminal_constraints(
             builder, tr, model, normal_speed_min_mps=float(c["normal_speed_min_mps"]),
             normal_speed_max_mps=float(c["normal_speed_max_mps"]),
             tangential_speed_max_mps=float(c["tangential_speed_max_mps"]),
             terminal_body_rate_max_radps=float(c["terminal_body_rate_max_radps"]),
-            terminal_thrust_min_n=float(c["terminal_thrust_min_n"]), fixed_yaw=c["terminal_yaw"] == "fixed",
-            heading_constraint=bool(c["heading_constraint"]))
+            terminal_thrust_min_n=float(c["terminal_thrust_min_weight"]) * v.mass_kg * v.gravity_mps2,
+            fixed_yaw=c["terminal_yaw"] == "fixed", heading_constraint=bool(c["heading_constraint"]),
+            surface_frame=self.target.surface.frame)
         cost = nlp_parts.collocation_cost(
             builder, tr, model, t_final, weight_effort=float(c["weight_effort"]),
             weight_body_rate=float(c["weight_body_rate"]), weight_heading=float(c["weight_heading"]),
@@ -463,15 +466,21 @@ class CollocationPlanner(Planner):
         launch grid); ``replanning``: a warm start uses the replans' solver (its iteration cap). The
         trajectory carries its solution (``warm_start``)."""
         grid = self.grid if grid is None else grid
-        if launch.position_m[0] >= self.target.point_m[0]:
-            raise PlanFailed(f"launch x = {launch.position_m[0]:.3g} m is not in front of the wall")
+        if float(self.target.distance_m(launch.position_m)) <= 0.0:
+            raise PlanFailed(f"launch at {float(self.target.distance_m(launch.position_m)):.3g} m along the normal is "
+                             "not in front of the surface")
         psi0 = self.launch_heading(launch)
         params = np.concatenate([x0, self.target.point_m, [self.target.floor_z_m], [-np.sin(psi0), np.cos(psi0)]])
         nlp = grid.nlp
         lbw, ubw = nlp.lbw.copy(), nlp.ubw.copy()
-        if self.config["wall_constraint"]:
-            ubw[grid.x_index] = self.target.point_m[0]
         lbw[grid.z_index] = self.target.floor_z_m + float(self.config["floor_clearance_m"])
+        coordinate = nlp_parts.coordinate_axis(self.target.normal)
+        if self.config["wall_constraint"] and coordinate is not None:  # n = sign e_k: a bound on coordinate k
+            k, sign = coordinate
+            if sign < 0:
+                ubw[grid.x_index] = np.minimum(ubw[grid.x_index], self.target.point_m[k])
+            else:
+                lbw[grid.x_index] = np.maximum(lbw[grid.x_index], self.target.point_m[k])
         t_at, h_at = nlp.offsets["T"][0], nlp.offsets["H"][0]
         if duration_s is not None:
             lbw[t_at] = ubw[t_at] = duration_s

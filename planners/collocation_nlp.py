@@ -37,7 +37,7 @@ from typing import Any, Callable, Mapping
 import casadi as ca
 import numpy as np
 
-from perchbench.vehicle import Vehicle
+from perchbench.problem.vehicle import Vehicle
 
 KNOTS = "Xk"
 """Name of the knot-state block (nx, N): x_1..x_N, its last column the end state x_N = x(T)."""
@@ -198,6 +198,11 @@ class NlpBuilder:
         lo = np.broadcast_to(np.asarray(lo, float).reshape(-1, 1), (rows, cols))
         hi = np.broadcast_to(np.asarray(hi, float).reshape(-1, 1), (rows, cols))
         self._bounds[name] = (lo.T.ravel(), hi.T.ravel())  # column-major, as ca.reshape reads the vector
+
+    def block(self, name: str) -> ca.MX:
+        """The (rows, cols) matrix of variable block ``name``."""
+        start, rows, cols = self.offsets[name]
+        return ca.reshape(self._w[list(self.offsets).index(name)], rows, cols)
 
     def con(self, expr, lo, hi) -> None:
         """The constraint ``lo <= vec(expr) <= hi`` (``lo``, ``hi`` scalars or matching vectors)."""
@@ -369,9 +374,31 @@ def heading_error(model: PlanningModel, x, e_y):
     return e_y[0] * r[0, 0] + e_y[1] * r[1, 0]
 
 
+def along(vec, axis: np.ndarray):
+    """``axis . vec`` for a CasADi (3,) expression and a numeric (3,) axis, written with the nonzero
+    components only (a coordinate axis gives that entry itself, so the wall's NLP is today's graph)."""
+    terms = [vec[k] if a == 1.0 else (-vec[k] if a == -1.0 else float(a) * vec[k])
+             for k, a in enumerate(np.asarray(axis, float)) if a != 0.0]
+    out = terms[0]
+    for t in terms[1:]:
+        out = out + t
+    return out
+
+
+def coordinate_axis(axis: np.ndarray) -> tuple[int, float] | None:
+    """(k, sign) where ``axis`` is ``sign * e_k`` exactly, else None."""
+    a = np.asarray(axis, float)
+    nonzero = np.flatnonzero(a)
+    if len(nonzero) == 1 and abs(a[nonzero[0]]) == 1.0:
+        return int(nonzero[0]), float(a[nonzero[0]])
+    return None
+
+
 def add_path_constraints(nlp: NlpBuilder, tr: Transcription, model: PlanningModel, *,
                          command_bounds_n: tuple[float, float], body_rate_max_radps: float,
-                         angular_acceleration_max_radps2: float, heading_constraint: bool) -> tuple[np.ndarray, np.ndarray]:
+                         angular_acceleration_max_radps2: float, heading_constraint: bool,
+                         surface_normal: np.ndarray = np.array([-1.0, 0.0, 0.0]),
+                         surface_constraint: bool = True) -> tuple[np.ndarray, np.ndarray]:
     """Path constraints at the collocation points.
 
     * bounds on every state variable: quaternion entries in [-1.5, 1.5] (|q| stays near 1), each body
@@ -382,10 +409,11 @@ def add_path_constraints(nlp: NlpBuilder, tr: Transcription, model: PlanningMode
       or the commands (alpha = ``angular_acceleration_max_radps2``, scaled by max(alpha, 1); 0 leaves it out);
     * heading: b_x . e_y(psi0) = 0 at ``tr.heading_states`` (``heading_constraint``).
 
-    Wall x <= x_wall and floor z >= floor_z + clearance are simple bounds on the position entries of the
-    state variables, set from the target at each solve; returned are their indices in w: the x entries
-    of every state point but the end knot (which the terminal equality puts on the wall), and the z
-    entries of every state point.
+    The surface, ``n . (p - p*) >= 0`` at every state point but the end knot (which the terminal equality
+    puts on the surface), and the floor ``z >= floor_z + clearance`` at every state point: where ``n`` is
+    a coordinate axis (the wall's -x, a floor's +z, a ceiling's -z) the surface is a simple bound on that
+    coordinate, like the floor, set from the target at each solve; returned are their indices in w (the
+    surface's empty when it is a constraint row, added here with ``surface_constraint``, or off).
     """
     v = model.vehicle
     nx = model.nx
@@ -403,10 +431,16 @@ def add_path_constraints(nlp: NlpBuilder, tr: Transcription, model: PlanningMode
         nlp.bound(name, *command_bounds_n)
 
     x_index, z_index = [], []
+    coordinate = coordinate_axis(surface_normal)
     for name in tr.state_blocks:
         start, rows, cols = nlp.offsets[name]
         cols_wall = range(cols - 1) if name == KNOTS else range(cols)
-        x_index += [start + col * rows + 0 for col in cols_wall]
+        if coordinate is not None:
+            x_index += [start + col * rows + coordinate[0] for col in cols_wall]
+        elif surface_constraint:
+            points = nlp.block(name)[0:3, :][:, list(cols_wall)]
+            offset = points - ca.repmat(nlp.target, 1, len(cols_wall))
+            nlp.con(along(offset, surface_normal), 0.0, np.inf)
         z_index += [start + col * rows + 2 for col in range(cols)]
 
     xs = ca.SX.sym("x", nx)
@@ -429,28 +463,31 @@ def add_path_constraints(nlp: NlpBuilder, tr: Transcription, model: PlanningMode
 def add_terminal_constraints(nlp: NlpBuilder, tr: Transcription, model: PlanningModel, *, normal_speed_min_mps: float,
                              normal_speed_max_mps: float, tangential_speed_max_mps: float,
                              terminal_body_rate_max_radps: float, terminal_thrust_min_n: float, fixed_yaw: bool,
-                             heading_constraint: bool) -> None:
-    """The perch at t = T, with R = R(q(T)) and b_x, b_z its first and third columns::
+                             heading_constraint: bool, surface_frame: np.ndarray = np.eye(3)) -> None:
+    """The perch at t = T, with R = R(q(T)), b_x, b_z its first and third columns and the surface's frame
+    ``R_S = (-n, u, v)`` (:mod:`perchbench.problem.surface`; the identity on the wall)::
 
         p(T) = perch point
-        b_z = (-1, 0, 0):  R[1, 2] = R[2, 2] = 0,  R[0, 2] <= -0.5
-        fixed_yaw:         b_x = +z: R[1, 0] = 0 (unless the heading constraint holds it), R[2, 0] >= 0.5
-        v_x(T) in [normal_speed_min_mps, normal_speed_max_mps]   (m/s)
-        |(v_y, v_z)(T)|^2 <= tangential_speed_max_mps^2
+        b_z = n:           u . b_z = v . b_z = 0,  -n . b_z <= -0.5   (wall: R[1, 2] = R[2, 2] = 0, R[0, 2] <= -0.5)
+        fixed_yaw:         b_x = v: u . b_x = 0 (unless the heading constraint holds it), v . b_x >= 0.5
+        -n . v(T) in [normal_speed_min_mps, normal_speed_max_mps]   (m/s)
+        |(u, v) . v(T)|^2 <= tangential_speed_max_mps^2
         |Omega(T)|^2 <= terminal_body_rate_max_radps^2
         sum_i T_i(T) >= terminal_thrust_min_n   (N; motor states, else the end command)
     """
+    into, u_axis, v_axis = (np.asarray(surface_frame, float)[:, k] for k in range(3))
     x_end = tr.end_state
     r_end = model.rotation(x_end[6:10])
+    b_x, b_z, vel = r_end[:, 0], r_end[:, 2], x_end[3:6]
     nlp.con(x_end[0:3] - nlp.target, 0, 0)
-    nlp.con(ca.vertcat(r_end[1, 2], r_end[2, 2]), 0, 0)  # b_z = (-1, 0, 0): two components ...
-    nlp.con(r_end[0, 2], -np.inf, -0.5)  # ... and the sign
+    nlp.con(ca.vertcat(along(b_z, u_axis), along(b_z, v_axis)), 0, 0)  # b_z = n: two components ...
+    nlp.con(along(b_z, into), -np.inf, -0.5)  # ... and the sign
     if fixed_yaw:
         if not heading_constraint:  # (else already imposed at the end)
-            nlp.con(r_end[1, 0], 0, 0)  # b_x . y = 0, so b_x = +-z ...
-        nlp.con(r_end[2, 0], 0.5, np.inf)  # ... = +z: R_P = [z, y, -x]
-    nlp.con(x_end[3], normal_speed_min_mps, normal_speed_max_mps)
-    nlp.con(ca.sumsqr(x_end[4:6]), -np.inf, tangential_speed_max_mps ** 2)
+            nlp.con(along(b_x, u_axis), 0, 0)  # b_x . u = 0, so b_x = +-v ...
+        nlp.con(along(b_x, v_axis), 0.5, np.inf)  # ... = +v: R_P = [v, u, n]
+    nlp.con(along(vel, into), normal_speed_min_mps, normal_speed_max_mps)
+    nlp.con(ca.sumsqr(ca.vertcat(along(vel, u_axis), along(vel, v_axis))), -np.inf, tangential_speed_max_mps ** 2)
     nlp.con(ca.sumsqr(x_end[10:13]), -np.inf, terminal_body_rate_max_radps ** 2)
     thr_end = x_end[13:17] if model.motor_states else tr.end_control
     nlp.con(ca.sum1(thr_end), terminal_thrust_min_n, np.inf)

@@ -26,7 +26,7 @@ import numpy as np
 
 from perchbench.config import NON_NEGATIVE, POSITIVE, Range, setting
 from perchbench.errors import UserInputError
-from perchbench.launches import Launch, Target
+from perchbench.problem.launches import Launch, Target
 from perchbench.planners.minsnap_duration import (
     BoundSettings,
     DurationSearch,
@@ -52,7 +52,7 @@ from perchbench.planners.minsnap_qp import (
 )
 from perchbench.planning import PlanFailed, Planner
 from perchbench.trajectory import PiecewisePolynomialTrajectory
-from perchbench.vehicle import Vehicle
+from perchbench.problem.vehicle import Vehicle
 
 __all__ = ["DEGREE", "N_COEFFS", "MinSnapPlanner", "PlanInfo", "derivative_factors", "derivative_row",
            "snap_cost", "snap_cost_matrix"]
@@ -181,20 +181,21 @@ class MinSnapPlanner(Planner):
         self._qp = MinSnapQP(self.layout, QPSettings(
             terminal_jerk_zero=bool(c["terminal_jerk_zero"]),
             samples_per_segment=int(c["constraint_samples_per_segment"]),
-            wall=bool(c["wall_constraint"]), wall_x_m=float(self.target.point_m[0]),
+            wall=bool(c["wall_constraint"]), surface_point_m=np.asarray(self.target.point_m, float),
+            surface_normal=self.target.normal,
             floor=bool(c["floor_constraint"]), floor_min_z_m=float(self.target.floor_z_m + c["floor_clearance_m"]),
             eps_abs=float(c["osqp_eps_abs"]), eps_rel=float(c["osqp_eps_rel"]), max_iter=int(c["osqp_max_iter"]),
             polish=bool(c["osqp_polish"]), check_termination=int(c["osqp_check_termination"]),
         ))
         v = self.vehicle
         self._limits = FeasibilityLimits.from_vehicle(v, float(c["feasibility_margin"]), float(c["feasibility_dt_s"]))
-        self._feasibility = FastFeasibility(self.layout, self._limits)
+        self._feasibility = FastFeasibility(self.layout, self._limits, math.radians(self.target.surface.yaw_deg))
         t_min, t_max = float(c["duration_min_s"]), float(c["duration_max_s"])
         self._bound = LowerBound(BoundSettings(
             use_toppra=bool(c["use_toppra"]), gridpoints=int(c["toppra_gridpoints"]),
             arclength_samples=int(c["toppra_arclength_samples"]), path=str(c["toppra_path"]),
             reference_duration_s=float(c["toppra_reference_duration_s"]), duration_min_s=t_min, duration_max_s=t_max,
-        ), 4 * self._limits.motor_hi_n, v.mass_kg, v.gravity_mps2)
+        ), 4 * self._limits.motor_hi_n, v.mass_kg, v.gravity_mps2, math.radians(self.target.surface.yaw_deg))
         self._search = DurationSearch(self._qp, self._feasibility.slack, SearchSettings(
             duration_min_s=t_min, duration_max_s=t_max, growth=float(c["search_growth"]),
             batch=int(c["search_batch"]), tolerance=float(c["duration_tolerance"]),
@@ -208,7 +209,8 @@ class MinSnapPlanner(Planner):
 
         a0 = g R e3 - g z (hover thrust along the launch thrust axis); j0 = g R (Omega x e3) (steady
         thrust, the launch body rates turning the thrust axis: zero for the paper's launches).
-        End: the perch point, (v_n, 0, 0), (-a_h, 0, -g).
+        End: the perch point, ``-v_n n`` (into the surface), ``a_h n - g z`` (the thrust along the outward
+        normal n); on the wall (v_n, 0, 0) and (-a_h, 0, -g).
         """
         g = self.vehicle.gravity_mps2
         r = np.asarray(launch.rotation, float)
@@ -221,8 +223,10 @@ class MinSnapPlanner(Planner):
         start[3] = g * (r[:, 0] * w[1] - r[:, 1] * w[0])  # g R (Omega x e3), Omega x e3 = (w_y, -w_x, 0)
         end = np.empty((END_ORDERS, 3))
         end[0] = self.target.point_m
-        end[1] = (self.config["normal_speed_mps"], 0.0, 0.0)
-        end[2] = (-self.config["horizontal_decel_mps2"], 0.0, -g)
+        n = self.target.normal
+        end[1] = self.config["normal_speed_mps"] * (0.0 - n)
+        end[2] = self.config["horizontal_decel_mps2"] * n
+        end[2, 2] -= g
         return start, end
 
     # ---------------------------------------------------------------- pieces, by launch
@@ -240,7 +244,7 @@ class MinSnapPlanner(Planner):
 
     def _trajectory(self, coef: np.ndarray, duration: float) -> PiecewisePolynomialTrajectory:
         """Normalised coefficients (n,) -> the plan in seconds."""
-        return self.layout.trajectory(coef, duration)
+        return self.layout.trajectory(coef, duration, math.radians(self.target.surface.yaw_deg))
 
     def _path_at(self, prob: _Problem):
         """t_ref -> the closed-form min-snap path of duration t_ref, as ``path(u, order)``: d^order p /
@@ -285,8 +289,9 @@ class MinSnapPlanner(Planner):
             for what, z in (("launch", start[0, 2]), ("perch point", end[0, 2])):
                 if z < floor:
                     raise PlanFailed(f"{what} z = {z:.3g} m is below floor + clearance = {floor:.3g} m")
-        if start[0, 0] >= self.target.point_m[0]:
-            raise PlanFailed(f"launch x = {start[0, 0]:.3g} m is not in front of the wall")
+        distance = float(self.target.distance_m(start[0]))
+        if distance <= 0.0:
+            raise PlanFailed(f"launch at {distance:.3g} m along the normal is not in front of the surface")
 
     def plan(self, launch: Launch) -> PiecewisePolynomialTrajectory:
         """The min-snap plan of the shortest feasible duration (see ``docs/minsnap.md``)."""

@@ -82,8 +82,12 @@ class LowerBound:
     The toppra constraint and algorithm objects are built once here; each bound only swaps the path.
     """
 
-    def __init__(self, settings: BoundSettings, collective_max_n: float, mass_kg: float, gravity_mps2: float):
+    def __init__(self, settings: BoundSettings, collective_max_n: float, mass_kg: float, gravity_mps2: float,
+                 yaw_rad: float = 0.0):
         self.settings = settings
+        self.yaw_rad = float(yaw_rad)
+        """The facets of the outer thrust polytope turn with the plans' heading, so that the bound of a problem
+        turned about z is the same bound."""
         self.accel_max_mps2 = collective_max_n / mass_kg + gravity_mps2
         self._toppra = None
         self._toppra_error = "toppra disabled (use_toppra = false)"
@@ -96,7 +100,11 @@ class LowerBound:
     def _setup_toppra(self, collective_max_n: float, mass_kg: float, gravity_mps2: float) -> tuple:
         toppra, abstract_path, seidel = toppra_modules()
         logging.getLogger("toppra").setLevel(logging.ERROR)  # its per-call warnings would flood a run
-        constraint = make_outer_thrust_constraint(toppra, facet_normals(), collective_max_n, mass_kg, gravity_mps2)
+        normals = facet_normals()
+        if self.yaw_rad != 0.0:
+            c, s = math.cos(self.yaw_rad), math.sin(self.yaw_rad)
+            normals = normals @ np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]])  # rows Rz(psi) n_i
+        constraint = make_outer_thrust_constraint(toppra, normals, collective_max_n, mass_kg, gravity_mps2)
         grid = np.linspace(0.0, 1.0, self.settings.gridpoints + 1)
         line = toppra.SplineInterpolator([0.0, 1.0], [[0.0, 0.0, 0.0], [1.0, 0.0, 0.0]])
         algo = toppra.algorithm.TOPPRA([constraint], line, gridpoints=grid, solver_wrapper="seidel")

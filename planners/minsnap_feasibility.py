@@ -3,7 +3,7 @@
 :class:`FastFeasibility` gives the same verdict as :func:`perchbench.feasibility.check_feasibility`
 (same sample times, same limits) as a *slack*: the smallest margin left over the samples, each limit's
 normalised by its range, >= 0 where the plan passes. The flatness map of :mod:`perchbench.flatness` is
-evaluated in closed form for yaw 0 (:func:`_rates`), with the exact dOmega/dt, and the motor thrusts
+evaluated in closed form for yaw 0 (:func:`_rates`; a constant heading is turned out of the flat outputs first), with the exact dOmega/dt, and the motor thrusts
 follow from the inverse dynamics (:func:`perchbench.model.equations.body_torque`) and the inverse allocation matrix.
 """
 
@@ -17,7 +17,7 @@ import numpy as np
 from perchbench.model import equations
 
 from perchbench.planners.minsnap_qp import N_COEFFS, SegmentLayout, _vander
-from perchbench.vehicle import Vehicle
+from perchbench.problem.vehicle import Vehicle
 
 SLACK_GUARD = 1e-5
 """The search accepts a duration when its slack is >= this (1e-5 of the thrust range, 65 uN for the
@@ -140,10 +140,14 @@ def _rates(f: np.ndarray, j: np.ndarray, s: np.ndarray):
 class FastFeasibility:
     """Feasibility slack of min-snap plans of one segment layout under fixed limits."""
 
-    def __init__(self, layout: SegmentLayout, limits: FeasibilityLimits):
+    def __init__(self, layout: SegmentLayout, limits: FeasibilityLimits, yaw_rad: float = 0.0):
         self.layout = layout
         self.limits = limits
         self._arange_cache = np.arange(1024, dtype=float)
+        c, s = math.cos(yaw_rad), math.sin(yaw_rad)
+        self._unyaw = None if yaw_rad == 0.0 else np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]])
+        """``Rz(-psi)``: the plans' constant heading ``psi`` turned out of f, j and s, so that the closed form
+        for yaw 0 (:func:`_rates`) gives their body rates (None for psi = 0)."""
 
     def slack(self, coef: np.ndarray, durations) -> np.ndarray:
         """Feasibility slack (K,) of K plans, normalised coefficients (K, n) at durations (K,) in s:
@@ -193,6 +197,8 @@ class FastFeasibility:
         rows = np.empty((9, total))
         for k, s, o, e in blocks:
             np.matmul(dmat[k, s], vt[:, o:e], out=rows[:, o:e])
+        if self._unyaw is not None:
+            rows = (self._unyaw @ rows.reshape(3, 3, total)).reshape(9, total)
         with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
             f_norm, w, w_dot = _rates(rows[0:3], rows[3:6], rows[6:9])
             wrench = np.empty((4, total))  # torque (3) and collective thrust T

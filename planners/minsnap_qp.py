@@ -7,7 +7,8 @@ Segment ``s`` lasts ``h_s = w_s T`` (fractions ``w_s`` summing to 1) and is writ
 * cost: ``int |snap|^2 dt = T^-7 sum_s w_s^-7 c_s^T Q c_s`` with ``Q_ij = i!/(i-4)! j!/(j-4)! / (i+j-7)``;
 * boundary rows: ``w^-k d^k p/dv^k = T^k d^k p/dt^k`` (the right-hand side is the only place T enters);
 * continuity rows (C^6): ``w_s^-k p_s^(k)(1) - w_(s+1)^-k p_(s+1)^(k)(0) = 0``, k = 0..6;
-* inequality rows: ``x(v_i) <= x_wall`` and ``z(v_i) >= floor_z + clearance`` at sample times.
+* inequality rows: the surface ``-n . p(v_i) <= -n . p*`` (on the wall ``x(v_i) <= x_wall``) and
+  ``z(v_i) >= floor_z + clearance`` at sample times.
 
 So P and A do not depend on T: :class:`MinSnapQP` builds the OSQP problem once and every solve only
 updates ``l`` and ``u`` (and warm-starts). The equality-constrained optimum is linear in the right-hand
@@ -132,11 +133,13 @@ class SegmentLayout:
         b[-1] = duration
         return b
 
-    def trajectory(self, coef: np.ndarray, duration: float) -> PiecewisePolynomialTrajectory:
-        """Normalised coefficients (n,) -> a trajectory in seconds: c_k / h_s^k with h_s = w_s T."""
+    def trajectory(self, coef: np.ndarray, duration: float, yaw_rad: float = 0.0) -> PiecewisePolynomialTrajectory:
+        """Normalised coefficients (n,) -> a trajectory in seconds: c_k / h_s^k with h_s = w_s T, at the
+        constant heading ``yaw_rad``."""
         c = coef.reshape(self.segments, 3, N_COEFFS)
         h = self.fractions * duration
-        return PiecewisePolynomialTrajectory(self.breaks(duration), c / h[:, None, None] ** np.arange(N_COEFFS))
+        yaw = None if yaw_rad == 0.0 else np.tile([[float(yaw_rad)]], (self.segments, 1))
+        return PiecewisePolynomialTrajectory(self.breaks(duration), c / h[:, None, None] ** np.arange(N_COEFFS), yaw)
 
 
 # ------------------------------------------------------------------------------------ the QP
@@ -148,14 +151,16 @@ class QPSettings:
         terminal_jerk_zero: also fix the end jerk to 0.
         samples_per_segment: inequality rows sit at ``samples_per_segment * S - 1`` interior,
             equally spaced normalised times (end excluded).
-        wall: add ``x <= wall_x_m`` rows; floor: add ``z >= floor_min_z_m`` rows (m).
+        wall: add the surface rows ``-n . p <= -n . p*`` (``surface_normal`` n, ``surface_point_m`` p*;
+            on the wall ``x <= x*``); floor: add ``z >= floor_min_z_m`` rows (m).
         eps_abs, eps_rel, max_iter, polish, check_termination: OSQP settings.
     """
 
     terminal_jerk_zero: bool
     samples_per_segment: int
     wall: bool
-    wall_x_m: float
+    surface_point_m: np.ndarray
+    surface_normal: np.ndarray
     floor: bool
     floor_min_z_m: float
     eps_abs: float
@@ -235,10 +240,15 @@ class MinSnapQP:
         for u in np.arange(1, ns * S) / (ns * S):
             s = min(int(np.searchsorted(layout.knots, u, side="right")) - 1, S - 1)
             v = (u - layout.knots[s]) / w[s]
-            if settings.wall:
+            if settings.wall:  # -n . p <= -n . p*, written with the normal's nonzero components only
                 r = np.zeros(n)
-                r[col(s, 0):col(s, 0) + n1] = derivative_row(v, 0)
-                g_rows.append(r), g_lo.append(-_OSQP_INF), g_hi.append(settings.wall_x_m)
+                into = 0.0 - np.asarray(settings.surface_normal, float)
+                bound = None
+                for axis in np.flatnonzero(into):
+                    r[col(s, axis):col(s, axis) + n1] = derivative_row(v, 0) * into[axis]
+                    term = into[axis] * float(settings.surface_point_m[axis])
+                    bound = term if bound is None else bound + term
+                g_rows.append(r), g_lo.append(-_OSQP_INF), g_hi.append(bound)
             if settings.floor:
                 r = np.zeros(n)
                 r[col(s, 2):col(s, 2) + n1] = derivative_row(v, 0)

@@ -48,7 +48,7 @@ import numpy as np
 from perchbench.command_limits import PlanningLimits, tighter, trained_limits
 from perchbench.config import POSITIVE, Range, setting
 from perchbench.errors import UserInputError
-from perchbench.launches import Launch
+from perchbench.problem.launches import Launch
 from perchbench.learning.policy_file import policy_vehicle, resolve_policy
 from perchbench.model import numpy_backend
 from perchbench.planning import PlanFailed, Planner
@@ -173,6 +173,11 @@ class RLPlanner(Planner):
 
     def __init__(self, vehicle, target, config=None):
         super().__init__(vehicle, target, config)
+        surface = target.surface
+        if (float(surface.incline_deg), float(surface.heading_deg) % 360.0) != (90.0, 180.0):
+            raise UserInputError(f"planner 'rl': the policies observe the wall facing -x they were trained on; surface "
+                                 f"'{surface.name}' has incline {surface.incline_deg:g} deg, heading "
+                                 f"{surface.heading_deg:g} deg; allowed: incline_deg = 90, heading_deg = 180 (the wall)")
         self._rollout_mode()
         resolve_policy(str(self.config["policy"]), vehicle, warn=False)  # a bad file fails before any work
         self._fallback_planner()  # a bad fallback policy or margin too

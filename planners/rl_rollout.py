@@ -4,7 +4,7 @@ kernels :func:`perchbench.kernels.rollout_one` and :func:`perchbench.kernels.cro
 The model step is :func:`perchbench.model.numba_backend.step_one` (the equations of
 :mod:`perchbench.model.equations`, Euler or RK4, R projected onto SO(3)); the policy is three linear
 layers with ReLU and ``T = T_min + (tanh z + 1)/2 (T_max - T_min)``; the episode ends by the rules of
-:mod:`perchbench.task` (contact when x crosses the wall, by default the aim point's x; floor, box, spin;
+:mod:`perchbench.problem.task` (contact when x crosses the wall, by default the aim point's x; floor, box, spin;
 timeout), and the crossing state is found inside the crossing step by secant iterations on the model.
 :func:`warm_up` compiles the kernels (seconds, the first time only; cached on disk) so that the
 planner's ``setup`` and not its first plan pays for it.
@@ -15,7 +15,7 @@ from __future__ import annotations
 import numpy as np
 
 from perchbench.kernels import crossing_one, rollout_one
-from perchbench.task import TRAINING_BOUNDS, Bounds, Outcome
+from perchbench.problem.task import TRAINING_BOUNDS, Bounds, Outcome
 
 
 class CompiledRollout:

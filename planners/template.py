@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from perchbench.config import POSITIVE, Range, setting
-from perchbench.launches import Launch
+from perchbench.problem.launches import Launch
 from perchbench.planning import PlanFailed, Planner
 from perchbench.trajectory import PiecewisePolynomialTrajectory, hermite_matrix
 

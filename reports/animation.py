@@ -15,6 +15,7 @@ from matplotlib.animation import FuncAnimation, PillowWriter  # noqa: E402
 
 from perchbench.errors import UserInputError  # noqa: E402
 from perchbench.results import read_flight  # noqa: E402
+from perchbench.problem.surface import WALL, Surface, load_surface  # noqa: F401
 from perchbench.rotations import from_quaternion  # noqa: E402
 
 ARM_M = 0.17
@@ -35,9 +36,11 @@ def find_flight(out_dir: Path, launch: int, planner: str | None = None, tracker:
     return wanted[0]
 
 
-def animate(flight_csv: Path, out_gif: Path, fps: int = 20, max_frames: int = 90, point=(0.0, 0.0, 0.0)) -> Path:
+def animate(flight_csv: Path, out_gif: Path, fps: int = 20, max_frames: int = 90, point=(0.0, 0.0, 0.0),
+            surface: Surface = WALL) -> Path:
     """Write ``out_gif``: the flight of ``flight_csv`` in real time where it has at most ``max_frames``
-    frames at ``fps``, faster otherwise; returns the path."""
+    frames at ``fps``, faster otherwise, with the perch ``surface`` through ``point`` (its plate, or a
+    square of the view's size); returns the path."""
     f = read_flight(flight_csv)
     t = f["t"]
     frames = np.unique(np.linspace(0, len(t) - 1, min(max_frames, max(2, int(t[-1] * fps) + 1))).astype(int))
@@ -53,15 +56,17 @@ def animate(flight_csv: Path, out_gif: Path, fps: int = 20, max_frames: int = 90
     ax = fig.add_subplot(projection="3d")
     lo = np.minimum(pos.min(0), ref.min(0)) - 0.25
     hi = np.maximum(pos.max(0), ref.max(0)) + 0.25
-    hi[0] = max(hi[0], point[0] + 0.1)
+    point = np.asarray(point, dtype=float)
+    lo, hi = np.minimum(lo, point - 0.1), np.maximum(hi, point + 0.1)
     span = (hi - lo).max()
     centre = (hi + lo) / 2
     ax.set_xlim(centre[0] - span / 2, centre[0] + span / 2)
     ax.set_ylim(centre[1] - span / 2, centre[1] + span / 2)
     ax.set_zlim(centre[2] - span / 2, centre[2] + span / 2)
-    yy, zz = np.meshgrid(np.linspace(centre[1] - span / 2, centre[1] + span / 2, 2),
-                         np.linspace(centre[2] - span / 2, centre[2] + span / 2, 2))
-    ax.plot_surface(np.full_like(yy, point[0]), yy, zz, alpha=0.12, color="gray")
+    half = np.array(surface.plate_size_m) / 2 if surface.plate_size_m is not None else np.full(2, span / 2)
+    su, sv = np.meshgrid(np.linspace(-half[0], half[0], 2), np.linspace(-half[1], half[1], 2))
+    plane = point + su[..., None] * surface.tangent_u + sv[..., None] * surface.tangent_v
+    ax.plot_surface(plane[..., 0], plane[..., 1], plane[..., 2], alpha=0.12, color="gray")
     ax.plot(ref[:, 0], ref[:, 1], ref[:, 2], "--", lw=0.8, color="tab:gray", label="plan")
     ax.scatter([point[0]], [point[1]], [point[2]], marker="*", s=80, color="red")
     ax.set_xlabel("x (m)")

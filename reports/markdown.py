@@ -81,8 +81,8 @@ def build_report(out_dir: str | Path) -> Path:
             f"{s.perched} of {s.n} perched (95 % Wilson interval of the success rate "
             f"{percent_interval(s.success_ci_low, s.success_ci_high)}).", "",
             "| | mean | SD |", "|---|---|---|",
-            f"| y-axis | {_with_unit(s.contact_y_mean_cm, ' cm')} | {_with_unit(s.contact_y_sd_cm, ' cm')} |",
-            f"| z-axis | {_with_unit(s.contact_z_mean_cm, ' cm')} | {_with_unit(s.contact_z_sd_cm, ' cm')} |",
+            f"| {s.in_plane_axes[0]}-axis | {_with_unit(s.contact_y_mean_cm, ' cm')} | {_with_unit(s.contact_y_sd_cm, ' cm')} |",
+            f"| {s.in_plane_axes[1]}-axis | {_with_unit(s.contact_z_mean_cm, ' cm')} | {_with_unit(s.contact_z_sd_cm, ' cm')} |",
             f"| pitch angle | {_with_unit(s.pitch_mean_deg, '°')} | {_with_unit(s.pitch_sd_deg, '°')} |", "",
         ]
     lines += ["The paper (RL planner + PD/geometric tracker, 50 launches, all perched):", "", PAPER_TABLE, ""]

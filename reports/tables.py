@@ -1,6 +1,7 @@
 """Summary statistics of a results table, per planner x tracker x scenario (the paper's Table I).
 
-Contact statistics (mean and SD of contact y, z in cm and pitch in degrees) are over the perched
+Contact statistics (mean and SD of the contact error along the surface's in-plane axes in cm: world y
+and z on the wall, u and v on any other surface; pitch in degrees) are over the perched
 flights, as in the paper's table where every flight perched; the success count says how many those
 are, with the 95 % Wilson interval of the success rate (``997/1000 [99.1, 99.9] %``). SD is the sample
 standard deviation (ddof = 1). Planning-time median and p95 are over every launch the planner was
@@ -35,6 +36,8 @@ class GroupSummary:
     tracking_rms_mean_cm: float
     success_ci_low: float = float("nan")
     success_ci_high: float = float("nan")
+    in_plane_axes: tuple[str, str] = ("y", "z")
+    """The axes of the ``contact_y``/``contact_z`` statistics: world y, z on the wall, else the surface's u, v."""
 
     @property
     def label(self) -> str:
@@ -78,13 +81,16 @@ def summarize(rows) -> list[GroupSummary]:
     out = []
     for (p, t, s), g in frame.groupby(["planner", "tracker", "scenario"], sort=False):
         ok = g[g["success"]]
+        on_wall = bool((g["surface"] == "wall").all())
+        axes = ("y", "z") if on_wall else ("u", "v")
+        first, second = (f"contact_{a}_cm" for a in axes)
         n, perched = len(g), len(ok)
         low, high = wilson_interval(perched, n)
         out.append(GroupSummary(
             planner=p, tracker=t, scenario=s, n=n, perched=perched,
             reasons={k: int(v) for k, v in g["reason"].value_counts(sort=False).items()},
-            contact_y_mean_cm=_mean(ok["contact_y_cm"]), contact_y_sd_cm=_sd(ok["contact_y_cm"]),
-            contact_z_mean_cm=_mean(ok["contact_z_cm"]), contact_z_sd_cm=_sd(ok["contact_z_cm"]),
+            contact_y_mean_cm=_mean(ok[first]), contact_y_sd_cm=_sd(ok[first]),
+            contact_z_mean_cm=_mean(ok[second]), contact_z_sd_cm=_sd(ok[second]), in_plane_axes=axes,
             pitch_mean_deg=_mean(ok["pitch_deg"]), pitch_sd_deg=_sd(ok["pitch_deg"]),
             contact_error_mean_cm=_mean(ok["contact_error_cm"]),
             plan_time_median_ms=float(g["plan_time_ms"].median()) if g["plan_time_ms"].notna().any() else float("nan"),
@@ -117,8 +123,9 @@ def _mean_sd_text(mean: float, sd: float) -> str:
 
 def summary_table(summaries: list[GroupSummary]) -> list[list[str]]:
     """Header + one row per group: the comparison table (terminal and Markdown)."""
-    header = ["planner", "tracker", "scenario", "perched [95 % CI]", "y mean ± SD (cm)", "z mean ± SD (cm)",
-              "pitch mean ± SD (deg)", "plan median / p95 (ms)", "feasible", "failures"]
+    axes = ("y", "z") if all(s.in_plane_axes == ("y", "z") for s in summaries) else ("u", "v")
+    header = ["planner", "tracker", "scenario", "perched [95 % CI]", f"{axes[0]} mean ± SD (cm)",
+              f"{axes[1]} mean ± SD (cm)", "pitch mean ± SD (deg)", "plan median / p95 (ms)", "feasible", "failures"]
     rows = [header]
     for s in summaries:
         failures = ", ".join(f"{k} {v}" for k, v in sorted(s.reasons.items()) if k != "perched") or "-"

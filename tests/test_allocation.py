@@ -5,7 +5,7 @@ import pytest
 
 from perchbench.allocation import PRIORITIES, motor_thrusts
 from perchbench.model import wrench
-from perchbench.vehicle import load_vehicle
+from perchbench.problem.vehicle import load_vehicle
 
 VEHICLE = load_vehicle("default")
 LO, HI = VEHICLE.thrust_min_n, VEHICLE.thrust_max_n

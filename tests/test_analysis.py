@@ -16,13 +16,13 @@ from perchbench.analysis.loops import AnalysisSettings
 from perchbench.analysis.margins import disk_margin_from_sensitivity, response_metrics, step_metrics
 from perchbench.cli import main
 from perchbench.errors import UserInputError
-from perchbench.launches import Launch, Target
+from perchbench.problem.launches import Launch, Target
 from perchbench.registry import tracker_class
 from perchbench.rotations import axis_angle
-from perchbench.scenario import load_scenario
+from perchbench.problem.scenario import load_scenario
 from perchbench.simulation import SimulationConfig, fly
 from perchbench.trajectory import PiecewisePolynomialTrajectory
-from perchbench.vehicle import load_vehicle
+from perchbench.problem.vehicle import load_vehicle
 
 OMEGA = np.logspace(-2, 4, 2000)
 

@@ -14,9 +14,9 @@ from perchbench.cli import main
 from perchbench.model import State, step
 from perchbench.errors import PlanFailed, UserInputError
 from perchbench.feasibility import check_feasibility
-from perchbench.launches import load_launch_set
+from perchbench.problem.launches import load_launch_set
 from perchbench.rotations import attitude_error_deg, from_quaternion
-from perchbench.vehicle import Vehicle, load_vehicle
+from perchbench.problem.vehicle import Vehicle, load_vehicle
 from perchbench.planners.collocation import CollocationPlanner
 
 REPLAY_DT_S = 0.001

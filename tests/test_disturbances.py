@@ -6,11 +6,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from perchbench.launches import Launch, Target, load_launch_set
-from perchbench.scenario import Scenario, load_scenario
+from perchbench.problem.launches import Launch, Target, load_launch_set
+from perchbench.problem.scenario import Scenario, load_scenario
 from perchbench.simulation import fly
 from perchbench.trajectory import PiecewisePolynomialTrajectory
-from perchbench.vehicle import load_vehicle
+from perchbench.problem.vehicle import load_vehicle
 from perchbench.trackers.pd_geometric import PDGeometricTracker
 from perchbench.trackers.template import OpenLoopTracker
 

@@ -11,7 +11,7 @@ from perchbench.errors import UserInputError
 from perchbench.learning.env import PLANT_RANGES, EnvConfig, PerchEnv
 from perchbench.learning.train import eval_plants
 from perchbench.rotations import project_to_so3
-from perchbench.vehicle import load_vehicle
+from perchbench.problem.vehicle import load_vehicle
 
 torch.set_num_threads(1)
 
@@ -229,7 +229,7 @@ def test_the_robust_training_config_covers_the_mismatch_preset():
 
     import perchbench.learning.train as train_module
     from perchbench.learning.train import load_config
-    from perchbench.scenario import load_scenario
+    from perchbench.problem.scenario import load_scenario
 
     env_cfg, _, _ = load_config(Path(train_module.__file__).with_name("train_robust.toml"))
     assert env_cfg.domain_randomization and env_cfg.has_action_limits

@@ -10,7 +10,7 @@ from scipy.integrate import solve_ivp
 
 from perchbench.model import STATE_SIZE, State, derivative, step, wrench
 from perchbench.rotations import axis_angle, expm_so3, hat
-from perchbench.vehicle import Vehicle, load_vehicle
+from perchbench.problem.vehicle import Vehicle, load_vehicle
 
 G = np.array([0.0, 0.0, -9.81])
 RNG = np.random.Generator(np.random.PCG64(7))

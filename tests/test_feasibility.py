@@ -10,7 +10,7 @@ import pytest
 
 from perchbench.feasibility import check_feasibility
 from perchbench.trajectory import PiecewisePolynomialTrajectory
-from perchbench.vehicle import load_vehicle
+from perchbench.problem.vehicle import load_vehicle
 
 G = 9.81
 
@@ -128,7 +128,7 @@ def test_a_plan_with_its_own_inputs_is_checked_on_them():
     """An rl rollout carries its thrust and body rates: the check uses them (motor thrusts back from
     A^-1 [J dOmega + Omega x J Omega; T]), which stay within the motor limits the policy was squashed
     into, instead of flatness of the Hermite interpolant (hundreds of newtons)."""
-    from perchbench.launches import Target, load_launch_set
+    from perchbench.problem.launches import Target, load_launch_set
     from perchbench.planners.rl import RLPlanner
 
     vehicle = load_vehicle("default")

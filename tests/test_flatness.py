@@ -10,7 +10,7 @@ from perchbench.model import State, step
 from perchbench.flatness import attitude_and_rates, flat_state
 from perchbench.rotations import axis_angle, perch_attitude, pitch_deg, rotation_angle, vee
 from perchbench.trajectory import FlatOutput, PiecewisePolynomialTrajectory
-from perchbench.vehicle import load_vehicle
+from perchbench.problem.vehicle import load_vehicle
 
 G = 9.81
 

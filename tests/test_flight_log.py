@@ -8,12 +8,12 @@ import numpy as np
 import pytest
 
 from perchbench.model import State, step
-from perchbench.launches import load_launch_set
+from perchbench.problem.launches import load_launch_set
 from perchbench.results import FLIGHT_COLUMNS, read_flight, write_flight
 from perchbench.rotations import from_quaternion, to_quaternion
-from perchbench.scenario import load_scenario
+from perchbench.problem.scenario import load_scenario
 from perchbench.simulation import SimulationConfig, fly
-from perchbench.vehicle import load_vehicle
+from perchbench.problem.vehicle import load_vehicle
 from perchbench.planners.minsnap import MinSnapPlanner
 from perchbench.trackers.pd_geometric import PDGeometricTracker
 

@@ -14,10 +14,10 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from perchbench.errors import UserInputError
-from perchbench.launches import load_launch_set
+from perchbench.problem.launches import load_launch_set
 from perchbench.results_schema import read_config, read_results
-from perchbench.scenario import load_scenario
-from perchbench.vehicle import load_vehicle
+from perchbench.problem.scenario import load_scenario
+from perchbench.problem.vehicle import load_vehicle
 
 pytestmark = pytest.mark.slow
 

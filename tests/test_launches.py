@@ -7,10 +7,10 @@ import numpy as np
 import pytest
 
 from perchbench.errors import UserInputError
-from perchbench.launches import LaunchSet, Target, launch_set_presets, load_launch_set
+from perchbench.problem.launches import LaunchSet, Target, launch_set_presets, load_launch_set
 from perchbench.rotations import to_quaternion
-from perchbench.scenario import load_scenario, scenario_presets
-from perchbench.vehicle import load_vehicle
+from perchbench.problem.scenario import load_scenario, scenario_presets
+from perchbench.problem.vehicle import load_vehicle
 
 GOOD = """
 name = "mine"
@@ -202,7 +202,6 @@ def test_unknown_keys(tmp_path, old, new, culprit):
     ("tilt_max_deg = 10.0", "tilt_max_deg = -1.0", "tilt_max_deg"),
     ("tilt_max_deg = 10.0", "tilt_max_deg = 95.0", "tilt_max_deg"),
     ("tilt_max_deg = 10.0", 'tilt_max_deg = "steep"', "tilt_max_deg"),
-    ("point = [0.0, 0.3, 1.0]", "point = [0.5, 0.3, 1.0]", "wall"),  # target off the wall
     ("floor_z = -0.2", "floor_z = 1.5", "floor"),  # launches below the floor
 ])
 def test_bad_values(tmp_path, old, new, word):

@@ -11,14 +11,14 @@ import torch
 from perchbench.model import State, step
 from perchbench.errors import UserInputError
 from perchbench.learning import env as tenv
-from perchbench import task
+from perchbench.problem import task
 from perchbench.learning import numpy_policy as npol
 from perchbench.learning.env import EnvConfig, PerchEnv
 from perchbench.learning.networks import Actor
 from perchbench.learning.policy_file import check_vehicle, load_policy, save_policy
 from perchbench.learning.train import TrainConfig, Trainer, eval_states, evaluate
 from perchbench.rotations import project_to_so3
-from perchbench.vehicle import load_vehicle
+from perchbench.problem.vehicle import load_vehicle
 
 torch.set_num_threads(1)
 
@@ -34,8 +34,8 @@ def _random_states(n, seed):
 @pytest.mark.parametrize("motor_lag", [0.0, 0.03])
 def test_compiled_transition_follows_the_model_and_the_task_rules(integrator, motor_lag):
     """The compiled transition on states that reach every outcome: next states are perchbench.model.step's
-    (to 1e-10; a non-finite step keeps its state), outcomes those of perchbench.task.classify_step (plus the
-    time limit) and success that of perchbench.task.judge_contact with the SuccessCriteria defaults, on the
+    (to 1e-10; a non-finite step keeps its state), outcomes those of perchbench.problem.task.classify_step (plus the
+    time limit) and success that of perchbench.problem.task.judge_contact with the SuccessCriteria defaults, on the
     state interpolated to the wall."""
     from perchbench.metrics import SuccessCriteria
 

@@ -13,8 +13,8 @@ from scipy.integrate import quad
 from perchbench.errors import PlanFailed, UserInputError
 from perchbench.feasibility import check_feasibility
 from perchbench.flatness import flat_state
-from perchbench.launches import Launch, Target, load_launch_set
-from perchbench.vehicle import Vehicle, load_vehicle
+from perchbench.problem.launches import Launch, Target, load_launch_set
+from perchbench.problem.vehicle import Vehicle, load_vehicle
 from perchbench.planners.minsnap import MinSnapPlanner, snap_cost
 
 G = 9.81

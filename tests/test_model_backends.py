@@ -13,12 +13,12 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from perchbench import task
+from perchbench.problem import task
 from perchbench.model import equations, numba_backend, numpy_backend
 from perchbench.model import casadi_backend
 from perchbench.model.compile import compiled, is_cached, source_digest
 from perchbench.rotations import project_to_so3, to_quaternion
-from perchbench.vehicle import Vehicle, load_vehicle
+from perchbench.problem.vehicle import Vehicle, load_vehicle
 
 N = 40
 

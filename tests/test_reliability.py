@@ -302,7 +302,6 @@ FILES = {  # (flag, content: str or bytes, needle)
     "launches behind the wall": ("launches", "[launches]\nposition_min = [-1, -0.5, -0.5]\n"
                                  "position_max = [0.2, 0.5, 0.5]\n", "in front of the wall"),
     "launches floor above perch": ("launches", LAUNCHES + "[target]\nfloor_z = 0.5\n", "must lie below the perch point"),
-    "launches target off the wall": ("launches", LAUNCHES + "[target]\npoint = [0.5, 0, 0]\n", "on the wall"),
     "launches tilt 90": ("launches", LAUNCHES + "tilt_max_deg = 90.0\n", "tilt_max_deg"),
     "launches tilt negative": ("launches", LAUNCHES + "tilt_max_deg = -1.0\n", "tilt_max_deg"),
     "launches velocity short": ("launches", LAUNCHES + "velocity_min = [0, 0]\n", "velocity_min"),

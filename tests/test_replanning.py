@@ -15,17 +15,17 @@ import numpy as np
 import pytest
 
 from perchbench.cli import main
-from perchbench.launches import load_launch_set
+from perchbench.problem.launches import load_launch_set
 from perchbench.model import State
 from perchbench.planning import PlanFailed, Planner
 from perchbench.registry import planner_class, tracker_class
 from perchbench.replanning import (ReplanSettings, Replanner, parse_latency, predicted_state,
                                    reference_kinematics, reference_state)
 from perchbench.results import TIMING_COLUMNS, read_flight, read_results
-from perchbench.scenario import load_scenario
+from perchbench.problem.scenario import load_scenario
 from perchbench.simulation import SimulationConfig, fly
 from perchbench.trajectory import ShiftedTrajectory
-from perchbench.vehicle import load_vehicle
+from perchbench.problem.vehicle import load_vehicle
 from perchbench.errors import UserInputError
 from run_helpers import kill_after_lines
 
@@ -134,7 +134,7 @@ def test_a_replan_from_the_reference_reproduces_the_remainder(name, config, tol_
 
 def test_the_default_replan_plans_from_the_state_as_from_a_launch():
     """A planner that does not override ``replan`` (the template) replans without extra code."""
-    from perchbench.launches import Launch
+    from perchbench.problem.launches import Launch
 
     planner = _setup("template")
     plan = ShiftedTrajectory(planner.plan(LAUNCHES.generate(1, 11)[0]), 0.0)
@@ -296,7 +296,7 @@ def _fly_with(plan_function, settings: ReplanSettings | None, n: int = 2, scenar
     plans = [minsnap.plan(la) for la in launches]
     sc = load_scenario(scenario)
     replanner = (None if settings is None else
-                 Replanner(settings, plan_function, VEHICLE, float(TARGET.point_m[0]), clock=clock,
+                 Replanner(settings, plan_function, VEHICLE, TARGET, clock=clock,
                            planner_stop_time_s=planner_stop_time_s))
     tr = tracker_class(tracker)(VEHICLE, TARGET)
     res = fly(tr, sc.plant_vehicle(VEHICLE), sc, TARGET, plans, launches, SimulationConfig(), record=record,

@@ -18,12 +18,12 @@ import pytest
 from perchbench.cli import RETIME_METHODS as CLI_METHODS
 from perchbench.cli import main
 from perchbench.errors import PlanFailed, UserInputError
-from perchbench.launches import Launch, load_launch_set
+from perchbench.problem.launches import Launch, load_launch_set
 from perchbench.results import read_results
 from perchbench.retime import RETIME_METHODS, RetimeConfig, retime_toppra
 from perchbench.rotations import rotation_angle
 from perchbench.trajectory import PiecewisePolynomialTrajectory, SampledTrajectory
-from perchbench.vehicle import load_vehicle
+from perchbench.problem.vehicle import load_vehicle
 from perchbench.planners.minsnap import MinSnapPlanner
 
 G = 9.81

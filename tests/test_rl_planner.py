@@ -11,11 +11,11 @@ import pytest
 from perchbench.cli import main
 from perchbench.config import load_settings_file
 from perchbench.errors import PlanFailed, UserInputError
-from perchbench.launches import load_launch_set
+from perchbench.problem.launches import load_launch_set
 from perchbench.learning.policy_file import load_policy, save_policy
 from perchbench.rotations import pitch_deg
 from perchbench.trajectory import SampledTrajectory
-from perchbench.vehicle import load_vehicle
+from perchbench.problem.vehicle import load_vehicle
 from perchbench.learning.policy_file import SHIPPED_POLICY
 from perchbench.planners.rl import RLPlanner
 
@@ -532,7 +532,7 @@ def test_a_rollout_within_the_aim_tolerance_is_not_re_aimed():
 
 
 def test_planning_imports_no_torch():
-    code = ("import sys; from perchbench.launches import load_launch_set; from perchbench.vehicle import load_vehicle;"
+    code = ("import sys; from perchbench.problem.launches import load_launch_set; from perchbench.problem.vehicle import load_vehicle;"
             "from perchbench.planners.rl import RLPlanner; import perchbench.trackers.policy; ls = load_launch_set('paper');"
             "p = RLPlanner(load_vehicle('default'), ls.target); p.setup(); p.plan(ls.generate(1, 3)[0]);"
             "assert 'torch' not in sys.modules, 'torch imported'")
@@ -647,10 +647,10 @@ def test_rl_trajectory_carries_the_rollout_heading():
     """The rl plan's yaw is the rollout's heading (``thrust_axis_heading``, unwrapped), so the tracker's
     R_c and R_P turn the way the policy turns (it turns through up to ~180 deg of heading while it flips;
     a yaw-0 reference made the tracker flip the other way)."""
-    from perchbench.launches import Target
+    from perchbench.problem.launches import Target
     from perchbench.registry import planner_class
     from perchbench.rotations import rotation_angle, rotation_from_thrust_axis, thrust_axis_heading
-    from perchbench.vehicle import load_vehicle
+    from perchbench.problem.vehicle import load_vehicle
 
     planner = planner_class("rl")(load_vehicle("default"), Target.default(), None)
     turned = 0.0

@@ -9,7 +9,7 @@ import pytest
 
 from perchbench.cli import main
 from perchbench.errors import UserInputError
-from perchbench.scenario import load_scenario
+from perchbench.problem.scenario import load_scenario
 from perchbench.sweep import SWEEP_PARAMS, parse_param, setting_overrides, sweep_scenarios
 
 

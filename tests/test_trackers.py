@@ -19,12 +19,12 @@ import pytest
 
 from perchbench.model import State
 from perchbench.flatness import flat_state
-from perchbench.launches import Launch, Target
+from perchbench.problem.launches import Launch, Target
 from perchbench.rotations import pitch_deg
-from perchbench.scenario import Scenario
+from perchbench.problem.scenario import Scenario
 from perchbench.simulation import SimulationConfig, fly
 from perchbench.trajectory import PiecewisePolynomialTrajectory, SampledTrajectory
-from perchbench.vehicle import load_vehicle
+from perchbench.problem.vehicle import load_vehicle
 from perchbench.trackers.pd_geometric import PDGeometricTracker
 from perchbench.trackers.se3 import SE3Tracker
 

@@ -1,4 +1,4 @@
-"""Tests of perchbench.vehicle: presets, TOML files, validation messages, the allocation matrix."""
+"""Tests of perchbench.problem.vehicle: presets, TOML files, validation messages, the allocation matrix."""
 
 from __future__ import annotations
 
@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from perchbench.errors import UserInputError
-from perchbench.vehicle import Vehicle, load_vehicle, vehicle_from_dict, vehicle_presets
+from perchbench.problem.vehicle import Vehicle, load_vehicle, vehicle_from_dict, vehicle_presets
 
 DEFAULT_FIELDS = {
     "mass_kg": 1.0,

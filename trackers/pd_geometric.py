@@ -18,15 +18,15 @@ counts thrust along body -z). Here ``a_c`` is the desired acceleration of the ce
 ``rotation_from_thrust_axis`` is the paper's ``e_y = (-sin psi, cos psi, 0)``, ``b_xc = e_y x b_zc /|.|``,
 ``b_yc = b_zc x b_xc``.
 
-**Stage switch (eq. switching_condition)**: with ``d_x = x*_x - x_x`` the distance to the wall along
-x, a flight switches from stage II to stage III at the first tick with ``d_x < epsilon_m`` and stays in
+**Stage switch (eq. switching_condition)**: with ``d = n . (x - x*)`` the distance to the surface along
+its outward normal n (on the wall ``x*_x - x_x``), a flight switches from stage II to stage III at the first tick with ``d < epsilon_m`` and stays in
 stage III. In stage III ``R_c = R_P = perch_attitude(psi_ref)`` and ``Omega_ref = 0`` (with
 ``perch_rate_feedforward``: the plan's rotation moved to end at ``R_P``, with its rates, until the
 plan's end, the move taken gradually with ``perch_turn = "blend"``; ``perchbench/staged_tracking.py``);
 the position
 loop still sets the thrust, with ``perch_thrust = "projected"`` (default) as the part of ``f`` along
-the body's thrust axis, ``T_c = max(f . R e3, 0)``: the perched axis ``b_z = -x`` cannot push towards
-the wall, and a vehicle short of it then coasts on instead of being driven back by ``|f|``. With
+the body's thrust axis, ``T_c = max(f . R e3, 0)``: the perched axis ``b_z = n`` cannot push towards
+the surface, and a vehicle short of it then coasts on instead of being driven back by ``|f|``. With
 ``"norm"`` stage III keeps the paper's ``T_c = m |a_c - g|``.
 
 **Attitude control, outer P loop**::
@@ -86,7 +86,7 @@ import numpy as np
 from perchbench.config import NON_NEGATIVE, POSITIVE, setting
 from perchbench.model import State, numpy_backend
 from perchbench.errors import UserInputError
-from perchbench.launches import Target
+from perchbench.problem.launches import Target
 from perchbench.rotations import tilt_to_thrust_axis, vee
 from perchbench.staged_tracking import (
     StagedReferenceTracker,
@@ -97,7 +97,7 @@ from perchbench.staged_tracking import (
     thrust_attitude,
     transpose,
 )
-from perchbench.vehicle import Vehicle
+from perchbench.problem.vehicle import Vehicle
 
 
 @dataclass(frozen=True)
@@ -214,8 +214,8 @@ class PDGeometricTracker(StagedReferenceTracker):
         # stage II -> III
         perch = self._update_stage(x, t_s)
         if np.any(perch):
-            r_p = (tilt_to_thrust_axis(r_ref, np.broadcast_to([-1.0, 0.0, 0.0], f.shape)) if self.attitude_from_plan
-                   else perch_attitudes(yaw_ref))
+            r_p = (tilt_to_thrust_axis(r_ref, np.broadcast_to(self.target.normal, f.shape)) if self.attitude_from_plan
+                   else perch_attitudes(yaw_ref, self.target.normal))
             r_p, keep, perch_omega, perch_dw = self.perch_reference(t_s, r_p, plan_omega)
             keep = keep[:, None]
             r_c = np.where(perch[:, None, None], r_p, r_c)

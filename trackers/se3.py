@@ -31,7 +31,8 @@ flatness rates instead: the rates of ``R_ref`` in the ``R_ref`` frame. With
 the reference's world angular velocity in the current body frame (see ``trackers/pd_geometric.py``).
 
 **Stage III** (the paper's eq. switching_condition, shared with ``pd-geometric``): at the first tick
-where ``x*_x - x_x < epsilon_m`` a flight switches to ``R_d = R_P = perch_attitude(psi_d)``,
+where the distance along the surface normal ``n . (x - x*) < epsilon_m`` (on the wall ``x*_x - x_x``) a
+flight switches to ``R_d = R_P``, thrust axis along n with heading ``psi_d``,
 ``Omega_d = dOmega_d = 0`` (with ``perch_rate_feedforward``: the plan's rotation moved to end at ``R_P``
 and its rates, until the plan's end, the move taken gradually with ``perch_turn = "blend"``;
 ``perchbench/staged_tracking.py``) and stays there; the position
@@ -50,7 +51,7 @@ import numpy as np
 
 from perchbench.config import NON_NEGATIVE, POSITIVE, setting
 from perchbench.model import State, numpy_backend
-from perchbench.launches import Target
+from perchbench.problem.launches import Target
 from perchbench.rotations import vee
 from perchbench.staged_tracking import (
     StagedReferenceTracker,
@@ -61,7 +62,7 @@ from perchbench.staged_tracking import (
     thrust_attitude,
     transpose,
 )
-from perchbench.vehicle import Vehicle
+from perchbench.problem.vehicle import Vehicle
 
 
 @dataclass(frozen=True)
@@ -132,7 +133,7 @@ class SE3Tracker(StagedReferenceTracker):
         # stage II -> III
         perch = self._update_stage(x, t_s)
         if np.any(perch):
-            r_p, keep, perch_omega, perch_domega = self.perch_reference(t_s, perch_attitudes(yaw_d), plan_omega)
+            r_p, keep, perch_omega, perch_domega = self.perch_reference(t_s, perch_attitudes(yaw_d, self.target.normal), plan_omega)
             keep = keep[:, None]
             r_d = np.where(perch[:, None, None], r_p, r_d)
             omega_d = np.where(perch[:, None], perch_omega, omega_d)

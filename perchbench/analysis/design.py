@@ -42,8 +42,8 @@ from perchbench.analysis.loops import AnalysisSettings, LoopContext, pd_geometri
 from perchbench.analysis.margins import LoopMargins, loop_margins
 from perchbench.config import merge_config
 from perchbench.errors import UserInputError
-from perchbench.scenario import Scenario
-from perchbench.vehicle import Vehicle
+from perchbench.problem.scenario import Scenario
+from perchbench.problem.vehicle import Vehicle
 
 
 @dataclass(frozen=True)
@@ -236,7 +236,7 @@ def designed_gains(config: dict[str, Any], vehicle: Vehicle) -> dict[str, list[f
     config's ``[design]`` targets and ``design_scenario`` on ``vehicle`` (the vehicle the tracker is built
     for). A pure function of those inputs, memoised per process, so a run's workers design once each
     (~1-3 s) rather than once per task."""
-    from perchbench.scenario import load_scenario
+    from perchbench.problem.scenario import load_scenario
 
     targets = DesignTargets.from_overrides(config.get("design"))
     k_d = tuple(float(v) for v in np.broadcast_to(np.asarray(config["k_d"], dtype=float), (3,)))

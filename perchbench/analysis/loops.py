@@ -68,8 +68,8 @@ import numpy as np
 
 from perchbench.config import merge_config
 from perchbench.errors import UserInputError
-from perchbench.scenario import Scenario
-from perchbench.vehicle import Vehicle
+from perchbench.problem.scenario import Scenario
+from perchbench.problem.vehicle import Vehicle
 
 BODY_AXES = ("roll", "pitch", "yaw")
 WORLD_AXES = ("x", "y", "z")

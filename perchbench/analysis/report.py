@@ -22,10 +22,10 @@ from perchbench.analysis.loops import AnalysisSettings, Loop, LoopContext, track
 from perchbench.analysis.margins import LoopMargins, loop_margins
 from perchbench.errors import UserInputError
 from perchbench.results import check_output_folder
-from perchbench.launches import Target
+from perchbench.problem.launches import Target
 from perchbench.registry import tracker_class
-from perchbench.scenario import load_scenario
-from perchbench.vehicle import load_vehicle
+from perchbench.problem.scenario import load_scenario
+from perchbench.problem.vehicle import load_vehicle
 
 
 def _num(v: float, digits: int = 1) -> str:

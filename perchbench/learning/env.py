@@ -3,13 +3,13 @@
 **Physics.** Every vehicle steps through the model of :mod:`perchbench.model` (the equations of
 :mod:`perchbench.model.equations`, RK4 or Euler, R projected onto SO(3)), compiled with the reward and
 the episode ends into one parallel loop over the batch (:mod:`perchbench.learning.env_kernel`); the
-task's rules (observation, outcomes, success, box) are those of :mod:`perchbench.task`.
+task's rules (observation, outcomes, success, box) are those of :mod:`perchbench.problem.task`.
 
-**Observation** (18 numbers, :func:`perchbench.task.observation`): position
+**Observation** (18 numbers, :func:`perchbench.problem.task.observation`): position
 relative to the perch point (m, / 1), velocity (m/s, / 2), R row-major (9), body rates (rad/s, / 10).
 
 **Action.** The actor outputs a Gaussian over ``z`` (4,); the motor thrusts are
-``T_i = T_min + (tanh(z_i) + 1) / 2 (T_max - T_min)`` (:func:`perchbench.task.thrust_from_action`) (a squashed Gaussian mapped into the motor limits).
+``T_i = T_min + (tanh(z_i) + 1) / 2 (T_max - T_min)`` (:func:`perchbench.problem.task.thrust_from_action`) (a squashed Gaussian mapped into the motor limits).
 Log-likelihoods are taken over ``z``; the tanh Jacobian cancels in every ratio pi/mu.
 
 **Reward** per step (the paper's, Section III), with ``d_x = max(0, -x)`` the distance to the wall::
@@ -31,13 +31,13 @@ step a direct signal, which is what lets training succeed in minutes on two CPU 
 
 Terminal terms (additions to the paper, each for a reason):
 
-* ``contact`` (x crosses 0; the state is interpolated to the wall like ``perchbench.contact``):
+* ``contact`` (x crosses 0; the state is interpolated to the wall like ``perchbench.problem.contact``):
   ``+contact_bonus`` minus penalties on the contact error (``k_e min(e / 0.1, 3)``), the
   thrust-axis error (``k_att att / 0.35``, not saturated so that it pulls from any attitude), the
   deviation of the normal speed from
   ``target_normal_speed_mps`` (``k_vn min(|v_n - v*|, 2)``), the tangential speed and the body rates,
   plus ``success_bonus`` (0 by default) when the contact meets the success criteria of
-  ``perchbench.task.judge_contact``: the graded terms pull towards a good contact, the bonus makes the
+  ``perchbench.problem.task.judge_contact``: the graded terms pull towards a good contact, the bonus makes the
   criteria themselves worth reaching (a contact 9 degrees short of upright otherwise earns almost
   as much as a perfect one).
   Without it the reward has no notion of perching (the paper's running cost alone is minimised by any
@@ -78,13 +78,13 @@ from perchbench.config import merge_config
 from perchbench.errors import UserInputError
 from perchbench.kernels import TransitionOutputs, TransitionWork, launch_states, restart_episodes
 from perchbench.learning import env_kernel
-from perchbench.task import OBS_SIZE, TRAINING_BOUNDS, Outcome  # noqa: F401 (OBS_SIZE: the networks read it here)
-from perchbench.task import observation as task_observation
-from perchbench.vehicle import Vehicle
+from perchbench.problem.task import OBS_SIZE, TRAINING_BOUNDS, Outcome  # noqa: F401 (OBS_SIZE: the networks read it here)
+from perchbench.problem.task import observation as task_observation
+from perchbench.problem.vehicle import Vehicle
 
 ACT_SIZE = 4
 OUTCOMES = tuple(outcome.label for outcome in Outcome)
-"""Outcome names by code (:class:`perchbench.task.Outcome`)."""
+"""Outcome names by code (:class:`perchbench.problem.task.Outcome`)."""
 
 RANGE_LIMITS = {"mass_scale_range": lambda v: v > 0, "inertia_scale_range": lambda v: v > 0,
                 "motor_time_constant_range_s": lambda v: v >= 0, "actuation_delay_range_s": lambda v: v >= 0,
@@ -185,7 +185,7 @@ class EnvConfig:
 # ------------------------------------------------------------------------------ observation, action
 def action_from_thrust(thrust_n: float, thrust_min: float, thrust_max: float) -> float:
     """The pre-squash action that gives ``thrust_n`` per motor (inverse of
-    :func:`perchbench.task.thrust_from_action`)."""
+    :func:`perchbench.problem.task.thrust_from_action`)."""
     u = 2.0 * (thrust_n - thrust_min) / (thrust_max - thrust_min) - 1.0
     return math.atanh(max(-0.999, min(0.999, u)))
 

@@ -4,7 +4,7 @@ named parameters it reads.
 The kernel computes ``PerchEnv.transition`` vehicle by vehicle (``numba.prange`` over N, float64
 inside whatever the tensors' dtype): the motor thrusts from the pre-squash action, the model step of
 :mod:`perchbench.model.numba_backend` on each vehicle's plant, the reward, the contact terms, the success
-rules and the outcome codes of :mod:`perchbench.task`.
+rules and the outcome codes of :mod:`perchbench.problem.task`.
 """
 
 from __future__ import annotations
@@ -13,7 +13,7 @@ from typing import NamedTuple
 
 from perchbench.kernels import AVAILABLE, transition_kernel
 from perchbench.metrics import SuccessCriteria
-from perchbench.task import Bounds
+from perchbench.problem.task import Bounds
 
 
 class EnvParameters(NamedTuple):

@@ -9,9 +9,9 @@ import math
 import numpy as np
 import torch
 
-from perchbench.launches import load_launch_set
+from perchbench.problem.launches import load_launch_set
 from perchbench.learning.env import OUTCOMES, EnvConfig, PerchEnv
-from perchbench.task import observation
+from perchbench.problem.task import observation
 from perchbench.learning.networks import Actor
 
 

@@ -25,7 +25,7 @@ from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, VectorEnv
 
 from perchbench.learning.env import ACT_SIZE, OBS_SIZE, OUTCOMES, EnvConfig, PerchEnv
-from perchbench.vehicle import load_vehicle
+from perchbench.problem.vehicle import load_vehicle
 
 ENV_ID = "perchbench/Perch-v0"
 TIMEOUT = OUTCOMES.index("timeout")

@@ -1,6 +1,6 @@
 """The actor's deterministic forward pass in numpy (no torch import), for planning and the policy tracker.
 
-It uses the task's observation (:func:`perchbench.task.observation`) and the tanh-squashed action mapped
+It uses the task's observation (:func:`perchbench.problem.task.observation`) and the tanh-squashed action mapped
 into the motor limits and :mod:`perchbench.learning.networks` (three linear layers with ReLU between them);
 ``tests/test_learning_env.py`` checks numpy against torch to 1e-6.
 """
@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from perchbench.task import observation, thrust_from_action
+from perchbench.problem.task import observation, thrust_from_action
 
 
 class NumpyPolicy:

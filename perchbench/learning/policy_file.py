@@ -31,8 +31,8 @@ import numpy as np
 
 from perchbench.errors import UserInputError
 from perchbench.learning.numpy_policy import NumpyPolicy
-from perchbench.task import OBS_SIZE
-from perchbench.vehicle import Vehicle, vehicle_from_dict
+from perchbench.problem.task import OBS_SIZE
+from perchbench.problem.vehicle import Vehicle, vehicle_from_dict
 
 FORMAT = "perchbench-policy"
 VERSION = 1

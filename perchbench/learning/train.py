@@ -47,7 +47,7 @@ from perchbench.learning.train_files import (LOG_COLUMNS, evaluated_rows, plot_l
                                              read_initial_networks, save_actor, write_checkpoint, write_log_csv)
 from perchbench.learning.update import update
 from perchbench.results import check_output_folder
-from perchbench.vehicle import load_vehicle
+from perchbench.problem.vehicle import load_vehicle
 
 __all__ = ["Trainer", "main", "TrainConfig", "load_config", "dump_config", "ALGORITHMS", "DEFAULT_CONFIG",
            "LOG_COLUMNS", "eval_states", "eval_plants", "evaluate", "plot_learning_curve"]

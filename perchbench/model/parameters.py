@@ -32,7 +32,7 @@ class ModelParameters(NamedTuple):
 
 
 def model_parameters(vehicle) -> ModelParameters:
-    """The :class:`ModelParameters` of a :class:`perchbench.vehicle.Vehicle`."""
+    """The :class:`ModelParameters` of a :class:`perchbench.problem.vehicle.Vehicle`."""
     f64 = lambda a: np.array(a, dtype=np.float64, order="C")  # noqa: E731  (own, writable copies: one array type)
     return ModelParameters(float(vehicle.mass_kg), f64(vehicle.inertia_kgm2), f64(vehicle.inverse_inertia_kgm2),
                            f64(vehicle.allocation_matrix), f64(vehicle.inverse_allocation_matrix),

@@ -1,4 +1,4 @@
-"""Launch sets: seeded, reproducible initial states in front of the wall, and the perch target.
+"""Launch sets: seeded, reproducible initial states in front of the perch surface, and the perch target.
 
 The ``paper`` set (Section V of the paper): positions uniform in the 1 m cube x in [-1.5, -0.5],
 y, z in [-0.5, 0.5] m relative to the perch point, velocities uniform in [-0.5, 0.5] m/s per axis,
@@ -14,8 +14,15 @@ A TOML file defines another set::
     tilt_max_deg = 5.0
 
     [target]
-    point = [0.0, 0.0, 0.0]             # on the wall x = 0
+    point = [0.0, 0.0, 0.0]             # the perch point (world)
     floor_z = -1.5                      # default: 1.5 m below the perch point
+
+The box and the velocities are given in the surface's frame (:mod:`perchbench.problem.surface`: x
+into the surface, y and z its in-plane axes u and v; on the wall, the world frame), so a set lies in front
+of the perch point along the normal on any surface; gravity stays world. A launch is drawn in that frame
+and turned into the world by ``R_S``; its attitude (the tilt from level) turns only by the surface's
+heading ``Rz(psi_S)``. The ground (``floor_z``) stays a world constraint: a box that reaches it, or
+that reaches the surface, is an input error.
 
 Draws use ``numpy.random.Generator(PCG64(seed))`` in a fixed order (positions, velocities, tilt angle,
 tilt axis azimuth), so the same seed gives the same launches on any machine. Each quantity is drawn
@@ -27,16 +34,18 @@ draws the same set.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from perchbench.errors import UserInputError
+from perchbench.problem.surface import WALL, Surface
 from perchbench.rotations import axis_angle
 from perchbench.tomlio import get_float, get_name, get_table, get_vector, load_toml, reject_unknown
 
-PRESET_DIR = Path(__file__).parent / "presets" / "launches"
+PRESET_DIR = Path(__file__).parent.parent / "presets" / "launches"
 FLOOR_BELOW_PERCH_M = 1.5
 POSITION_RANGE_M = 100.0
 """Launch box corners and the perch point lie within this distance of the origin per axis (m)."""
@@ -48,14 +57,27 @@ MAX_LAUNCHES = 10_000_000
 
 @dataclass(frozen=True)
 class Target:
-    """The perch point on the wall x = 0 and the floor height (m, world frame)."""
+    """The perch point, the floor height (m, world frame) and the surface through the point (its normal,
+    frame and plate: :class:`perchbench.problem.surface.Surface`; default the wall facing -x)."""
 
     point_m: np.ndarray
     floor_z_m: float
+    surface: Surface = WALL
 
     @classmethod
     def default(cls) -> "Target":
         return cls(np.zeros(3), -FLOOR_BELOW_PERCH_M)
+
+    @property
+    def normal(self) -> np.ndarray:
+        """The surface's outward unit normal n (3,)."""
+        return self.surface.normal
+
+    def distance_m(self, position_m: np.ndarray) -> np.ndarray:
+        """Signed distance ``n . (p - p*)`` (...,) of positions (..., 3) to the surface plane: > 0 in front."""
+        n = self.surface.normal
+        d = np.asarray(position_m, dtype=float) - self.point_m
+        return d[..., 0] * n[0] + d[..., 1] * n[1] + d[..., 2] * n[2]
 
     def to_dict(self) -> dict:
         return {"point": self.point_m.tolist(), "floor_z": self.floor_z_m}
@@ -111,31 +133,50 @@ class LaunchSet:
                              (self.velocity_min_mps, self.velocity_max_mps, "velocity")):
             if np.any(np.asarray(lo) > np.asarray(hi)):
                 raise UserInputError(f"{where}: {what}_min must not exceed {what}_max")
-        if self.target.point_m[0] != 0.0:
-            raise UserInputError(f"{where}: target point must lie on the wall (x = 0), got x = {self.target.point_m[0]}")
-        if self.position_max_m[0] + self.target.point_m[0] >= 0.0:
+        surface = self.target.surface
+        if self.position_max_m[0] >= 0.0:
             raise UserInputError(
-                f"{where}: launches must start in front of the wall (x < 0); position_max x = {self.position_max_m[0]}"
-            )
+                f"{where}: launches must start in front of the "
+                f"{'wall' if surface.name == 'wall' else repr(surface.name)} (box x < 0 in the surface's frame); "
+                f"position_max x = {self.position_max_m[0]}")
         if not 0.0 <= self.tilt_max_deg < 90.0:
             raise UserInputError(f"{where}: tilt_max_deg must be in [0, 90), got {self.tilt_max_deg}")
         if self.target.floor_z_m >= self.target.point_m[2]:
             raise UserInputError(f"{where}: the floor z = {self.target.floor_z_m:g} m must lie below the perch point "
                                  f"z = {self.target.point_m[2]:g} m")
-        if self.position_min_m[2] + self.target.point_m[2] <= self.target.floor_z_m:
-            raise UserInputError(f"{where}: launches must start above the floor z = {self.target.floor_z_m}")
+        lowest = float(np.min(self.corners_m()[:, 2]))
+        if lowest <= self.target.floor_z_m:
+            raise UserInputError(f"{where}: launches must start above the floor z = {self.target.floor_z_m:g} m; on "
+                                 f"surface '{surface.name}' the box reaches z = {lowest:.3g} m (give the surface a "
+                                 "larger floor_below_perch_m)")
+
+    def corners_m(self) -> np.ndarray:
+        """The launch box's 8 corners (8, 3) in the world."""
+        lo, hi = np.asarray(self.position_min_m, float), np.asarray(self.position_max_m, float)
+        box = np.array([[(hi if (k >> a) & 1 else lo)[a] for a in range(3)] for k in range(8)])
+        return self.target.point_m + box @ self.target.surface.frame.T
+
+    def on_surface(self, surface: Surface, point_m=None) -> "LaunchSet":
+        """This set in front of ``surface`` through the same perch point (or ``point_m``), the floor at the
+        surface's ``floor_below_perch_m`` below it where the surface gives one."""
+        point = self.target.point_m if point_m is None else np.asarray(point_m, dtype=float)
+        floor = self.target.floor_z_m if surface.floor_below_perch_m is None else point[2] - surface.floor_below_perch_m
+        return dataclasses.replace(self, target=Target(point, floor, surface))
 
     def generate(self, n: int, seed: int) -> list[Launch]:
         """``n`` launches drawn with ``seed`` (see the module docstring for the draw order)."""
         if not 1 <= n <= MAX_LAUNCHES:
             raise UserInputError(f"number of launches must be in [1, {MAX_LAUNCHES}], got {n}")
         rng = np.random.Generator(np.random.PCG64(seed))
-        pos = rng.uniform(self.position_min_m, self.position_max_m, size=(n, 3)) + self.target.point_m
-        vel = rng.uniform(self.velocity_min_mps, self.velocity_max_mps, size=(n, 3))
+        frame, yaw = self.target.surface.frame, self.target.surface.yaw_frame
+        # einsum, not a BLAS product: with the wall's identity frame every entry is the draw itself
+        pos = np.einsum("ij,nj->ni", frame, rng.uniform(self.position_min_m, self.position_max_m, size=(n, 3)))
+        pos = pos + self.target.point_m
+        vel = np.einsum("ij,nj->ni", frame, rng.uniform(self.velocity_min_mps, self.velocity_max_mps, size=(n, 3)))
         tilt = np.radians(rng.uniform(0.0, self.tilt_max_deg, size=n))
         azimuth = rng.uniform(0.0, 2 * np.pi, size=n)
         axis = np.stack([np.cos(azimuth), np.sin(azimuth), np.zeros(n)], axis=-1)
-        rot = axis_angle(axis, tilt)
+        rot = np.einsum("ij,njk->nik", yaw, axis_angle(axis, tilt))
         return [Launch(i, pos[i], vel[i], rot[i], np.zeros(3)) for i in range(n)]
 
     def to_dict(self) -> dict:

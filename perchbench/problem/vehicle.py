@@ -45,7 +45,7 @@ from perchbench.tomlio import get_float, get_name, get_table, load_toml, reject_
 GRAVITY_MPS2 = 9.81
 """Magnitude of gravity (m/s^2); the world gravity vector is ``(0, 0, -GRAVITY_MPS2)``."""
 
-PRESET_DIR = Path(__file__).parent / "presets" / "vehicles"
+PRESET_DIR = Path(__file__).parent.parent / "presets" / "vehicles"
 
 PHYSICAL_MIN, PHYSICAL_MAX = 1e-6, 1e6
 """Range of every positive vehicle parameter in SI units (a guard against typos, not a design limit)."""

@@ -34,9 +34,9 @@ import numpy as np
 from perchbench.errors import UserInputError
 from perchbench.tomlio import (check_name, get_float, get_name, get_string, get_table, get_vector, load_toml,
                                reject_unknown)
-from perchbench.vehicle import Vehicle
+from perchbench.problem.vehicle import Vehicle
 
-PRESET_DIR = Path(__file__).parent / "presets" / "scenarios"
+PRESET_DIR = Path(__file__).parent.parent / "presets" / "scenarios"
 _NUMBER_FIELDS = {
     "mass_scale": 1.0, "inertia_scale": 1.0, "actuation_delay_s": 0.0, "thrust_scale": 1.0,
     "position_noise_m": 0.0, "velocity_noise_mps": 0.0, "attitude_noise_rad": 0.0,

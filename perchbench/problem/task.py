@@ -106,7 +106,22 @@ def thrust_from_action(z, thrust_min, thrust_max):
     return thrust_min + 0.5 * (np.tanh(z) + 1.0) * (thrust_max - thrust_min)
 
 
-# ---------------------------------------------------------------------------------- the wall
+# ---------------------------------------------------------------------------------- the surface
+@jitable
+def crosses_surface(d_before, d_after):
+    """Whether a step crosses the surface plane, from its signed distances ``n . (p - p*)`` before and
+    after (from in front, ``d > 0``, to on or behind it); element-wise for arrays. On the wall
+    (``d = x* - x``) this is :func:`crosses_wall`."""
+    return (d_before > 0.0) & (d_after <= 0.0)
+
+
+@jitable
+def surface_crossing_fraction(d_before, d_after):
+    """The fraction s in [0, 1] of a step at which the signed distance reaches 0 on the straight line."""
+    s = d_before / max(d_before - d_after, 1e-300)
+    return min(max(s, 0.0), 1.0)
+
+
 @jitable
 def crosses_wall(x_before, x_after, wall_x):
     """Whether the step from x_before to x_after crosses the wall plane ``x = wall_x`` (from in front);
