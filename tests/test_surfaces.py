@@ -294,3 +294,16 @@ def test_an_unknown_surface_and_a_box_through_the_ground_are_one_line_errors(cap
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "above the floor" in err
     assert not (tmp_path / "o").exists()
+
+
+def test_the_surface_tables_in_the_docs_are_the_command_s_output():
+    """docs/surfaces.md's tables are generated from docs/results/surfaces/results.csv, not pasted."""
+    import importlib.util
+    root = Path(__file__).parent.parent
+    spec = importlib.util.spec_from_file_location("surface_table", root / "benchmarks" / "surface_table.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    made = module.table(module.rows([root / "docs" / "results" / "surfaces" / "results.csv"]))
+    text = (root / "docs" / "surfaces.md").read_text(encoding="utf-8")
+    committed = text.split("<!-- surface-table -->\n", 1)[1].split("\n<!-- /surface-table -->", 1)[0]
+    assert committed == made
