@@ -57,6 +57,9 @@ from perchbench.executors import (EXECUTORS, RAY_CONNECT_TIMEOUT_S, TaskError, W
 from perchbench.folder_lock import locked_folder
 from perchbench.problem.launches import MAX_LAUNCHES, load_launch_set
 from perchbench.problem.surface import load_surface
+
+SWEEP_SURFACE_FIELDS = ("incline_deg", "heading_deg")
+"""The surface fields a sweep takes (``--param surface.incline_deg=0:180:7``)."""
 from perchbench.metrics import SuccessCriteria
 from perchbench.registry import planner_class, tracker_class
 from perchbench.replanning import ReplanSettings
@@ -108,6 +111,8 @@ class Harness:
         self._check_planner_tracker_pairs()
         self.out = self._checked_out_dir()
         self.launches = self.launch_set.generate(spec.n, spec.seed)
+        self.point_launches = {name: ls.generate(spec.n, spec.seed) for name, ls in self.point_launch_sets.items()}
+        """The launches of the sweep points with a surface of their own (drawn in front of it)."""
         self.build_time_ms: dict[str, float] = {}
         if not 1 <= spec.threads_per_worker <= 1024:
             raise UserInputError(f"threads per worker must be in [1, 1024], got {spec.threads_per_worker}")
@@ -130,7 +135,8 @@ class Harness:
         spec = self.spec
         self.vehicle = load_vehicle(spec.vehicle)
         self.surface = load_surface(spec.surface)
-        self.launch_set = load_launch_set(spec.launches).on_surface(self.surface)
+        self.base_launch_set = load_launch_set(spec.launches)
+        self.launch_set = self.base_launch_set.on_surface(self.surface)
         self.target = self.launch_set.target
         self.scenarios = [_resolve_scenario(s) for s in spec.scenarios]
         names = self._scenario_names()
@@ -157,9 +163,11 @@ class Harness:
             if point not in names:
                 raise UserInputError(f"settings given for scenario '{point}', which is not in this run")
             for scope in table:
-                if scope not in components | {"replan"}:
+                if scope not in components | {"replan", "surface"}:
                     raise UserInputError(f"--param: '{scope}' is not a planner or tracker of this run; "
-                                         f"allowed: {', '.join(sorted(components))}")
+                                         f"allowed: {', '.join(sorted(components))} or surface")
+        self.point_launch_sets = {name: self._point_launch_set(table["surface"])
+                                  for name, table in spec.point_overrides.items() if "surface" in table}
 
     def _resolve_flight_settings(self) -> None:
         """Success criteria, simulation and retime settings (defaults with the run's overrides)."""
@@ -201,14 +209,42 @@ class Harness:
         self.tracker_configs = {}
         for t_name, cls in self.tracker_classes.items():
             self.tracker_configs[t_name] = cls(self.vehicle, self.target, spec.overrides.get(t_name)).config
-        for table in spec.point_overrides.values():  # every swept value is accepted, before any work
+        for name, table in spec.point_overrides.items():  # every swept value is accepted, before any work
             merged = merge_overrides(spec.overrides, table)
+            target = self.target_of(name)
             for scope in table:
-                if scope == "replan":
-                    continue  # checked with the flight settings
+                if scope in ("replan", "surface"):
+                    continue  # checked with the flight settings, and with the point's launch set
                 cls = self.planner_classes.get(scope) or self.tracker_classes[scope]
-                cls(self.vehicle, self.target, merged.get(scope))
+                cls(self.vehicle, target, merged.get(scope))
+            if "surface" in table:  # every planner and tracker of the run plans to and flies onto it
+                for p_name, cls in self.planner_classes.items():
+                    cls(self.vehicle, target, merged.get(p_name))
+                for t_name, cls in self.tracker_classes.items():
+                    cls(self.vehicle, target, merged.get(t_name))
         return compiling
+
+    def _point_launch_set(self, fields: dict):
+        """The launch set in front of the run's surface with the swept ``fields`` changed (a sweep point)."""
+        import dataclasses
+
+        unknown = sorted(set(fields) - set(SWEEP_SURFACE_FIELDS))
+        if unknown:
+            raise UserInputError(f"--param surface.{unknown[0]}: not a surface field; allowed: "
+                                 + ", ".join(f"surface.{k}" for k in SWEEP_SURFACE_FIELDS))
+        values = {k: float(v) for k, v in fields.items()}
+        label = ";".join(f"{k}={v:g}" for k, v in values.items())
+        surface = dataclasses.replace(self.surface, name=f"{self.surface.name}({label})", **values)
+        return self.base_launch_set.on_surface(surface)
+
+    def target_of(self, scenario_name: str):
+        """The target the flights of a scenario (or sweep point) perch on."""
+        ls = self.point_launch_sets.get(scenario_name)
+        return self.target if ls is None else ls.target
+
+    def launches_of(self, scenario_name: str):
+        """The launches of a scenario (or sweep point): the run's, or those in front of the point's surface."""
+        return self.point_launches.get(scenario_name, self.launches)
 
     def _check_planner_tracker_pairs(self) -> None:
         """A tracker tied to one planner cannot fly another's plans: an error, or with
@@ -318,8 +354,9 @@ class Harness:
         """Scenario indices grouped by the settings ``planner`` gets on them: a group shares its plans."""
         groups: dict[str, list[int]] = {}
         for i, name in enumerate(self._scenario_names()):
-            own = self.spec.point_overrides.get(name, {}).get(planner)
-            groups.setdefault(repr(sorted((own or {}).items())), []).append(i)
+            point = self.spec.point_overrides.get(name, {})
+            own, surface = point.get(planner), point.get("surface")
+            groups.setdefault(repr((sorted((own or {}).items()), sorted((surface or {}).items()))), []).append(i)
         return list(groups.values())
 
     def _planner_tasks(self, planner: str, indices: list[int], done: set[tuple], chunk: int) -> list[Task]:
@@ -334,7 +371,8 @@ class Harness:
                                                  if k != planner}))
             for i in indices if names[i] in spec.point_overrides)
         combos = [c for c in self.combos(planner) if c[1] in indices]
-        missing = [la for la in self.launches
+        target, launches = self.target_of(names[indices[0]]), self.launches_of(names[indices[0]])
+        missing = [la for la in launches
                    if any((planner, t, names[s], la.index) not in done for t, s in combos)]
         tasks = []
         for start in range(0, len(missing), chunk):
@@ -343,7 +381,7 @@ class Harness:
                          if any((planner, c[0], names[c[1]], la.index) not in done for la in part))
             tasks.append(Task(
                 planner=planner, launches=tuple(part), combos=need, vehicle=self.vehicle,
-                target=self.target, scenarios=tuple(self.scenarios), overrides=planner_overrides,
+                target=target, scenarios=tuple(self.scenarios), overrides=planner_overrides,
                 sim_config=self.sim_config, criteria=self.criteria, seed=spec.seed,
                 feasibility_margin=spec.feasibility_margin, save_flights=spec.save_flights,
                 retime=self.retime_config,
@@ -366,7 +404,9 @@ class Harness:
         return RowExpectations(
             planners=frozenset(self.spec.planners), trackers=frozenset(self.spec.trackers),
             scenarios=frozenset(s.name for s in self.scenarios), seed=self.spec.seed, n=self.spec.n,
-            launch_states={la.index: (*la.position_m, *la.velocity_mps) for la in self.launches})
+            launch_states={la.index: (*la.position_m, *la.velocity_mps) for la in self.launches},
+            point_launch_states={name: {la.index: (*la.position_m, *la.velocity_mps) for la in launches}
+                                 for name, launches in self.point_launches.items()})
 
     def run(self) -> Path:
         """Run everything that is missing; returns the results folder.

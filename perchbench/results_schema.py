@@ -58,6 +58,8 @@ class RowExpectations:
         seed: the run's seed; n: launches are ``0 .. n-1``.
         launch_states: per launch index, (x0, y0, z0, vx0, vy0, vz0) of the run's launch set: a row whose
             launch columns differ is not a row of this run.
+        point_launch_states: the same per scenario name, for the sweep points whose launches differ (a
+            surface of their own).
     """
 
     planners: frozenset[str] = frozenset()
@@ -66,6 +68,7 @@ class RowExpectations:
     seed: int | None = None
     n: int | None = None
     launch_states: dict[int, tuple[float, ...]] = field(default_factory=dict)
+    point_launch_states: dict[str, dict[int, tuple[float, ...]]] = field(default_factory=dict)
 
 
 def read_results(path: Path, expect: RowExpectations | None = None) -> list[dict]:
@@ -181,7 +184,7 @@ def _check_expected(path: Path, line: int, row: dict, expect: RowExpectations) -
     launch = int(row["launch"])
     if expect.n is not None and launch >= expect.n:
         raise _bad(path, line, "launch", row["launch"], f"0 .. {expect.n - 1}, the launches of this run")
-    state = expect.launch_states.get(launch)
+    state = expect.point_launch_states.get(row["scenario"], expect.launch_states).get(launch)
     if state is not None:
         for c, want in zip(LAUNCH_COLUMNS, state):
             if not math.isclose(float(row[c]), want, rel_tol=1e-8, abs_tol=1e-9):

@@ -16,6 +16,10 @@ is the base scenario's, and at each point that component is built with ``KEY`` s
 other components of the run keep their settings, as references). Plant and setting parameters mix in
 one grid. The harness checks that the scope is in the run and that the component accepts the value.
 
+``surface.incline_deg`` and ``surface.heading_deg`` sweep the perch surface (:mod:`perchbench.problem.surface`):
+each point perches on the run's surface with that field changed, its launches drawn in front of it, on
+the base scenario's plant; results carry the point's ``incline_deg``.
+
 ``replan_hz`` sweeps the replan rate (``--replan``; :mod:`perchbench.replanning`): at each point the flights
 replan that many times per second (0: one plan per launch), on the base scenario's plant.
 """
@@ -50,6 +54,8 @@ SWEEP_PARAMS = {
 }
 _WIND_AXIS = {"wind_x_mps": 0, "wind_y_mps": 1, "wind_z_mps": 2}
 RUN_SETTING_PARAMS = {"replan_hz": ("replan", "hz", "replans per second")}
+SURFACE_PARAMS = {"surface.incline_deg": "surface incline (deg)", "surface.heading_deg": "surface heading (deg)"}
+"""Sweepable fields of the perch surface (each point's launches are drawn in front of its surface)."""
 """Sweepable settings of the run itself: name -> (scope, key, label)."""
 MAX_COUNT = 1000
 """The most values one ``--param`` takes."""
@@ -63,8 +69,8 @@ class SweepParam:
     values: tuple[float, ...]
 
     def to_dict(self) -> dict:
-        label = SWEEP_PARAMS.get(self.name) or (RUN_SETTING_PARAMS[self.name][2] if self.name in RUN_SETTING_PARAMS
-                                                else f"{self.name} (setting)")
+        label = (SWEEP_PARAMS.get(self.name) or SURFACE_PARAMS.get(self.name)
+                 or (RUN_SETTING_PARAMS[self.name][2] if self.name in RUN_SETTING_PARAMS else f"{self.name} (setting)"))
         return {"name": self.name, "values": list(self.values), "label": label}
 
 
@@ -74,7 +80,8 @@ def parse_param(text: str) -> SweepParam:
         raise UserInputError(f"--param expects NAME=START:STOP:COUNT, got '{text}'")
     name, spec = (part.strip() for part in text.split("=", 1))
     if name not in SWEEP_PARAMS and name not in RUN_SETTING_PARAMS and not is_setting(name):
-        raise UserInputError(f"--param: unknown parameter '{name}'; allowed: {', '.join([*SWEEP_PARAMS, *RUN_SETTING_PARAMS])}, "
+        raise UserInputError(f"--param: unknown parameter '{name}'; allowed: "
+                             f"{', '.join([*SWEEP_PARAMS, *RUN_SETTING_PARAMS, *SURFACE_PARAMS])}, "
                              f"or SCOPE.KEY for a planner or tracker setting (e.g. minsnap.body_rate_max_radps)")
     parts = spec.split(":")
     if len(parts) != 3:

@@ -42,6 +42,7 @@ def sweep_table(rows: list[dict], sweep: dict) -> list[dict]:
             "contact_error_mean_cm": s.contact_error_mean_cm, "contact_z_mean_cm": s.contact_z_mean_cm,
             "pitch_mean_deg": s.pitch_mean_deg, "pitch_sd_deg": s.pitch_sd_deg,
             "time_to_contact_mean_s": _mean(contact_times.get((s.planner, s.tracker, s.scenario), [])),
+            "second_axis": s.in_plane_axes[1],
         })
     return out
 
@@ -99,8 +100,9 @@ def build_sweep_report(out_dir: Path, rows: list[dict], sweep: dict) -> Path:
         w.writeheader()
         w.writerows(table)
     figures = sweep_figures(out_dir, table, sweep)
-    md_rows = [["planner", "tracker", *names, "perched [95 % CI]", "mean contact error (cm)", "mean z (cm)", "pitch (deg)",
-                "time to contact (s)"]]
+    axis = "z" if all(r.get("second_axis", "z") == "z" for r in table) else "v"  # v: the surface's up-slope axis
+    md_rows = [["planner", "tracker", *names, "perched [95 % CI]", "mean contact error (cm)", f"mean {axis} (cm)",
+                "pitch (deg)", "time to contact (s)"]]
     for r in table:
         md_rows.append([r["planner"], r["tracker"], *(f"{r[k]:g}" for k in names),
                         f"{r['perched']}/{r['n']} {percent_interval(r['success_ci_low'], r['success_ci_high'])}",
@@ -111,7 +113,7 @@ def build_sweep_report(out_dir: Path, rows: list[dict], sweep: dict) -> Path:
                          for p in sweep["params"]), ""]
     lines += [f"![{f.stem}]({f.name})" for f in figures] + [""]
     lines += [format_markdown_table(md_rows), "", "Contact statistics are over the perched flights; time to contact "
-              "is the mean over every flight that reached the wall.", ""]
+              "is the mean over every flight that reached the surface.", ""]
     path = out_dir / "sweep.md"
     path.write_text("\n".join(lines), encoding="utf-8")
     return path

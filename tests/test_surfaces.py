@@ -307,3 +307,33 @@ def test_the_surface_tables_in_the_docs_are_the_command_s_output():
     text = (root / "docs" / "surfaces.md").read_text(encoding="utf-8")
     committed = text.split("<!-- surface-table -->\n", 1)[1].split("\n<!-- /surface-table -->", 1)[0]
     assert committed == made
+
+
+def test_a_sweep_over_the_incline_perches_on_each_surface_and_resumes(tmp_path):
+    out = tmp_path / "sweep"
+    assert main(["sweep", "--planners", "minsnap", "--trackers", "se3", "--param", "surface.incline_deg=0:90:2",
+                 "--n", "2", "--seed", "4", "--workers", "1", "--out", str(out), "--quiet"]) == 0
+    import perchbench
+    df = perchbench.load(out)
+    assert sorted(df["incline_deg"].unique()) == [0.0, 90.0] and df["success"].all()
+    for incline, g in df.groupby("incline_deg"):
+        target = load_launch_set("paper").on_surface(Surface("s", float(incline))).target
+        launches = load_launch_set("paper").on_surface(target.surface).generate(2, 4)
+        assert np.allclose(g.sort_values("launch")[["x0", "y0", "z0"]].to_numpy(),
+                           [la.position_m for la in launches])
+    wall = df[df["incline_deg"] == 90.0].sort_values("launch")
+    plain = perchbench.run(["minsnap"], ["se3"], n=2, seed=4).sort_values("launch")
+    assert np.array_equal(wall["contact_y_cm"].to_numpy(), plain["contact_y_cm"].to_numpy())
+    before = (out / "results.csv").read_bytes()
+    assert main(["sweep", "--resume", str(out), "--quiet"]) == 0
+    assert (out / "results.csv").read_bytes() == before
+    assert "surface incline" in (out / "sweep.md").read_text()
+
+
+@pytest.mark.parametrize("param, needle", [("surface.tilt=0:1:2", "not a surface field"),
+                                           ("surface.incline_deg=90:200:2", "incline_deg must be in [0, 180]")])
+def test_a_bad_surface_sweep_is_one_line_exit_2(param, needle, capsys, tmp_path):
+    code = main(["sweep", "--planners", "minsnap", "--param", param, "--n", "1", "--out", str(tmp_path / "o")])
+    err = capsys.readouterr().err
+    assert code == 2 and err.count("\n") == 1 and needle in err, err
+    assert not (tmp_path / "o").exists()
