@@ -68,6 +68,7 @@ class MinSnapSettings:
 
     normal_speed_mps: float = setting(POSITIVE)
     horizontal_decel_mps2: float = setting(NON_NEGATIVE)
+    overhang_doubling_deg: float = setting(POSITIVE)
     terminal_jerk_zero: bool = setting()
     segments: int = setting(Range(1, None))
     segment_fractions: list[float] = setting()
@@ -210,7 +211,12 @@ class MinSnapPlanner(Planner):
         a0 = g R e3 - g z (hover thrust along the launch thrust axis); j0 = g R (Omega x e3) (steady
         thrust, the launch body rates turning the thrust axis: zero for the paper's launches).
         End: the perch point, ``-v_n n`` (into the surface), ``a_h n - g z`` (the thrust along the outward
-        normal n); on the wall (v_n, 0, 0) and (-a_h, 0, -g).
+        normal n); on the wall (v_n, 0, 0) and (-a_h, 0, -g). Past a vertical surface (incline i > 90 deg)
+        the thrust must turn past the horizontal on the way, and with the wall's a_h the min-snap path
+        turns it close to zero thrust (0 of 100 held-out launches plan at 120 deg): there a_h grows to
+        ``a_h (1 + (i - 90) / overhang_doubling_deg)`` where the motors (less the feasibility margin) can
+        give that thrust, and stays a_h where they cannot (no plan is then found: the default vehicle at
+        150 and 180 deg).
         """
         g = self.vehicle.gravity_mps2
         r = np.asarray(launch.rotation, float)
@@ -225,9 +231,23 @@ class MinSnapPlanner(Planner):
         end[0] = self.target.point_m
         n = self.target.normal
         end[1] = self.config["normal_speed_mps"] * (0.0 - n)
-        end[2] = self.config["horizontal_decel_mps2"] * n
+        end[2] = self.perch_thrust_mps2 * n
         end[2, 2] -= g
         return start, end
+
+    @property
+    def perch_thrust_mps2(self) -> float:
+        """The specific thrust a_h at the perch (m/s^2): ``horizontal_decel_mps2``, grown past a vertical
+        surface (:meth:`boundary_conditions`)."""
+        a_h = float(self.config["horizontal_decel_mps2"])
+        past = float(self.target.surface.incline_deg) - 90.0
+        if past <= 0.0:
+            return a_h
+        grown = a_h * (1.0 + past / float(self.config["overhang_doubling_deg"]))
+        margin = float(self.config["feasibility_margin"])
+        v = self.vehicle
+        most = 4 * (v.thrust_max_n - margin * (v.thrust_max_n - v.thrust_min_n)) / v.mass_kg  # the motors' with margin
+        return grown if grown <= most else a_h
 
     # ---------------------------------------------------------------- pieces, by launch
     def _problem(self, start: np.ndarray, end: np.ndarray) -> _Problem:

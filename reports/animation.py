@@ -66,7 +66,7 @@ def animate(flight_csv: Path, out_gif: Path, fps: int = 20, max_frames: int = 90
     half = np.array(surface.plate_size_m) / 2 if surface.plate_size_m is not None else np.full(2, span / 2)
     su, sv = np.meshgrid(np.linspace(-half[0], half[0], 2), np.linspace(-half[1], half[1], 2))
     plane = point + su[..., None] * surface.tangent_u + sv[..., None] * surface.tangent_v
-    ax.plot_surface(plane[..., 0], plane[..., 1], plane[..., 2], alpha=0.12, color="gray")
+    ax.plot_surface(plane[..., 0], plane[..., 1], plane[..., 2], alpha=0.2, color="gray")
     ax.plot(ref[:, 0], ref[:, 1], ref[:, 2], "--", lw=0.8, color="tab:gray", label="plan")
     ax.scatter([point[0]], [point[1]], [point[2]], marker="*", s=80, color="red")
     ax.set_xlabel("x (m)")

@@ -21,16 +21,20 @@ from perchbench.reports.tables import format_markdown_table, percent_interval, s
 
 SWEEP_COLUMNS = ("planner", "tracker", "point", "n", "perched", "success_rate", "success_ci_low", "success_ci_high",
                  "contact_error_mean_cm",
-                 "contact_z_mean_cm", "pitch_mean_deg", "pitch_sd_deg", "time_to_contact_mean_s")
+                 "contact_z_mean_cm", "pitch_mean_deg", "pitch_sd_deg", "time_to_contact_mean_s", "attitude_error_mean_deg")
 
 
 def sweep_table(rows: list[dict], sweep: dict) -> list[dict]:
     """One row per (planner, tracker, grid point) with the swept values as extra columns."""
     by_scenario = {p["scenario"]: p["values"] for p in sweep["points"]}
     contact_times: dict[tuple, list[float]] = {}
+    attitude_errors: dict[tuple, list[float]] = {}
     for r in rows:
+        key = (r["planner"], r["tracker"], r["scenario"])
         if r.get("time_to_contact_s") not in ("", None):
-            contact_times.setdefault((r["planner"], r["tracker"], r["scenario"]), []).append(float(r["time_to_contact_s"]))
+            contact_times.setdefault(key, []).append(float(r["time_to_contact_s"]))
+        if str(r.get("success")) == "True" and r.get("attitude_error_deg") not in ("", None):
+            attitude_errors.setdefault(key, []).append(float(r["attitude_error_deg"]))
     out = []
     for s in summarize(rows):
         if s.scenario not in by_scenario:
@@ -42,6 +46,7 @@ def sweep_table(rows: list[dict], sweep: dict) -> list[dict]:
             "contact_error_mean_cm": s.contact_error_mean_cm, "contact_z_mean_cm": s.contact_z_mean_cm,
             "pitch_mean_deg": s.pitch_mean_deg, "pitch_sd_deg": s.pitch_sd_deg,
             "time_to_contact_mean_s": _mean(contact_times.get((s.planner, s.tracker, s.scenario), [])),
+            "attitude_error_mean_deg": _mean(attitude_errors.get((s.planner, s.tracker, s.scenario), [])),
             "second_axis": s.in_plane_axes[1],
         })
     return out
@@ -61,7 +66,7 @@ def sweep_figures(out_dir: Path, table: list[dict], sweep: dict) -> list[Path]:
     paths = []
     for p in params:
         name = p["name"]
-        fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(10, 4))
+        fig, (ax1, ax2, ax3) = plt.subplots(1, 3, figsize=(14, 4))
         for planner, tracker in pairs:
             sel = [r for r in table if r["planner"] == planner and r["tracker"] == tracker
                    and all(abs(r[k] - v) < 1e-12 for k, v in firsts.items() if k != name)]
@@ -72,11 +77,13 @@ def sweep_figures(out_dir: Path, table: list[dict], sweep: dict) -> list[Path]:
             ax1.fill_between(x, [100 * r["success_ci_low"] for r in sel], [100 * r["success_ci_high"] for r in sel],
                              color=line.get_color(), alpha=0.15, linewidth=0)
             ax2.plot(x, [r["contact_error_mean_cm"] for r in sel], "o-", label=label)
+            ax3.plot(x, [r["attitude_error_mean_deg"] for r in sel], "o-", label=label)
         n = max((r["n"] for r in table), default=0)
         ax1.set_ylabel(f"perched (%), band: 95 % Wilson interval, n = {n}")
         ax1.set_ylim(-5, 105)
         ax2.set_ylabel("mean contact error of perched flights (cm)")
-        for ax in (ax1, ax2):
+        ax3.set_ylabel("mean attitude error of perched flights (deg)")
+        for ax in (ax1, ax2, ax3):
             ax.set_xlabel(p.get("label", name))
             ax.grid(alpha=0.3)
         ax1.legend(fontsize=8)

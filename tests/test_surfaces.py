@@ -160,6 +160,23 @@ def test_minsnap_meets_its_terminal_conditions_on_an_incline():
         assert np.all(ls.target.distance_m(inside.position_m) > -1e-6)
 
 
+def test_minsnap_grows_its_perch_thrust_past_a_vertical_surface_and_plans_an_overhang():
+    from perchbench.planners.minsnap import MinSnapPlanner
+    a_h = 9.81
+    assert MinSnapPlanner(VEHICLE, on("wall")).perch_thrust_mps2 == a_h
+    assert MinSnapPlanner(VEHICLE, on("incline-60")).perch_thrust_mps2 == a_h
+    ls = load_launch_set("paper").on_surface(load_surface("overhang-120"))
+    planner = MinSnapPlanner(VEHICLE, ls.target)
+    assert planner.perch_thrust_mps2 == pytest.approx(2 * a_h)
+    for launch in ls.generate(3, 11):
+        plan = planner.plan(launch)
+        end = plan.sample(np.array([plan.duration]))
+        thrust = end.acceleration_mps2[0] + np.array([0.0, 0.0, VEHICLE.gravity_mps2])
+        assert np.allclose(thrust, 2 * a_h * ls.target.normal, atol=1e-6)
+    # 150 deg would need 3 a_h, beyond the motors: the wall's a_h
+    assert MinSnapPlanner(VEHICLE, on("overhang-150")).perch_thrust_mps2 == a_h
+
+
 def test_collocation_meets_its_terminal_constraints_on_an_incline():
     from perchbench.planners.collocation import CollocationPlanner
     ls = load_launch_set("paper").on_surface(load_surface("incline-30"))
@@ -337,3 +354,14 @@ def test_a_bad_surface_sweep_is_one_line_exit_2(param, needle, capsys, tmp_path)
     err = capsys.readouterr().err
     assert code == 2 and err.count("\n") == 1 and needle in err, err
     assert not (tmp_path / "o").exists()
+
+
+def test_list_names_the_surfaces_and_animate_draws_the_run_s_surface(capsys, tmp_path):
+    assert main(["list"]) == 0
+    out = capsys.readouterr().out
+    assert all(name in out for name in surface_presets())
+    run = tmp_path / "floor"
+    assert main(["run", "--planner", "minsnap", "--tracker", "se3", "--surface", "floor", "--n", "1", "--out", str(run),
+                 "--quiet"]) == 0
+    assert main(["animate", str(run), "--out", str(tmp_path / "a.gif")]) == 0
+    assert (tmp_path / "a.gif").stat().st_size > 0
