@@ -2,7 +2,7 @@
 
     for s in wall floor incline-30 incline-60 overhang-120 overhang-150 ceiling; do
         perchbench compare --planners minsnap,collocation --trackers pd-geometric,se3 \\
-            --scenarios nominal,mismatch --surface $s --n 100 --seed 7 --workers 1 --out runs/surfaces/$s
+            --scenarios nominal,mismatch --surface $s --n 100 --seed 7 --workers 2 --out runs/surfaces/$s
     done
     python benchmarks/surface_table.py runs/surfaces/* --save docs/results/surfaces/results.csv
     python benchmarks/surface_table.py docs/results/surfaces/results.csv

@@ -235,7 +235,13 @@ class Harness:
         values = {k: float(v) for k, v in fields.items()}
         label = ";".join(f"{k}={v:g}" for k, v in values.items())
         surface = dataclasses.replace(self.surface, name=f"{self.surface.name}({label})", **values)
-        return self.base_launch_set.on_surface(surface)
+        try:
+            return self.base_launch_set.on_surface(surface)
+        except UserInputError as err:
+            if "floor_below_perch_m" not in str(err):
+                raise
+            raise UserInputError(f"{err}, or sweep from a surface whose ground lies deeper (e.g. --surface ceiling: "
+                                 "2.5 m)") from None
 
     def target_of(self, scenario_name: str):
         """The target the flights of a scenario (or sweep point) perch on."""

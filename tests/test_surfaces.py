@@ -218,11 +218,10 @@ def test_rl_refuses_a_surface_it_was_not_trained_on_in_one_line(capsys, tmp_path
 # ------------------------------------------------------------------------------------ end to end
 def test_the_wall_gives_the_rows_of_the_code_before_surfaces(tmp_path):
     """Rows of ``compare --planners minsnap,collocation,rl --trackers pd-geometric,se3 --n 4 --seed 3`` made
-    by perchbench before surfaces existed (collocation's thrust floor then 4.0 N: 4 / 9.81 of the weight)."""
+    by perchbench before surfaces existed (collocation's thrust floor was 4.0 N, now 4 / 9.81 of the weight)."""
     out = tmp_path / "wall"
     assert main(["compare", "--planners", "minsnap,collocation,rl", "--trackers", "pd-geometric,se3", "--n", "4",
-                 "--seed", "3", "--workers", "1", "--out", str(out), "--quiet", "--surface", "wall",
-                 "--set", f"collocation.terminal_thrust_min_weight={4 / 9.81!r}"]) == 0
+                 "--seed", "3", "--workers", "1", "--out", str(out), "--quiet", "--surface", "wall"]) == 0
     golden = pd.read_csv(DATA / "wall_rows_seed3.csv", dtype=str, keep_default_na=False)
     now = pd.read_csv(out / "results.csv", dtype=str, keep_default_na=False)
     key = ["planner", "tracker", "scenario", "launch"]
@@ -365,3 +364,20 @@ def test_list_names_the_surfaces_and_animate_draws_the_run_s_surface(capsys, tmp
                  "--quiet"]) == 0
     assert main(["animate", str(run), "--out", str(tmp_path / "a.gif")]) == 0
     assert (tmp_path / "a.gif").stat().st_size > 0
+
+
+VEHICLES = ["crazyflie", str(Path(__file__).parent.parent / "benchmarks" / "vehicles" / "light_lag.toml"),
+            str(Path(__file__).parent.parent / "benchmarks" / "vehicles" / "heavy_thrust_floor.toml")]
+
+
+@pytest.mark.parametrize("vehicle", VEHICLES, ids=["crazyflie", "light_lag", "heavy_thrust_floor"])
+@pytest.mark.parametrize("surface", ["wall", "incline-60"])
+def test_the_optimisation_planners_perch_every_test_vehicle_with_their_defaults(vehicle, surface, tmp_path):
+    """Defaults in units that scale with the vehicle: a 27 g, a 250 g lagging and a 2.5 kg vehicle whose
+    motors cannot idle all plan and perch with se3."""
+    out = tmp_path / "run"
+    assert main(["compare", "--planners", "minsnap,collocation", "--trackers", "se3", "--vehicle", vehicle,
+                 "--surface", surface, "--n", "3", "--seed", "2", "--workers", "1", "--out", str(out), "--quiet"]) == 0
+    import perchbench
+    df = perchbench.load(out)
+    assert df["success"].all(), df[["planner", "reason", "detail"]].to_string()

@@ -14,8 +14,9 @@ identity there: every quantity below reduces to the wall's, digit for digit. ``p
 of a vehicle facing the surface (its body y axis along ``u``).
 
 Singular cases: ``u`` is the horizontal in-plane axis, perpendicular to the normal's heading; on a floor
-or a ceiling (normal vertical) no horizontal direction is singled out, and ``heading_deg`` chooses it
-(``v`` = the heading's direction on a floor, its opposite on a ceiling). The frame never degenerates.
+or a ceiling (normal vertical) no horizontal direction is singled out, and ``heading_deg`` chooses it:
+``v`` points opposite the heading's direction ``(cos h, sin h, 0)`` on a floor (+x for the default
+h = 180 deg) and along it on a ceiling (-x). The frame never degenerates.
 
 The perch attitude ``R_P = [v, u, n]`` puts the thrust axis along the outward normal (the underside on
 the surface) and the body y axis along ``u``: the paper's construction
