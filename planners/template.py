@@ -5,8 +5,9 @@ fixed duration. It is the simplest planner that meets the perching boundary cond
 
 * start: launch position p0 and velocity v0, acceleration a0 = g (R0 e3) - g e_z (hover thrust along the
   launch attitude's thrust axis);
-* end: perch point p*, velocity (v_n, 0, 0) towards the wall, acceleration (-a_h, 0, -g), i.e. thrust
-  horizontal and pointing away from the wall (b_z = -x).
+* end: perch point p*, velocity ``-v_n n`` into the surface and acceleration ``a_h n - g e_z``, i.e. the
+  thrust along the surface's outward normal ``n = target.normal`` (on the wall: (v_n, 0, 0) and
+  (-a_h, 0, -g), thrust horizontal, b_z = -x), at the heading of a vehicle facing the surface.
 
 It does not check feasibility or choose its duration; ``minsnap`` does both. To register a copy in your
 own package, add to its ``pyproject.toml``::
@@ -32,8 +33,8 @@ def perch_boundary(vehicle, target, launch: Launch, normal_speed_mps: float, hor
     """Start and end (p, v, a), each (3, 3) with rows p, v, a, for the perching problem."""
     g = vehicle.gravity_mps2
     start = np.stack([launch.position_m, launch.velocity_mps, g * launch.rotation[:, 2] - np.array([0, 0, g])])
-    end = np.stack([target.point_m, np.array([normal_speed_mps, 0.0, 0.0]),
-                    np.array([-horizontal_decel_mps2, 0.0, -g])])
+    n = target.normal
+    end = np.stack([target.point_m, normal_speed_mps * (0.0 - n), horizontal_decel_mps2 * n - np.array([0, 0, g])])
     return start, end
 
 
@@ -64,4 +65,6 @@ class QuinticPlanner(Planner):
         rhs = np.concatenate([start * scale, end * scale])  # (6, 3): rows p0, v0, a0, p1, v1, a1
         c_s = hermite_matrix(3) @ rhs  # coefficients in s = t / T, (6, 3)
         c_t = (c_s / duration ** np.arange(6)[:, None]).T  # (3, 6), coefficients in seconds
-        return PiecewisePolynomialTrajectory(np.array([0.0, duration]), c_t[None])
+        yaw = np.radians(self.target.surface.yaw_deg)  # facing the surface (0 on the wall)
+        return PiecewisePolynomialTrajectory(np.array([0.0, duration]), c_t[None],
+                                             None if yaw == 0.0 else np.array([[yaw]]))

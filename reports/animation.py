@@ -15,7 +15,7 @@ from matplotlib.animation import FuncAnimation, PillowWriter  # noqa: E402
 
 from perchbench.errors import UserInputError  # noqa: E402
 from perchbench.results import read_flight  # noqa: E402
-from perchbench.problem.surface import WALL, Surface, load_surface  # noqa: F401
+from perchbench.problem.surface import WALL, Surface
 from perchbench.rotations import from_quaternion  # noqa: E402
 
 ARM_M = 0.17

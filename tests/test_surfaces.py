@@ -1,6 +1,6 @@
 """Tests of perch surfaces: the frame and its presets, launch sets in front of a surface, the contact
 crossing on inclined planes, the surface metrics, every planner's terminal constraints on an incline,
-the wall's rows digit for digit, turning a problem about world z, and bad surface input."""
+bad surface input, and the docs' generated tables (end-to-end runs: ``test_surface_runs.py``)."""
 
 from __future__ import annotations
 
@@ -8,20 +8,18 @@ import math
 from pathlib import Path
 
 import numpy as np
-import pandas as pd
 import pytest
 
 from perchbench.cli import main
 from perchbench.errors import UserInputError
 from perchbench.metrics import SuccessCriteria, flight_metrics
 from perchbench.problem.contact import interpolate_crossing
-from perchbench.problem.launches import Launch, Target, load_launch_set
+from perchbench.problem.launches import Target, load_launch_set
 from perchbench.problem.surface import WALL, Surface, load_surface, surface_presets
 from perchbench.problem.vehicle import load_vehicle
 from perchbench.rotations import axis_angle
 from perchbench.simulation import FlightResult
 
-DATA = Path(__file__).parent / "data"
 VEHICLE = load_vehicle("default")
 
 
@@ -215,73 +213,7 @@ def test_rl_refuses_a_surface_it_was_not_trained_on_in_one_line(capsys, tmp_path
     assert not (tmp_path / "o").exists()
 
 
-# ------------------------------------------------------------------------------------ end to end
-def test_the_wall_gives_the_rows_of_the_code_before_surfaces(tmp_path):
-    """Rows of ``compare --planners minsnap,collocation,rl --trackers pd-geometric,se3 --n 4 --seed 3`` made
-    by perchbench before surfaces existed (collocation's thrust floor was 4.0 N, now 4 / 9.81 of the weight)."""
-    out = tmp_path / "wall"
-    assert main(["compare", "--planners", "minsnap,collocation,rl", "--trackers", "pd-geometric,se3", "--n", "4",
-                 "--seed", "3", "--workers", "1", "--out", str(out), "--quiet", "--surface", "wall"]) == 0
-    golden = pd.read_csv(DATA / "wall_rows_seed3.csv", dtype=str, keep_default_na=False)
-    now = pd.read_csv(out / "results.csv", dtype=str, keep_default_na=False)
-    key = ["planner", "tracker", "scenario", "launch"]
-    now = now.sort_values(key).reset_index(drop=True)[list(golden.columns)]
-    golden = golden.sort_values(key).reset_index(drop=True)
-    pd.testing.assert_frame_equal(now, golden)
-
-
-def _turned(launch: Launch, r: np.ndarray) -> Launch:
-    return Launch(launch.index, r @ launch.position_m, r @ launch.velocity_mps, r @ launch.rotation,
-                  launch.body_rate_radps.copy())
-
-
-@pytest.mark.parametrize("planner", ["minsnap", "collocation"])
-@pytest.mark.parametrize("tracker", ["pd-geometric", "se3"])
-def test_a_surface_and_its_launches_turned_about_z_fly_the_same_flights_turned(planner, tracker):
-    """incline-60 at heading 180 and at heading 180 + 37 deg, each launch turned by 37 deg about world z.
-
-    minsnap's plans are the same plans turned (closed form, feasibility and bound all turn with the
-    heading): 1e-9 m. IPOPT's iterates are not equivariant (its gradient-based scaling is per variable and
-    per row, so a turned problem is scaled differently): its plans agree to the solver's tolerance
-    (constraint violation 1e-5, the optimum to ~0.5 %), and the flights to 0.2 mm."""
-    tolerance_m = 1e-9 if planner == "minsnap" else 2e-4
-    from perchbench.planning import Planner  # noqa: F401
-    from perchbench.problem.surface import rotation_z
-    from perchbench.registry import planner_class, tracker_class
-    from perchbench.simulation import fly
-    from perchbench.problem.scenario import load_scenario
-
-    base = load_launch_set("paper").on_surface(load_surface("incline-60"))
-    turned = load_launch_set("paper").on_surface(Surface("incline-60-turned", 60.0, 217.0))
-    r = rotation_z(37.0)
-    launches = base.generate(3, 4)
-    flights = []
-    for ls, las in ((base, launches), (turned, [_turned(la, r) for la in launches])):
-        p = planner_class(planner)(VEHICLE, ls.target)
-        plans = [p.plan(la) for la in las]
-        t = tracker_class(tracker)(VEHICLE, ls.target)
-        sc = load_scenario("nominal")
-        flights.append(fly(t, sc.plant_vehicle(VEHICLE), sc, ls.target, plans, las, record=range(len(las))))
-    for a, b in zip(*flights):
-        assert a.outcome == b.outcome == "contact"
-        assert np.allclose(r @ a.position_m, b.position_m, atol=tolerance_m)
-        if planner == "minsnap":
-            assert np.allclose(a.log.state[:, 0:3] @ r.T, b.log.state[:, 0:3], atol=tolerance_m)
-
-
-def test_a_run_on_a_floor_perches_and_records_its_surface(tmp_path):
-    out = tmp_path / "floor"
-    assert main(["run", "--planner", "minsnap", "--tracker", "se3", "--surface", "floor", "--n", "3", "--seed", "1",
-                 "--out", str(out), "--quiet"]) == 0
-    import json
-    import perchbench
-    df = perchbench.load(out)
-    assert (df["surface"] == "floor").all() and (df["incline_deg"] == 0.0).all() and df["success"].all()
-    config = json.loads((out / "config.json").read_text())
-    assert config["surface"]["incline_deg"] == 0.0 and config["spec"]["surface"] == "floor"
-    assert main(["compare", "--resume", str(out), "--surface", "wall"]) == 2  # not the run's surface
-
-
+# ------------------------------------------------------------------------------------ input and docs
 BAD_SURFACES = {
     "zero normal": ("[surface]\nnormal = [0.0, 0.0, 0.0]\n", "non-zero vector"),
     "incline outside [0, 180]": ("[surface]\nincline_deg = 200.0\n", "incline_deg must be in [0, 180]"),
@@ -323,61 +255,3 @@ def test_the_surface_tables_in_the_docs_are_the_command_s_output():
     text = (root / "docs" / "surfaces.md").read_text(encoding="utf-8")
     committed = text.split("<!-- surface-table -->\n", 1)[1].split("\n<!-- /surface-table -->", 1)[0]
     assert committed == made
-
-
-def test_a_sweep_over_the_incline_perches_on_each_surface_and_resumes(tmp_path):
-    out = tmp_path / "sweep"
-    assert main(["sweep", "--planners", "minsnap", "--trackers", "se3", "--param", "surface.incline_deg=0:90:2",
-                 "--n", "2", "--seed", "4", "--workers", "1", "--out", str(out), "--quiet"]) == 0
-    import perchbench
-    df = perchbench.load(out)
-    assert sorted(df["incline_deg"].unique()) == [0.0, 90.0] and df["success"].all()
-    for incline, g in df.groupby("incline_deg"):
-        target = load_launch_set("paper").on_surface(Surface("s", float(incline))).target
-        launches = load_launch_set("paper").on_surface(target.surface).generate(2, 4)
-        assert np.allclose(g.sort_values("launch")[["x0", "y0", "z0"]].to_numpy(),
-                           [la.position_m for la in launches])
-    wall = df[df["incline_deg"] == 90.0].sort_values("launch")
-    plain = perchbench.run(["minsnap"], ["se3"], n=2, seed=4).sort_values("launch")
-    assert np.array_equal(wall["contact_y_cm"].to_numpy(), plain["contact_y_cm"].to_numpy())
-    before = (out / "results.csv").read_bytes()
-    assert main(["sweep", "--resume", str(out), "--quiet"]) == 0
-    assert (out / "results.csv").read_bytes() == before
-    assert "surface incline" in (out / "sweep.md").read_text()
-
-
-@pytest.mark.parametrize("param, needle", [("surface.tilt=0:1:2", "not a surface field"),
-                                           ("surface.incline_deg=90:200:2", "incline_deg must be in [0, 180]")])
-def test_a_bad_surface_sweep_is_one_line_exit_2(param, needle, capsys, tmp_path):
-    code = main(["sweep", "--planners", "minsnap", "--param", param, "--n", "1", "--out", str(tmp_path / "o")])
-    err = capsys.readouterr().err
-    assert code == 2 and err.count("\n") == 1 and needle in err, err
-    assert not (tmp_path / "o").exists()
-
-
-def test_list_names_the_surfaces_and_animate_draws_the_run_s_surface(capsys, tmp_path):
-    assert main(["list"]) == 0
-    out = capsys.readouterr().out
-    assert all(name in out for name in surface_presets())
-    run = tmp_path / "floor"
-    assert main(["run", "--planner", "minsnap", "--tracker", "se3", "--surface", "floor", "--n", "1", "--out", str(run),
-                 "--quiet"]) == 0
-    assert main(["animate", str(run), "--out", str(tmp_path / "a.gif")]) == 0
-    assert (tmp_path / "a.gif").stat().st_size > 0
-
-
-VEHICLES = ["crazyflie", str(Path(__file__).parent.parent / "benchmarks" / "vehicles" / "light_lag.toml"),
-            str(Path(__file__).parent.parent / "benchmarks" / "vehicles" / "heavy_thrust_floor.toml")]
-
-
-@pytest.mark.parametrize("vehicle", VEHICLES, ids=["crazyflie", "light_lag", "heavy_thrust_floor"])
-@pytest.mark.parametrize("surface", ["wall", "incline-60"])
-def test_the_optimisation_planners_perch_every_test_vehicle_with_their_defaults(vehicle, surface, tmp_path):
-    """Defaults in units that scale with the vehicle: a 27 g, a 250 g lagging and a 2.5 kg vehicle whose
-    motors cannot idle all plan and perch with se3."""
-    out = tmp_path / "run"
-    assert main(["compare", "--planners", "minsnap,collocation", "--trackers", "se3", "--vehicle", vehicle,
-                 "--surface", surface, "--n", "3", "--seed", "2", "--workers", "1", "--out", str(out), "--quiet"]) == 0
-    import perchbench
-    df = perchbench.load(out)
-    assert df["success"].all(), df[["planner", "reason", "detail"]].to_string()

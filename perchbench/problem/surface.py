@@ -162,8 +162,8 @@ def surface_presets() -> list[str]:
     return sorted(p.stem for p in PRESET_DIR.glob("*.toml"))
 
 
-def load_surface(name_or_path: str = "wall") -> Surface:
-    """A preset (``perchbench list`` names them) or a TOML file (module docstring)."""
+def load_surface(name_or_path: "str | Surface" = "wall") -> Surface:
+    """A preset (``perchbench list`` names them), a TOML file (module docstring) or a Surface (returned as is)."""
     if isinstance(name_or_path, Surface):
         return name_or_path
     path = Path(name_or_path)
