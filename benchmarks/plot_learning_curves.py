@@ -4,7 +4,8 @@
         --run "PPO=runs/rl-ppo" --out docs/rl_vtrace_vs_ppo.png
 
 Each ``--run LABEL=DIR`` reads DIR/log.csv (split at the last "="). Panels: held-out success against vehicle-steps, the same
-against wall time, and the training episodes' mean return against vehicle-steps. Prints, per run, when
+against wall time, and the training episodes' mean return against vehicle-steps; for surface-conditioned runs
+a second row, held-out success per incline against vehicle-steps (up to three runs). Prints, per run, when
 held-out success first reached 95 % and its best and final values.
 """
 
@@ -21,9 +22,39 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
 
+BY_INCLINE = "eval_success_by_incline"
+"""The log column of a surface-conditioned run: ``"incline:rate ..."`` (read into a dict)."""
+SMOOTH_EVALUATIONS = 10
+"""The per-incline curves are running means over this many evaluations (37 launches per incline each)."""
+
+
 def read_log(folder: Path) -> list[dict]:
+    rows = []
     with open(folder / "log.csv", newline="") as fh:
-        return [{k: float(v) if v not in ("", "nan") else math.nan for k, v in row.items()} for row in csv.DictReader(fh)]
+        for row in csv.DictReader(fh):
+            text = row.pop(BY_INCLINE, None) or ""
+            out = {k: float(v) if v not in ("", "nan") else math.nan for k, v in row.items()}
+            out[BY_INCLINE] = {float(a): float(r) for a, r in (item.split(":") for item in text.split())}
+            rows.append(out)
+    return rows
+
+
+def plot_by_incline(ax, label: str, ev: list[dict]) -> None:
+    """Held-out success per incline against vehicle-steps (running means of ``SMOOTH_EVALUATIONS``)."""
+    inclines = sorted(ev[-1][BY_INCLINE])
+    steps = [r["env_steps"] / 1e6 for r in ev]
+    for incline in inclines:
+        values = [100 * r[BY_INCLINE].get(incline, math.nan) for r in ev]
+        smooth = [sum(values[max(0, i - SMOOTH_EVALUATIONS + 1):i + 1]) / len(values[max(0, i - SMOOTH_EVALUATIONS + 1):i + 1])
+                  for i in range(len(values))]
+        ax.plot(steps, smooth, lw=1.0, label=f"{incline:g}°")
+    ax.set_title(f"{label}: held-out perched by incline (mean of {SMOOTH_EVALUATIONS} evaluations)", fontsize=9)
+    ax.set_xlabel("vehicle-steps (millions)")
+    ax.set_ylabel("held-out perched (%)")
+    ax.set_ylim(-2, 102)
+    ax.axhline(95, color="grey", lw=0.6, ls="--")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7, ncol=2)
 
 
 def main() -> None:
@@ -31,11 +62,20 @@ def main() -> None:
     ap.add_argument("--run", action="append", required=True, metavar="LABEL=DIR")
     ap.add_argument("--out", default="learning_curves.png")
     args = ap.parse_args()
-    fig, ax = plt.subplots(1, 3, figsize=(14, 3.8))
+    runs = []
     for spec in args.run:
         label, _, folder = spec.rpartition("=")  # the last "=": a label may contain one
         log = read_log(Path(folder))
-        ev = [r for r in log if not math.isnan(r["eval_success"])]
+        runs.append((label, log, [r for r in log if not math.isnan(r["eval_success"])]))
+    conditioned = [(label, ev) for label, _, ev in runs if ev and ev[-1][BY_INCLINE]]
+    rows = 1 + (1 if conditioned else 0)
+    fig, axes = plt.subplots(rows, 3, figsize=(14, 3.8 * rows), squeeze=False)
+    ax = axes[0]
+    for j, (label, ev) in enumerate(conditioned[:3]):
+        plot_by_incline(axes[1][j], label, ev)
+    for j in range(len(conditioned[:3]), 3 if conditioned else 0):
+        axes[1][j].axis("off")
+    for label, log, ev in runs:
         steps = [r["env_steps"] / 1e6 for r in ev]
         ax[0].plot(steps, [100 * r["eval_success"] for r in ev], "-", lw=1.2, label=label)
         ax[1].plot([r["wall_s"] / 60 for r in ev], [100 * r["eval_success"] for r in ev], "-", lw=1.2, label=label)

@@ -4,7 +4,11 @@
         perchbench compare --planners minsnap,collocation --trackers pd-geometric,se3 \\
             --scenarios nominal,mismatch --surface $s --n 100 --seed 7 --workers 2 --out runs/surfaces/$s
     done
-    python benchmarks/surface_table.py runs/surfaces/* --save docs/results/surfaces/results.csv
+    for s in wall floor incline-30 incline-60 overhang-120 overhang-150 ceiling; do
+        perchbench compare --planners rl --trackers pd-geometric,se3,policy \\
+            --scenarios nominal,mismatch --surface $s --n 100 --seed 7 --workers 2 --out runs/surfaces-rl/$s
+    done
+    python benchmarks/surface_table.py runs/surfaces/* runs/surfaces-rl/* --save docs/results/surfaces/results.csv
     python benchmarks/surface_table.py docs/results/surfaces/results.csv
 
 prints three Markdown tables against incline: perched, then the perched flights' attitude error (mean,

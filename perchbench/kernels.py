@@ -29,21 +29,25 @@ from perchbench.model import equations
 from perchbench.model.compile import AVAILABLE, compiled, is_cached, jitable, prange
 from perchbench.model.numba_backend import NO_FORCE, step_one
 from perchbench.model.parameters import ModelParameters
-from perchbench.problem.task import (OBS_SIZE, Bounds, classify_step, crosses_wall, crossing_fraction, judge_contact, observe_one,
-                             pitch_deg_of, thrust_axis_error_rad, thrust_from_action)
+from perchbench.problem.task import (OBS_SIZE, Bounds, classify_step_up, crosses_wall, crossing_fraction, judge_contact,
+                                     observe_one, pitch_deg_of, thrust_axis_error_rad, thrust_from_action)
 
 __all__ = ["AVAILABLE", "is_cached", "limit_commands_one", "limit_commands_batch", "policy_thrust", "rollout_one",
            "crossing_one", "transition_kernel", "TransitionOutputs", "TransitionWork", "launch_states", "restart_episodes",
            "PLANT_COLUMNS"]
 
 @jitable
-def policy_thrust(x, aim, weights, lo, hi, out):
+def policy_thrust(x, aim, condition, weights, lo, hi, out):
     """The deterministic policy's motor thrusts (4,) at state x (22,) aiming at ``aim`` (3,):
     ``T = lo + (tanh z + 1) / 2 (hi - lo)`` with ``z = W3 relu(W2 relu(W1 obs + b1) + b2) + b3``;
-    ``weights`` = (W1, b1, W2, b2, W3, b3), W as (in, out) arrays."""
+    ``weights`` = (W1, b1, W2, b2, W3, b3), W as (in, out) arrays. The observation is the state's
+    (:func:`perchbench.problem.task.observe_one`) followed by ``condition`` (0 numbers for a wall policy,
+    :data:`perchbench.problem.task.CONDITION_SIZE` for a surface-conditioned one)."""
     w1, b1, w2, b2, w3, b3 = weights
-    obs = np.empty(OBS_SIZE)
+    obs = np.empty(OBS_SIZE + condition.shape[0])
     observe_one(x, aim, obs)
+    for i in range(condition.shape[0]):
+        obs[OBS_SIZE + i] = condition[i]
     h1 = np.maximum(obs @ w1 + b1, 0.0)
     h2 = np.maximum(h1 @ w2 + b2, 0.0)
     z = h2 @ w3 + b3
@@ -117,14 +121,17 @@ def limit_commands_batch(x, u, dt, lo, hi, rate_max, accel_max, p):
 
 
 @compiled
-def rollout_one(x0, aim, wall_x, trim, weights, lo, hi, dt, rk4, n_steps, bounds, p, limits, states, commands):
-    """Roll the policy, observing its position relative to ``aim`` (3,), out from x0 (22,) until it
-    crosses the wall plane ``x = wall_x`` (at most ``n_steps`` on the model ``p``); fills ``states``
+def rollout_one(x0, aim, wall_x, trim, weights, lo, hi, dt, rk4, n_steps, bounds, p, limits, states, commands,
+                condition, up):
+    """Roll the policy, observing its position relative to ``aim`` (3,) and ``condition`` (see
+    :func:`policy_thrust`), out from x0 (22,) until it crosses the wall plane ``x = wall_x`` (at most
+    ``n_steps`` on the model ``p``, whose gravity may be turned: a surface's frame); fills ``states``
     (n_steps+1, 22) and ``commands`` (n_steps, 4). ``trim`` = (alpha, distance): within ``distance`` (m)
     of the wall the policy's commands get the pitch angular acceleration ``alpha`` of
     :func:`pitch_trim_one` (0: none). ``limits`` = (command low, command high, body-rate
     bound, angular-acceleration bound, on) applied by :func:`limit_commands_one` when on > 0, after the trim;
-    ``bounds`` a :class:`perchbench.problem.task.Bounds` about ``aim``. Returns (:class:`perchbench.problem.task.Outcome`
+    ``bounds`` a :class:`perchbench.problem.task.Bounds` about ``aim``, its floor a height along world up
+    ``up`` (3-tuple; :func:`perchbench.problem.task.classify_step_up`). Returns (:class:`perchbench.problem.task.Outcome`
     code, index k of the last step taken, crossing fraction)."""
     scratch = np.empty((5, 22))
     for i in range(22):
@@ -133,7 +140,7 @@ def rollout_one(x0, aim, wall_x, trim, weights, lo, hi, dt, rk4, n_steps, bounds
     for k in range(n_steps):
         x = states[k]
         xn = states[k + 1]
-        policy_thrust(x, aim, weights, lo, hi, u)
+        policy_thrust(x, aim, condition, weights, lo, hi, u)
         trimmed = trim[0] != 0.0 and wall_x - x[0] < trim[1]
         if trimmed:
             pitch_trim_one(x, u, trim[0], p)
@@ -146,7 +153,7 @@ def rollout_one(x0, aim, wall_x, trim, weights, lo, hi, dt, rk4, n_steps, bounds
             commands[k, i] = u[i]
         step_one(x, u, dt, rk4, p, NO_FORCE, xn, scratch)
         crossed = crosses_wall(x[0], xn[0], wall_x)
-        code = classify_step(xn, aim, bounds, crossed)
+        code = classify_step_up(xn, aim, bounds, crossed, up[0], up[1], up[2])
         if code == 1:
             return 1, k, (wall_x - x[0]) / (xn[0] - x[0])
         if code != 0:
@@ -194,12 +201,12 @@ class TransitionOutputs(NamedTuple):
     applied: np.ndarray
     """(N, 4) the thrust each plant received at the end of the step."""
     observation: np.ndarray
-    """(N, 18) observations of the next states."""
+    """(N, 18 + C) observations of the next states (C = 3 for a surface-conditioned env, else 0)."""
 
     @classmethod
-    def empty(cls, n: int) -> "TransitionOutputs":
+    def empty(cls, n: int, obs_size: int = OBS_SIZE) -> "TransitionOutputs":
         return cls(np.empty((n, 22)), np.empty(n), np.empty(n, dtype=np.int64), np.empty(n, dtype=np.bool_),
-                   np.empty((n, 4)), np.empty((n, OBS_SIZE)))
+                   np.empty((n, 4)), np.empty((n, obs_size)))
 
 
 TRANSITION_CHUNKS = 32
@@ -229,7 +236,7 @@ PLANT_COLUMNS = ("mass_scale", "inertia_scale", "motor_time_constant_s", "actuat
 
 
 @compiled(parallel=True)
-def transition_kernel(x_all, z_all, t_all, perch, env, p, plant, prev_applied, out, work):
+def transition_kernel(x_all, z_all, t_all, perch, env, p, plant, prev_applied, gravity, out, work):
     """``PerchEnv.transition`` for N vehicles: states x_all (N, 22), pre-squash actions z_all (N, 4) and
     episode times t_all (N,) in; ``out`` a :class:`TransitionOutputs` and ``work`` a
     :class:`TransitionWork` of N rows each. ``env`` is a
@@ -242,6 +249,11 @@ def transition_kernel(x_all, z_all, t_all, perch, env, p, plant, prev_applied, o
     row of NaN: this step's thrust) for the first d seconds and the new command after (two integration
     steps where d > 0); ``out.applied`` (N, 4) is the new one. The inertia scale s enters through the
     torque rows of the allocation: ``(s J)^-1 (tau - Omega x s J Omega) = J^-1 (tau / s - Omega x J Omega)``.
+
+    ``gravity`` (N, 3) is each vehicle's gravity vector: the model's, or in a surface-conditioned env
+    the one of its episode's surface frame, ``-g R_S^T e_z``; the floor is a height along ``-gravity``
+    and with ``out.observation`` wider than 18 columns the observation ends with world up in that frame,
+    ``-gravity / |gravity|`` (:data:`perchbench.problem.task.CONDITION_SIZE`).
 
     With action limits (thrust margin, body-rate and angular-acceleration bounds, 0 = none) the command
     is first held to them by :func:`limit_commands_one` on the nominal model (the policy's action
@@ -257,7 +269,7 @@ def transition_kernel(x_all, z_all, t_all, perch, env, p, plant, prev_applied, o
     v_star, crash_penalty, k_progress, gamma_shaping = (env.target_normal_speed_mps, env.crash_penalty, env.k_progress,
                                                          env.gamma_shaping)
     error_max, pitch_max, normal_max = env.contact_error_max_m, env.pitch_error_max_deg, env.normal_speed_max_mps
-    mass, inertia, inertia_inv, alloc, alloc_inv, gravity, tau_nominal = p
+    mass, inertia, inertia_inv, alloc, alloc_inv, gravity_nominal, tau_nominal = p
     limited = env.action_thrust_margin > 0 or env.action_body_rate_max_radps > 0 or env.action_angular_acceleration_max_radps2 > 0
     rate_bound = env.action_body_rate_max_radps if env.action_body_rate_max_radps > 0 else math.inf
     accel_bound = env.action_angular_acceleration_max_radps2 if env.action_angular_acceleration_max_radps2 > 0 else math.inf
@@ -267,7 +279,7 @@ def transition_kernel(x_all, z_all, t_all, perch, env, p, plant, prev_applied, o
     wall = perch[0]
     for chunk in prange(chunks):
         for i in range(chunk * n // chunks, (chunk + 1) * n // chunks):
-            nominal = ModelParameters(mass, inertia, inertia_inv, alloc, alloc_inv, gravity, tau_nominal)
+            nominal = ModelParameters(mass, inertia, inertia_inv, alloc, alloc_inv, gravity_nominal, tau_nominal)
             bounds = Bounds(floor_z, x_min, yz_half, rate_max)
             x = x_all[i]
             xn = x_out[i]
@@ -287,7 +299,10 @@ def transition_kernel(x_all, z_all, t_all, perch, env, p, plant, prev_applied, o
                 for r in range(4):
                     for c in range(4):
                         alloc_i[r, c] = alloc[r, c] / plant[i, 1] if r < 3 else alloc[r, c]
-            plant_i = ModelParameters(mass * plant[i, 0], inertia, inertia_inv, alloc_i, alloc_inv, gravity, plant[i, 2])
+            g_i = gravity[i]
+            g_norm = math.sqrt(g_i[0] * g_i[0] + g_i[1] * g_i[1] + g_i[2] * g_i[2])
+            up0, up1, up2 = -g_i[0] / g_norm, -g_i[1] / g_norm, -g_i[2] / g_norm
+            plant_i = ModelParameters(mass * plant[i, 0], inertia, inertia_inv, alloc_i, alloc_inv, g_i, plant[i, 2])
             delay_i = plant[i, 3]
             held = prev_applied[i]
             for k in range(4):
@@ -329,7 +344,7 @@ def transition_kernel(x_all, z_all, t_all, perch, env, p, plant, prev_applied, o
                 success = judge_contact(err, pitch_deg_of(c8, c14), c3, error_max, pitch_max, normal_max) == 0
                 if success:
                     reward += success_bonus
-            code = classify_step(xn, perch, bounds, crossed)
+            code = classify_step_up(xn, perch, bounds, crossed, up0, up1, up2)
             if code == 0 and t_all[i] + dt >= max_time - 1e-9:
                 code = 5
             if code >= 2:
@@ -346,12 +361,18 @@ def transition_kernel(x_all, z_all, t_all, perch, env, p, plant, prev_applied, o
             outcome_out[i] = code
             success_out[i] = success
             observe_one(xn, perch, obs_out[i])
+            if obs_out.shape[1] > OBS_SIZE:
+                obs_out[i, OBS_SIZE], obs_out[i, OBS_SIZE + 1], obs_out[i, OBS_SIZE + 2] = up0, up1, up2
 
 
 @jitable
-def launch_one(u, position_min, position_max, velocity_min, velocity_max, perch, tilt_max_rad, hover_n, x, obs):
-    """One launch state x (22,) and its observation obs (18,) from eight uniform draws ``u`` in [0, 1)
-    (see :func:`launch_states`)."""
+def launch_one(u, position_min, position_max, velocity_min, velocity_max, perch, tilt_max_rad, hover_n, incline_range,
+               g, x, obs, gravity):
+    """One launch state x (22,) and its observation obs (18 + C,) from uniform draws ``u`` in [0, 1) (see
+    :func:`launch_states`). With an ``incline_range`` [low, high] (deg; empty: none) the launch is in the
+    frame of a surface at incline ``low + (high - low) u[8]``: the attitude ``Ry(90 - i)^T R_tilt`` (the
+    near-hover attitude of the world turned into that frame), ``gravity`` (3,) ``-g (-cos i, 0, sin i)``
+    and the observation's last 3 numbers world up in that frame; else ``gravity`` = (0, 0, -g)."""
     for k in range(3):
         x[k] = perch[k] + position_min[k] + (position_max[k] - position_min[k]) * u[k]
         x[3 + k] = velocity_min[k] + (velocity_max[k] - velocity_min[k]) * u[3 + k]
@@ -366,35 +387,49 @@ def launch_one(u, position_min, position_max, velocity_min, velocity_max, perch,
         x[k] = 0.0
     for k in range(18, 22):
         x[k] = hover_n
+    up0, up2 = 0.0, 1.0
+    if incline_range.shape[0] == 2:
+        incline = math.radians(incline_range[0] + (incline_range[1] - incline_range[0]) * u[8])
+        up0, up2 = -math.cos(incline), math.sin(incline)
+        # Ry(90 - i)^T = [[sin i, 0, -cos i], [0, 1, 0], [cos i, 0, sin i]] = [[up2, 0, up0], [0, 1, 0], [-up0, 0, up2]]
+        for c in range(3):
+            r0, r2 = x[6 + c], x[12 + c]
+            x[6 + c] = up2 * r0 + up0 * r2
+            x[12 + c] = -up0 * r0 + up2 * r2
+    gravity[0], gravity[1], gravity[2] = (-g * up0, 0.0, -g * up2) if incline_range.shape[0] == 2 else (0.0, 0.0, -g)
     observe_one(x, perch, obs)
+    if obs.shape[0] > OBS_SIZE:
+        obs[OBS_SIZE], obs[OBS_SIZE + 1], obs[OBS_SIZE + 2] = up0, 0.0, up2
 
 
 @compiled
 def launch_states(uniforms, position_min, position_max, velocity_min, velocity_max, perch, tilt_max_rad, hover_n,
-                  x_out, obs_out):
-    """Launch states (k, 22) and their observations (k, 18) from uniform draws ``uniforms`` (k, 8) in [0, 1):
-    position ``perch + min + (max - min) u`` (3), velocity likewise (3), a tilt ``tilt_max u`` about the
-    horizontal axis at azimuth ``2 pi u`` (Rodrigues: ``R = I + sin a K + (1 - cos a) K^2``), no body
-    rates, motors at ``hover_n``."""
+                  incline_range, g, x_out, obs_out, gravity_out):
+    """Launch states (k, 22), their observations (k, 18 + C) and gravity vectors (k, 3) from uniform draws
+    ``uniforms`` (k, 8 or 9) in [0, 1): position ``perch + min + (max - min) u`` (3), velocity likewise (3),
+    a tilt ``tilt_max u`` about the horizontal axis at azimuth ``2 pi u`` (Rodrigues: ``R = I + sin a K +
+    (1 - cos a) K^2``), no body rates, motors at ``hover_n``; with an ``incline_range`` the surface's
+    incline from the ninth draw (:func:`launch_one`)."""
     for i in range(uniforms.shape[0]):
         launch_one(uniforms[i], position_min, position_max, velocity_min, velocity_max, perch, tilt_max_rad, hover_n,
-                   x_out[i], obs_out[i])
+                   incline_range, g, x_out[i], obs_out[i], gravity_out[i])
 
 
 @compiled
 def restart_episodes(done, uniforms, plants, position_min, position_max, velocity_min, velocity_max, perch,
-                     tilt_max_rad, hover_n, x, obs, plant, prev_applied, t, ep_return):
+                     tilt_max_rad, hover_n, incline_range, g, x, obs, plant, prev_applied, t, ep_return, gravity):
     """Start new episodes in place in the rows where ``done`` (N,) is true, the j-th such row from
-    ``uniforms[j]`` (k, 8) (a launch as :func:`launch_states`) on the plant ``plants[j]`` (k, 5)
+    ``uniforms[j]`` (k, 8 or 9) (a launch as :func:`launch_states`) on the plant ``plants[j]`` (k, 5)
     (:data:`PLANT_COLUMNS`): the state x (N, 22) with its motors at the plant's hover thrust
     ``hover_n * mass_scale``, which is also the thrust held before the launch ``prev_applied`` (N, 4);
-    its observation into ``obs`` (N, 18, any float dtype), ``t`` and ``ep_return`` (N,) zeroed."""
+    its observation into ``obs`` (N, 18 + C, any float dtype), its gravity into ``gravity`` (N, 3),
+    ``t`` and ``ep_return`` (N,) zeroed."""
     j = 0
     for i in range(done.shape[0]):
         if not done[i]:
             continue
         launch_one(uniforms[j], position_min, position_max, velocity_min, velocity_max, perch, tilt_max_rad, hover_n,
-                   x[i], obs[i])
+                   incline_range, g, x[i], obs[i], gravity[i])
         hover = hover_n * plants[j, 0]
         for k in range(4):
             x[i, 18 + k] = hover

@@ -33,6 +33,13 @@ where they keep it from the contact criteria it is made again as the policy was 
 ``fallback_*`` margins), the same way. :meth:`RLPlanner.policy_aim` is the same re-aim, braking and trim
 for the policy flying the motors itself, without the margins: the ``policy`` tracker calls it before each flight,
 on a planner whose rollout runs at the tracker's own rate.
+On a surface other than the wall every rollout flies in the surface's frame
+(:meth:`perchbench.problem.surface.Surface.to_frame`, about the perch point): there the surface is the
+wall ``x = x*`` faced from ``x < x*`` and gravity is ``-g R_S^T e_z``, so "the wall", "y, z" and "pitch"
+above are the surface, its in-plane axes u, v and the thrust axis's angle from the surface plane; the
+rollout is turned back into the world for the plan (the model is equivariant under the turn, so the plan
+is a flight of the world's model). A vertical surface of any heading is flown by the wall policies
+(``policy``); any other by ``surface_policy``, a policy that observes world up in the surface's frame.
 No torch: the policy's weights run in the compiled rollout.
 """
 
@@ -63,6 +70,7 @@ class RLSettings:
     to ``model_motor_time_constant_s``) are checked by :meth:`RLPlanner.planning_limits`."""
 
     policy: str = setting()
+    surface_policy: str = setting()
     fallback_policy: str = setting()
     rollout_vehicle: str = setting(choices=("policy", "run"))
     aim_corrections: int = setting(Range(0, 100))
@@ -109,11 +117,13 @@ def _trim_pitch_result(alpha: float, distance_m: float) -> tuple[float, float] |
 
 class _Rollout:
     """One rollout's states (K+1, 22), commands (K, 4), crossing step and crossing; called, its trajectory.
-    ``before``: (states, commands) of the steps of an earlier rollout this one continues (or None)."""
+    ``before``: (states, commands) of the steps of an earlier rollout this one continues (or None);
+    ``frame``: (surface, perch point) when the rollout flew in a surface's frame (None: the world's)."""
 
-    def __init__(self, vehicle, dt, states, commands, k_cross, crossing, before=None):
+    def __init__(self, vehicle, dt, states, commands, k_cross, crossing, before=None, frame=None):
         self.vehicle, self.dt, self.k_cross, self.crossing = vehicle, dt, k_cross, crossing
         self._parts = (states, commands, before)
+        self._frame = frame
 
     @property
     def states(self) -> np.ndarray:
@@ -126,8 +136,12 @@ class _Rollout:
         return commands if before is None else np.concatenate([before[1], commands])
 
     def __call__(self) -> SampledTrajectory:
-        return trajectory_from_rollout(self.vehicle, self.dt, self.states, self.commands, self.k_cross,
-                                       self.crossing)[0]
+        states, crossing = self.states, self.crossing
+        if self._frame is not None:  # flown in a surface's frame: the plan is that flight turned into the world
+            surface, perch = self._frame
+            states = surface.from_frame(states, perch)
+            crossing = (surface.from_frame(crossing[0][None], perch)[0], crossing[1])
+        return trajectory_from_rollout(self.vehicle, self.dt, states, self.commands, self.k_cross, crossing)[0]
 
 
 def trajectory_from_rollout(vehicle, dt: float, states: np.ndarray, commands: np.ndarray, k_cross: int,
@@ -173,15 +187,32 @@ class RLPlanner(Planner):
 
     def __init__(self, vehicle, target, config=None):
         super().__init__(vehicle, target, config)
-        surface = target.surface
-        if (float(surface.incline_deg), float(surface.heading_deg) % 360.0) != (90.0, 180.0):
-            raise UserInputError(f"planner 'rl': the policies observe the wall facing -x they were trained on; surface "
-                                 f"'{surface.name}' has incline {surface.incline_deg:g} deg, heading "
-                                 f"{surface.heading_deg:g} deg; allowed: incline_deg = 90, heading_deg = 180 (the wall)")
         self._rollout_mode()
-        resolve_policy(str(self.config["policy"]), vehicle, warn=False)  # a bad file fails before any work
+        self._check_policy_covers(resolve_policy(self.policy_name, vehicle, warn=False)[0])  # before any work
         self._fallback_planner()  # a bad fallback policy or margin too
         self.planning_limits()  # bad margins are one-line errors before any work
+
+    @property
+    def policy_name(self) -> str:
+        """The policy this planner flies: ``policy`` on a vertical surface (incline 90 deg, any heading: in
+        the surface's frame it is the wall the policies were trained on), ``surface_policy`` elsewhere."""
+        return str(self.config["policy" if self.target.surface.is_wall_orientation else "surface_policy"])
+
+    def _check_policy_covers(self, policy) -> None:
+        """A one-line error unless ``policy`` was trained for the target's surface: a wall policy for a
+        vertical surface, a surface-conditioned one for an incline inside its training range."""
+        surface = self.target.surface
+        incline = float(surface.incline_deg)
+        inclines = policy.incline_range_deg
+        key = "policy" if surface.is_wall_orientation else "surface_policy"
+        if inclines is None and incline != 90.0:
+            raise UserInputError(f"planner 'rl': {key} {self.policy_name!r} was trained on the wall (incline 90 deg) only; "
+                                 f"surface '{surface.name}' has incline {incline:g} deg; allowed: a surface-conditioned "
+                                 "policy (e.g. 'surfaces')")
+        if inclines is not None and not inclines[0] <= incline <= inclines[1]:
+            raise UserInputError(f"planner 'rl': {key} {self.policy_name!r} was trained for inclines "
+                                 f"{inclines[0]:g} to {inclines[1]:g} deg; surface '{surface.name}' has incline "
+                                 f"{incline:g} deg")
 
     def needs_compiling(self) -> bool:
         return not rl_rollout.is_compiled()
@@ -194,7 +225,14 @@ class RLPlanner(Planner):
 
     def setup(self) -> None:
         mode = self._rollout_mode()
-        self.policy, self.policy_path = resolve_policy(str(self.config["policy"]), self.vehicle, warn=mode == "run")
+        self.policy, self.policy_path = resolve_policy(self.policy_name, self.vehicle, warn=mode == "run")
+        surface = self.target.surface
+        # the rollout flies in the surface's frame (the identity on the wall): there the surface is the wall
+        # x = x* faced from x < x*, and gravity is -g R_S^T e_z
+        self._surface = None if np.array_equal(surface.frame, np.eye(3)) else surface
+        self._up = surface.up_in_frame
+        self._floor_level = float(self.target.floor_z_m) if self._surface is None else float(
+            self._up @ self.target.point_m + self.target.floor_z_m - self.target.point_m[2])
         self.model_vehicle = policy_vehicle(self.policy, self.policy_path) if mode == "policy" else self.vehicle
         other_vehicle = self.model_vehicle != self.vehicle
         lag = float(self.config["model_motor_time_constant_s"])
@@ -203,13 +241,13 @@ class RLPlanner(Planner):
         self.limits = self.planning_limits()
         period = float(self.config["rollout_period_s"]) or None
         self._compiled = rl_rollout.CompiledRollout(self.policy.weights, self.model_vehicle, self.policy.env,
-                                                    self.limits, period)
+                                                    self.limits, period, self._up)
         rl_rollout.warm_up(self._compiled)
         # the policy as trained (no planning margins): the fallback, and the rollout of policy_aim
         as_trained = tighter(PlanningLimits(0.0, self.model_vehicle.body_rate_max_radps, math.inf),
                              trained_limits(self.policy.env))
         self._as_trained = (rl_rollout.CompiledRollout(self.policy.weights, self.model_vehicle, self.policy.env,
-                                                       as_trained, period) if as_trained != self.limits else None)
+                                                       as_trained, period, self._up) if as_trained != self.limits else None)
         self._fallback = self._fallback_planner()
         if self._fallback is not None:
             with warnings.catch_warnings():  # this planner warns about the vehicle below
@@ -228,9 +266,14 @@ class RLPlanner(Planner):
         name = str(self.config["fallback_policy"])
         if name == "none":
             return None
+        if not self.target.surface.is_wall_orientation:  # off the wall, a fallback that cannot fly the surface is none
+            inclines = resolve_policy(name, self.vehicle, warn=False)[0].incline_range_deg
+            if inclines is None or not inclines[0] <= float(self.target.surface.incline_deg) <= inclines[1]:
+                return None
         margins = {key: self.config[own] for key, own in FALLBACK_MARGINS.items()}
         try:
-            return RLPlanner(self.vehicle, self.target, dict(self.config, policy=name, fallback_policy="none", **margins))
+            return RLPlanner(self.vehicle, self.target, dict(self.config, policy=name, surface_policy=name,
+                                                             fallback_policy="none", **margins))
         except UserInputError as err:  # name the setting the user gave
             text = str(err)
             for key, own in FALLBACK_MARGINS.items():
@@ -271,11 +314,12 @@ class RLPlanner(Planner):
         dt = compiled.dt
         wall_x = float(self.target.point_m[0])
         max_time = float(self.config["max_time_s"])
-        states, commands, outcome, k_cross, frac = compiled.run(x0, aim, self.target.floor_z_m, max_time, wall_x)
+        states, commands, outcome, k_cross, frac = compiled.run(x0, aim, self._floor_level, max_time, wall_x)
         if outcome != "contact":
             return outcome, None, None
         crossing = compiled.crossing(states[k_cross], commands[k_cross], frac, wall_x)
-        return outcome, crossing[0], _Rollout(self.model_vehicle, dt, states, commands, k_cross, crossing)
+        return outcome, crossing[0], _Rollout(self.model_vehicle, dt, states, commands, k_cross, crossing,
+                                              frame=self._world_frame)
 
     def _trim_pitch(self, best: tuple, compiled) -> tuple[tuple, float]:
         """``best`` = (crossing state, rollout, aim) with its last ``pitch_trim_distance_m`` rolled out again
@@ -299,14 +343,14 @@ class RLPlanner(Planner):
         alpha_prev, error_prev = 0.0, error
         alpha = -error * INITIAL_TRIM_RADPS2_PER_DEG * (INITIAL_TRIM_DISTANCE_M / distance) ** 2
         for _ in range(int(self.config["pitch_trim_iterations"])):
-            states, commands, outcome, k, frac = compiled.run(run_states[k0], best[2], self.target.floor_z_m,
+            states, commands, outcome, k, frac = compiled.run(run_states[k0], best[2], self._floor_level,
                                                               float(self.config["max_time_s"]), wall_x,
                                                               (alpha, distance))
             if outcome != "contact":
                 break
             crossing = compiled.crossing(states[k], commands[k], frac, wall_x)
             trimmed = _Rollout(self.model_vehicle, dt, states, commands, k0 + k, crossing,
-                               (run_states[:k0], run_commands[:k0]))
+                               (run_states[:k0], run_commands[:k0]), self._world_frame)
             e = float(pitch_deg(crossing[0][6:15].reshape(3, 3))) - 90.0
             if abs(e) < abs(error):
                 best, error, kept = (crossing[0], trimmed, best[2]), e, alpha
@@ -320,7 +364,25 @@ class RLPlanner(Planner):
         to ``brake_corrections`` times when it reaches the wall faster than ``brake_above_mps``, and its last
         ``pitch_trim_distance_m`` trimmed to reach the wall upright (see rl.toml and the module docstring)."""
         self._ensure()
-        return self._plan_from(launch.state(self.model_vehicle), np.asarray(self.target.point_m, dtype=float))
+        return self._plan_from(self._in_frame(launch.state(self.model_vehicle)),
+                               np.asarray(self.target.point_m, dtype=float))
+
+    @property
+    def _world_frame(self):
+        """(surface, perch point) that turn the rollout's frame back into the world; None on the wall."""
+        return None if self._surface is None else (self._surface, np.asarray(self.target.point_m, dtype=float))
+
+    def _in_frame(self, x: np.ndarray) -> np.ndarray:
+        """A world state (22,) in the rollout's frame (the surface's about the perch point)."""
+        return x if self._surface is None else self._surface.to_frame(x[None], self.target.point_m)[0]
+
+    def point_in_frame(self, point: np.ndarray, to_world: bool = False) -> np.ndarray:
+        """A world point (3,) in the rollout's frame (or, ``to_world``, back)."""
+        if self._surface is None:
+            return np.asarray(point, dtype=float)
+        turn = self._surface.frame if to_world else self._surface.frame.T
+        perch = np.asarray(self.target.point_m, dtype=float)
+        return perch + turn @ (np.asarray(point, dtype=float) - perch)
 
     def replan(self, state: np.ndarray, t_s: float, previous) -> SampledTrajectory:
         """The policy's rollout from ``state`` during a flight, first aimed where ``previous`` was aimed
@@ -328,11 +390,11 @@ class RLPlanner(Planner):
         motor lag in the planning model the motors start at the state's motor entries (the commanded
         thrusts, for a measured state)."""
         self._ensure()
-        x0 = np.array(state, dtype=float)
+        x0 = self._in_frame(np.array(state, dtype=float))
         if self.model_vehicle.motor_time_constant_s <= 0:
             x0[18:22] = self.model_vehicle.hover_thrust_n / 4
         aim = previous.aim_point_m if previous.aim_point_m is not None else self.target.point_m
-        return self._plan_from(x0, np.asarray(aim, dtype=float))
+        return self._plan_from(x0, self.point_in_frame(aim))
 
     def _reaim(self, x0: np.ndarray, best: tuple, compiled) -> tuple:
         """Up to ``aim_corrections`` rollouts from x0 told to perch at (aim - last miss) in y, z, from
@@ -372,7 +434,8 @@ class RLPlanner(Planner):
 
     def policy_aim(self, x0: np.ndarray, aim: np.ndarray) -> tuple[np.ndarray | None, tuple[float, float] | None]:
         """The aim point and pitch trim for the policy flying the motors itself, without planning margins,
-        from x0 (22,) first aimed at ``aim`` (3,): what the ``policy`` tracker tells the policy.
+        from x0 (22,) first aimed at ``aim`` (3,): what the ``policy`` tracker tells the policy (state and
+        points in the world; the trim turns the thrust axis towards the surface's normal, in its frame).
 
         Rolled out on the policy as trained (this planner's own rollout where it has no margins), at
         ``rollout_period_s``. The aim is ``aim`` less the miss of its rollout aimed there (one re-aim, as
@@ -384,6 +447,11 @@ class RLPlanner(Planner):
         from the perch point in y (1000 held-out launches; docs/rl.md, "--tracker policy"). (None, None) where it does not reach
         the wall."""
         self._ensure()
+        found, trim = self._policy_aim_in_frame(self._in_frame(np.asarray(x0, dtype=float)), self.point_in_frame(aim))
+        return (None if found is None else self.point_in_frame(found, to_world=True)), trim
+
+    def _policy_aim_in_frame(self, x0: np.ndarray, aim: np.ndarray) -> tuple[np.ndarray | None, tuple[float, float] | None]:
+        """:meth:`policy_aim` with x0 and the aim in the rollout's frame (the aim returned in it too)."""
         compiled = self._compiled if self._as_trained is None else self._as_trained
         aim = np.asarray(aim, dtype=float)
         perch = np.asarray(self.target.point_m, dtype=float)
@@ -450,5 +518,5 @@ class RLPlanner(Planner):
         if xc[3] < self.config["normal_speed_min_mps"]:
             raise PlanFailed(f"policy rollout reaches the wall at only {xc[3]:.2f} m/s")
         traj = build()
-        traj.aim_point_m = best_aim
+        traj.aim_point_m = self.point_in_frame(best_aim, to_world=True)
         return traj

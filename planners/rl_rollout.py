@@ -15,7 +15,7 @@ from __future__ import annotations
 import numpy as np
 
 from perchbench.kernels import crossing_one, rollout_one
-from perchbench.problem.task import TRAINING_BOUNDS, Bounds, Outcome
+from perchbench.problem.task import OBS_SIZE, TRAINING_BOUNDS, Bounds, Outcome
 
 
 class CompiledRollout:
@@ -28,15 +28,27 @@ class CompiledRollout:
         limits: the planning margins (:class:`perchbench.command_limits.PlanningLimits`) or None.
         dt_s: the control period (s): each command is held this long, one integrator step; None: the
             period the policy was trained at (``env["dt_s"]``).
+        up: world up (3,) in the frame the rollout flies in (a surface's,
+            :attr:`perchbench.problem.surface.Surface.up_in_frame`): the model's gravity is ``-g up`` and
+            the floor a height along ``up``; None: the world's frame (the wall's). A surface-conditioned
+            policy (its first layer takes more than the state's 18 numbers) observes ``up`` after them
+            (``condition``); a wall policy observes the state alone.
     """
 
     def __init__(self, weights: list[tuple[np.ndarray, np.ndarray]], vehicle, env: dict, limits=None,
-                 dt_s: float | None = None):
+                 dt_s: float | None = None, up: np.ndarray | None = None):
         if len(weights) != 3:
             raise ValueError(f"the rollout needs a 3-layer policy, got {len(weights)} layers")
         self.weights = tuple(a for w, b in weights for a in (np.ascontiguousarray(np.asarray(w, float).T),
                                                                 np.ascontiguousarray(b, dtype=float)))
         self.model = vehicle.model_parameters
+        self.up = (0.0, 0.0, 1.0)
+        if up is not None and not np.array_equal(up, self.up):
+            self.up = tuple(float(c) for c in up)
+            g = float(np.linalg.norm(self.model.gravity_mps2))
+            self.model = self.model._replace(gravity_mps2=np.array([-g * c + 0.0 for c in self.up]))
+        conditioned = self.weights[0].shape[0] > OBS_SIZE
+        self.condition = np.array(self.up if conditioned else (), dtype=float)
         self.lo, self.hi = float(vehicle.thrust_min_n), float(vehicle.thrust_max_n)
         self.dt = float(env["dt_s"] if dt_s is None else dt_s)
         self.rk4 = env["integrator"] == "rk4"
@@ -54,8 +66,9 @@ class CompiledRollout:
             trim: tuple[float, float] = (0.0, 0.0)):
         """Rollout from x0 (22,) aiming at ``aim`` (3,) until it crosses the wall ``x = wall_x`` (None: the
         aim point's x, as in training), with the pitch trim ``trim`` = (alpha rad/s^2, within distance m of
-        the wall; :func:`perchbench.kernels.pitch_trim_one`). Returns (states (k+2, 22), commands (k+1, 4),
-        outcome name, k, crossing fraction)."""
+        the wall; :func:`perchbench.kernels.pitch_trim_one`); ``floor_z`` the floor's height along ``up``
+        in the rollout's frame. Returns (states (k+2, 22), commands (k+1, 4), outcome name, k, crossing
+        fraction)."""
         n_steps = int(np.ceil(max_time_s / self.dt))
         states = np.empty((n_steps + 1, 22))
         commands = np.empty((n_steps, 4))
@@ -65,7 +78,7 @@ class CompiledRollout:
         code, k, frac = rollout_one(np.ascontiguousarray(x0, dtype=float), aim, wall,
                                     (float(trim[0]), float(trim[1])), self.weights, self.lo, self.hi, self.dt,
                                     self.rk4, n_steps, bounds, self.model,
-                                    self.margins, states, commands)
+                                    self.margins, states, commands, self.condition, self.up)
         return states[: k + 2], commands[: k + 1], Outcome(code).label, int(k), float(frac)
 
     def crossing(self, x_k: np.ndarray, u_k: np.ndarray, frac: float, wall_x: float):

@@ -310,7 +310,12 @@ def test_policy_file_round_trip_and_errors(tmp_path):
     # mismatched: wrong input size, wrong output size, wrong format marker
     meta = {"env": pol.env, "vehicle": pol.metadata["vehicle"]}
     w = [(np.zeros((32, 17)), np.zeros(32)), (np.zeros((4, 32)), np.zeros(4))]
-    save_policy(tmp_path / "in.npz", w, np.zeros(4), meta)
+    save_policy(tmp_path / "in.npz", w, np.zeros(4), meta)  # its metadata says 17 inputs
+    with pytest.raises(UserInputError, match=r"observation/action sizes 17/4 do not match this perchbench \(18/4\)"):
+        load_policy(tmp_path / "in.npz")
+    arrays = dict(np.load(tmp_path / "in.npz"))
+    arrays["metadata"] = np.array(json.dumps({**json.loads(str(arrays["metadata"])), "obs_size": 18}))
+    np.savez(tmp_path / "in.npz", **arrays)  # metadata of 18 inputs over a layer of 17
     with pytest.raises(UserInputError, match="layer 0"):
         load_policy(tmp_path / "in.npz")
     w = [(np.zeros((32, 18)), np.zeros(32)), (np.zeros((3, 32)), np.zeros(3))]

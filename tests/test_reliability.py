@@ -659,8 +659,10 @@ def test_policy_whose_metadata_lacks_a_field(drop, capsys, tmp_path):
 def test_ray_address_that_never_answers_times_out():
     from perchbench.errors import UserInputError
     started = time.monotonic()
-    with pytest.raises(UserInputError, match="cannot connect within 3 s"):
-        harness.check_ray_address("10.255.255.1:6379", timeout_s=3.0)  # no Ray there (the TCP port may answer)
+    # no Ray there: the TCP port may not answer (times out) or answer for a client that then refuses
+    # (newer Ray clients fail at once, e.g. on token authentication); either way one line, no hang
+    with pytest.raises(UserInputError, match=r"^--ray-address 10\.255\.255\.1:6379: cannot connect"):
+        harness.check_ray_address("10.255.255.1:6379", timeout_s=3.0)
     assert time.monotonic() - started < 10
 
 

@@ -21,7 +21,11 @@ VEHICLE = load_vehicle("default")
 
 def test_the_wall_gives_the_rows_of_the_code_before_surfaces(tmp_path):
     """Rows of ``compare --planners minsnap,collocation,rl --trackers pd-geometric,se3 --n 4 --seed 3`` made
-    by perchbench before surfaces existed (collocation's thrust floor was 4.0 N, now 4 / 9.81 of the weight)."""
+    by perchbench before surfaces existed (collocation's thrust floor was 4.0 N, now 4 / 9.81 of the weight).
+
+    Text columns (outcome, reason, ...) are equal; numbers to 1e-7 relative: on the versions the rows
+    were made with they were equal to the digit, but solver and array libraries move the last digits
+    between releases (OSQP 1.1 and numpy 2.4 move five of minsnap's by up to 1e-8 relative)."""
     out = tmp_path / "wall"
     assert main(["compare", "--planners", "minsnap,collocation,rl", "--trackers", "pd-geometric,se3", "--n", "4",
                  "--seed", "3", "--workers", "1", "--out", str(out), "--quiet", "--surface", "wall"]) == 0
@@ -30,7 +34,11 @@ def test_the_wall_gives_the_rows_of_the_code_before_surfaces(tmp_path):
     key = ["planner", "tracker", "scenario", "launch"]
     now = now.sort_values(key).reset_index(drop=True)[list(golden.columns)]
     golden = golden.sort_values(key).reset_index(drop=True)
-    pd.testing.assert_frame_equal(now, golden)
+    numeric = [c for c in golden.columns if pd.to_numeric(golden[c], errors="coerce").notna().all() and c != "launch"]
+    pd.testing.assert_frame_equal(now.drop(columns=numeric), golden.drop(columns=numeric))
+    for column in numeric:
+        np.testing.assert_allclose(now[column].astype(float), golden[column].astype(float), rtol=1e-7, atol=1e-12,
+                                   err_msg=column)
 
 
 def _turned(launch: Launch, r: np.ndarray) -> Launch:
@@ -38,23 +46,29 @@ def _turned(launch: Launch, r: np.ndarray) -> Launch:
                   launch.body_rate_radps.copy())
 
 
-@pytest.mark.parametrize("planner", ["minsnap", "collocation"])
-@pytest.mark.parametrize("tracker", ["pd-geometric", "se3"])
-def test_a_surface_and_its_launches_turned_about_z_fly_the_same_flights_turned(planner, tracker):
-    """incline-60 at heading 180 and at heading 180 + 37 deg, each launch turned by 37 deg about world z.
+@pytest.mark.parametrize("planner,surface", [("minsnap", "incline-60"), ("collocation", "incline-60"),
+                                             ("rl", "incline-60"), ("rl", "wall")])
+@pytest.mark.parametrize("tracker", ["pd-geometric", "se3", "policy"])
+def test_a_surface_and_its_launches_turned_about_z_fly_the_same_flights_turned(planner, surface, tracker):
+    """A surface at heading 180 and at heading 180 + 37 deg, each launch turned by 37 deg about world z.
 
     minsnap's plans are the same plans turned (closed form, feasibility and bound all turn with the
-    heading): 1e-9 m. IPOPT's iterates are not equivariant (its gradient-based scaling is per variable and
-    per row, so a turned problem is scaled differently): its plans agree to the solver's tolerance
-    (constraint violation 1e-5, the optimum to ~0.5 %), and the flights to 0.2 mm."""
-    tolerance_m = 1e-9 if planner == "minsnap" else 2e-4
+    heading): 1e-9 m; so are rl's (its rollouts fly in the surface's frame, the same for both headings;
+    the wall turned is flown by the wall policy). IPOPT's iterates are not equivariant (its
+    gradient-based scaling is per variable and per row, so a turned problem is scaled differently): its
+    plans agree to the solver's tolerance (constraint violation 1e-5, the optimum to ~0.5 %), and the
+    flights to 0.2 mm. The ``policy`` tracker (rl only) flies the policy in the surface's frame."""
+    if tracker == "policy" and planner != "rl":
+        pytest.skip("the policy tracker flies with the rl planner only")
+    tolerance_m = 2e-4 if planner == "collocation" else 1e-9
     from perchbench.problem.surface import rotation_z
     from perchbench.registry import planner_class, tracker_class
     from perchbench.simulation import fly
     from perchbench.problem.scenario import load_scenario
 
-    base = load_launch_set("paper").on_surface(load_surface("incline-60"))
-    turned = load_launch_set("paper").on_surface(Surface("incline-60-turned", 60.0, 217.0))
+    base_surface = load_surface(surface)
+    base = load_launch_set("paper").on_surface(base_surface)
+    turned = load_launch_set("paper").on_surface(Surface(f"{surface}-turned", base_surface.incline_deg, 217.0))
     r = rotation_z(37.0)
     launches = base.generate(3, 4)
     flights = []
@@ -67,7 +81,7 @@ def test_a_surface_and_its_launches_turned_about_z_fly_the_same_flights_turned(p
     for a, b in zip(*flights):
         assert a.outcome == b.outcome == "contact"
         assert np.allclose(r @ a.position_m, b.position_m, atol=tolerance_m)
-        if planner == "minsnap":
+        if planner != "collocation":
             assert np.allclose(a.log.state[:, 0:3] @ r.T, b.log.state[:, 0:3], atol=tolerance_m)
 
 

@@ -206,11 +206,17 @@ def test_collocation_plans_the_crazyflie_on_the_wall():
         assert np.allclose(plan.sample(np.array([plan.duration])).position_m[0], ls.target.point_m, atol=1e-6)
 
 
-def test_rl_refuses_a_surface_it_was_not_trained_on_in_one_line(capsys, tmp_path):
-    code = main(["run", "--planner", "rl", "--surface", "incline-60", "--n", "1", "--out", str(tmp_path / "o")])
+def test_rl_refuses_a_surface_its_policy_was_not_trained_on_in_one_line(capsys, tmp_path):
+    code = main(["run", "--planner", "rl", "--surface", "incline-60", "--n", "1", "--out", str(tmp_path / "o"),
+                 "--set", "rl.surface_policy=nominal"])
     err = capsys.readouterr().err
-    assert code == 2 and err.count("\n") == 1 and "incline_deg = 90" in err, err
+    assert code == 2 and err.count("\n") == 1 and "trained on the wall (incline 90 deg) only" in err, err
     assert not (tmp_path / "o").exists()
+    code = main(["run", "--planner", "rl", "--tracker", "policy", "--surface", "floor", "--n", "1",
+                 "--out", str(tmp_path / "p"), "--set", "policy.surface_policy=randomized"])
+    err = capsys.readouterr().err
+    assert code == 2 and err.count("\n") == 1 and "surface 'floor' has incline 0 deg" in err, err
+    assert not (tmp_path / "p").exists()
 
 
 # ------------------------------------------------------------------------------------ input and docs

@@ -6,7 +6,8 @@ the episode ends into one parallel loop over the batch (:mod:`perchbench.learnin
 task's rules (observation, outcomes, success, box) are those of :mod:`perchbench.problem.task`.
 
 **Observation** (18 numbers, :func:`perchbench.problem.task.observation`): position
-relative to the perch point (m, / 1), velocity (m/s, / 2), R row-major (9), body rates (rad/s, / 10).
+relative to the perch point (m, / 1), velocity (m/s, / 2), R row-major (9), body rates (rad/s, / 10);
+3 more on surfaces (below).
 
 **Action.** The actor outputs a Gaussian over ``z`` (4,); the motor thrusts are
 ``T_i = T_min + (tanh(z_i) + 1) / 2 (T_max - T_min)`` (:func:`perchbench.problem.task.thrust_from_action`) (a squashed Gaussian mapped into the motor limits).
@@ -61,6 +62,17 @@ from its ``*_range`` ``[low, high]``. The policy observes only the state, never 
 parameters; the motors start at that plant's hover thrust. ``tests/test_domain_randomization.py``
 checks the randomised step against ``perchbench.model.step`` on the sampled vehicles to 1e-10.
 
+**Surfaces** (``incline_range_deg = [low, high]``): each episode draws its surface's incline i uniformly
+from the range (a ninth uniform draw of its launch) and flies in that surface's frame
+(:mod:`perchbench.problem.surface`): there every surface is the wall above, faced from x < 0, and only
+gravity turns, ``g_S = -g R_S^T e_z = -g (-cos i, 0, sin i)`` (the heading drops out: gravity is
+vertical). The policy observes world up in that frame, ``-g_S / g``, after the 18 numbers above
+(:data:`perchbench.problem.task.CONDITION_SIZE`); the launch's near-hover attitude is the world's turned
+into the frame, ``Ry(90 - i)^T R_tilt``; the floor is the plane ``up . p = floor_z`` (the world's ground
+``floor_z`` below the perch point). Reward, contact and success are the wall's, read in the frame: the
+thrust axis against the normal, the in-plane error along u and v, the normal speed. Without a range the
+env is the wall's, draw for draw.
+
 Episodes start from the launch distribution (wider than the ``paper`` set by default, so evaluation is
 not at the edge of what was trained) with the motors at hover thrust, and end at contact or crash;
 finished vehicles are reset at once (:meth:`PerchEnv.step` returns the observation of the new episode).
@@ -78,7 +90,7 @@ from perchbench.config import merge_config
 from perchbench.errors import UserInputError
 from perchbench.kernels import TransitionOutputs, TransitionWork, launch_states, restart_episodes
 from perchbench.learning import env_kernel
-from perchbench.problem.task import OBS_SIZE, TRAINING_BOUNDS, Outcome  # noqa: F401 (OBS_SIZE: the networks read it here)
+from perchbench.problem.task import CONDITION_SIZE, OBS_SIZE, TRAINING_BOUNDS, Outcome  # noqa: F401 (OBS_SIZE: the networks read it here)
 from perchbench.problem.task import observation as task_observation
 from perchbench.problem.vehicle import Vehicle
 
@@ -149,6 +161,8 @@ class EnvConfig:
     motor_time_constant_range_s: list = field(default_factory=lambda: [0.0, 0.0])
     actuation_delay_range_s: list = field(default_factory=lambda: [0.0, 0.0])
     thrust_scale_range: list = field(default_factory=lambda: [1.0, 1.0])
+    # surfaces: [low, high] (deg) makes a surface-conditioned env (see the module docstring); []: the wall
+    incline_range_deg: list = field(default_factory=list)
 
     @classmethod
     def from_dict(cls, data: dict | None, where: str = "[env]") -> "EnvConfig":
@@ -167,7 +181,21 @@ class EnvConfig:
                 raise UserInputError(f"{where}: {key} must be >= 0, got {getattr(cfg, key)}")
         if not 0 <= cfg.action_thrust_margin < 0.5:
             raise UserInputError(f"{where}: action_thrust_margin must be in [0, 0.5), got {cfg.action_thrust_margin}")
+        inclines = list(cfg.incline_range_deg)
+        if inclines and not (len(inclines) == 2 and 0.0 <= float(inclines[0]) <= float(inclines[1]) <= 180.0):
+            raise UserInputError(f"{where}: incline_range_deg must be [] (the wall) or [low, high] with "
+                                 f"0 <= low <= high <= 180 (deg), got {cfg.incline_range_deg}")
         return cfg
+
+    @property
+    def surface_conditioned(self) -> bool:
+        """True for an env over a range of inclines, whose policy observes world up in the surface frame."""
+        return len(self.incline_range_deg) == 2
+
+    @property
+    def obs_size(self) -> int:
+        """The policy's observation size: 18, plus :data:`CONDITION_SIZE` when surface-conditioned."""
+        return OBS_SIZE + (CONDITION_SIZE if self.surface_conditioned else 0)
 
     @property
     def has_action_limits(self) -> bool:
@@ -233,6 +261,10 @@ class PerchEnv:
         self._prev = self.plant_hover(torch.from_numpy(self._plant)).numpy()
         self._kernel_params = env_kernel.env_parameters(vehicle, self.config, self.hover_motor)
         self._kernel_model = vehicle.model_parameters
+        self.obs_size = self.config.obs_size
+        self._inclines = np.asarray(self.config.incline_range_deg, dtype=float)
+        self._g = float(np.linalg.norm(vehicle.gravity_vector))
+        self._gravity = self.nominal_gravity(self.n)
         self._kernel_perch = np.asarray(self.config.perch_point, dtype=float)
         self._launch_box = tuple(np.asarray(v, dtype=float) for v in (c.position_min, c.position_max, c.velocity_min,
                                                                        c.velocity_max))
@@ -280,6 +312,28 @@ class PerchEnv:
         self._plant = _float64_array(value, (self.n, 5))
 
     @property
+    def gravity(self) -> torch.Tensor:
+        """(N, 3) each vehicle's gravity in its episode's frame (m/s^2, float64): the model's, or in a
+        surface-conditioned env ``-g R_S^T e_z`` of its surface."""
+        return torch.from_numpy(self._gravity)
+
+    @gravity.setter
+    def gravity(self, value) -> None:
+        self._gravity = _float64_array(value, (self.n, 3))
+
+    def nominal_gravity(self, k: int) -> np.ndarray:
+        """(k, 3) the model's gravity vector (the wall's frame)."""
+        return np.repeat(np.asarray(self.vehicle.gravity_vector, dtype=float)[None], k, axis=0)
+
+    def surface_gravity(self, incline_deg) -> np.ndarray:
+        """(k, 3) gravity in the frames of surfaces at ``incline_deg`` (k,): ``-g (-cos i, 0, sin i)``,
+        the wall's (i = 90) exactly the model's."""
+        from perchbench.problem.surface import Surface
+
+        return np.stack([-self._g * Surface(incline_deg=float(i)).up_in_frame + 0.0 if float(i) != 90.0
+                         else np.asarray(self.vehicle.gravity_vector, dtype=float) for i in np.atleast_1d(incline_deg)])
+
+    @property
     def prev_applied(self) -> torch.Tensor:
         """(N, 4) the thrust each plant received last step (N), float64."""
         return torch.from_numpy(self._prev)
@@ -319,7 +373,8 @@ class PerchEnv:
 
     def _start_arrays(self, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """:meth:`start_episodes` as arrays, with the launch observations: (x, observation, plant, hover)."""
-        x, obs = self._launch_arrays(k)
+        x, obs, gravity = self._launch_arrays(k)
+        self._launch_gravity = gravity
         plant = self._episode_plants(k)
         hover = np.repeat(self.hover_motor * plant[:, 0:1], 4, axis=1)
         x[:, 18:22] = hover
@@ -337,61 +392,79 @@ class PerchEnv:
         the env's generator, :func:`perchbench.kernels.launch_states`)."""
         return torch.from_numpy(self._launch_arrays(k)[0])
 
-    def _launch_arrays(self, k: int) -> tuple[np.ndarray, np.ndarray]:
-        """Launch states (k, 22) and their observations (k, 18), float64."""
-        x, obs = np.empty((k, 22)), np.empty((k, OBS_SIZE))
+    def _launch_arrays(self, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Launch states (k, 22), their observations (k, obs_size) and gravity vectors (k, 3), float64."""
+        x, obs, gravity = np.empty((k, 22)), np.empty((k, self.obs_size)), np.empty((k, 3))
         launch_states(self._launch_uniforms(k), *self._launch_box, self._kernel_perch, self._tilt_max_rad,
-                      float(self.hover_motor), x, obs)
-        return x, obs
+                      float(self.hover_motor), self._inclines, self._g, x, obs, gravity)
+        if not self.config.surface_conditioned:
+            gravity[:] = self.nominal_gravity(k)
+        return x, obs, gravity
 
     def _launch_uniforms(self, k: int) -> np.ndarray:
-        """The uniform draws (k, 8) of ``k`` launches (:func:`perchbench.kernels.launch_states`), float64."""
+        """The uniform draws (k, 8; 9 when surface-conditioned) of ``k`` launches
+        (:func:`perchbench.kernels.launch_states`), float64."""
         g, kw = self.generator, dict(dtype=self.dtype, device=self.device)
-        # drawn as position (3), velocity (3), tilt, azimuth, each in the env's dtype
-        u = torch.cat([torch.rand(k, 3, generator=g, **kw), torch.rand(k, 3, generator=g, **kw),
-                       torch.rand(k, 1, generator=g, **kw), torch.rand(k, 1, generator=g, **kw)], dim=1)
-        return u.to(torch.float64).numpy()
+        # drawn as position (3), velocity (3), tilt, azimuth (and the incline), each in the env's dtype
+        parts = [torch.rand(k, 3, generator=g, **kw), torch.rand(k, 3, generator=g, **kw),
+                 torch.rand(k, 1, generator=g, **kw), torch.rand(k, 1, generator=g, **kw)]
+        if self.config.surface_conditioned:
+            parts.append(torch.rand(k, 1, generator=g, **kw))
+        return torch.cat(parts, dim=1).to(torch.float64).numpy()
 
-    def reset(self, state: torch.Tensor | None = None) -> torch.Tensor:
-        """Start all N episodes (from ``state`` (N, 22) if given, on the nominal plant, else from the launch
-        distribution, with domain randomisation on sampled plants)."""
+    def reset(self, state: torch.Tensor | None = None, gravity=None) -> torch.Tensor:
+        """Start all N episodes (from ``state`` (N, 22) if given, on the nominal plant, with ``gravity``
+        (N, 3; default the model's), else from the launch distribution, with domain randomisation on
+        sampled plants)."""
         if state is None:
             self.state, self.plant, self.prev_applied = self.start_episodes(self.n)
+            self._gravity = self._launch_gravity
         else:
             self.state = state
             self.plant = self.nominal_plant(self.n)
             self.prev_applied = self.plant_hover(self.plant)
+            self._gravity = self.nominal_gravity(self.n) if gravity is None else _float64_array(gravity, (self.n, 3))
         self._t = np.zeros(self.n)
         self._return = np.zeros(self.n)
         return self.observe()
 
     def observe(self) -> torch.Tensor:
-        """The observations (N, 18) of the current states, in the env's dtype."""
-        return torch.from_numpy(task_observation(self._x, self._kernel_perch)).to(self.dtype)
+        """The observations (N, obs_size) of the current states, in the env's dtype."""
+        return torch.from_numpy(self.observation_of(self._x, self._gravity)).to(self.dtype)
+
+    def observation_of(self, x: np.ndarray, gravity: np.ndarray | None = None) -> np.ndarray:
+        """Observations (N, obs_size) of states x (N, 22) in frames of ``gravity`` (N, 3), float64: the
+        state's (:func:`perchbench.problem.task.observation`), then world up when surface-conditioned."""
+        obs = task_observation(x, self._kernel_perch)
+        if not self.config.surface_conditioned:
+            return obs
+        gravity = self.nominal_gravity(len(obs)) if gravity is None else np.asarray(gravity, dtype=float)
+        return np.concatenate([obs, -gravity / np.linalg.norm(gravity, axis=1, keepdims=True)], axis=1)
 
     # -------------------------------------------------------------------- dynamics + reward
     def transition(self, x: torch.Tensor, z: torch.Tensor, t: torch.Tensor, plant: torch.Tensor | None = None,
-                   prev_applied: torch.Tensor | None = None):
+                   prev_applied: torch.Tensor | None = None, gravity=None):
         """One step without resets: (next state, reward, outcome code, success) for states ``x``; see
         :meth:`transition_full` (``plant`` default nominal; ``prev_applied`` default the thrust this step
         applies, i.e. no delayed command and no action-rate penalty)."""
-        return self.transition_full(x, z, t, plant, prev_applied)[:4]
+        return self.transition_full(x, z, t, plant, prev_applied, gravity)[:4]
 
     def transition_full(self, x: torch.Tensor, z: torch.Tensor, t: torch.Tensor, plant: torch.Tensor | None = None,
-                        prev_applied: torch.Tensor | None = None):
+                        prev_applied: torch.Tensor | None = None, gravity=None):
         """One step without resets on the plants ``plant`` (N, 5) that received ``prev_applied`` (N, 4)
-        last step: (next state, reward, outcome code, success, thrust applied (N, 4) float64).
+        last step, with gravity ``gravity`` (N, 3; default the model's, the wall's frame): (next state,
+        reward, outcome code, success, thrust applied (N, 4) float64).
 
         Runs the compiled :func:`perchbench.learning.env_kernel.transition_kernel` (float64 inside, results
         in the env's dtype)."""
         n = x.shape[0]
         if plant is None:
             plant = self.nominal_plant(n)
-        out = self._transition_arrays(x, z, t, plant, prev_applied)
+        out = self._transition_arrays(x, z, t, plant, prev_applied, gravity)
         return tuple(torch.from_numpy(a).to(x.dtype) if i < 2 else torch.from_numpy(a) for i, a in enumerate(out[:5]))
 
     def _transition_arrays(self, x: torch.Tensor, z: torch.Tensor, t: torch.Tensor, plant: torch.Tensor,
-                           prev_applied: torch.Tensor | None) -> tuple[np.ndarray, ...]:
+                           prev_applied: torch.Tensor | None, gravity=None) -> tuple[np.ndarray, ...]:
         """The compiled transition on float64 arrays: (next states, rewards, outcomes, success, applied
         thrusts, observations of the next states)."""
         f64 = torch.float64
@@ -404,17 +477,18 @@ class PerchEnv:
             prev_np = np.full((n, 4), np.nan)
         else:
             prev_np = np.ascontiguousarray(prev_applied.detach().to(f64).numpy())
-        out = TransitionOutputs.empty(n)
+        gravity_np = self.nominal_gravity(n) if gravity is None else _float64_array(gravity, (n, 3))
+        out = TransitionOutputs.empty(n, self.obs_size)
         env_kernel.transition_kernel(xs, zs, ts, self._kernel_perch, self._kernel_params, self._kernel_model,
-                                     plant_np, prev_np, out, TransitionWork.empty(n))
+                                     plant_np, prev_np, gravity_np, out, TransitionWork.empty(n))
         return out
 
     def step(self, z: torch.Tensor):
         """Advance every vehicle by one control step with pre-squash actions ``z`` (N, 4)."""
-        out = TransitionOutputs.empty(self.n)
+        out = TransitionOutputs.empty(self.n, self.obs_size)
         zs = z.detach().to(torch.float64, memory_format=torch.contiguous_format).numpy()
         env_kernel.transition_kernel(self._x, zs, self._t, self._kernel_perch, self._kernel_params, self._kernel_model,
-                                     self._plant, self._prev, out, self._kernel_work)
+                                     self._plant, self._prev, self._gravity, out, self._kernel_work)
         dtype = self.dtype
         self._prev = out.applied
         self._return = self._return + out.reward
@@ -429,9 +503,10 @@ class PerchEnv:
         next_obs = final_obs.clone()
         n_done = episode_return.shape[0]
         if n_done:  # finished vehicles start again: new launch, plant and held thrust, the new launch's observation
+            gravity = self._gravity if self.config.surface_conditioned else np.empty_like(self._gravity)
             restart_episodes(done, self._launch_uniforms(n_done), self._episode_plants(n_done), *self._launch_box,
-                             self._kernel_perch, self._tilt_max_rad, float(self.hover_motor), self._x,
-                             next_obs.numpy(), self._plant, self._prev, self._t, self._return)
+                             self._kernel_perch, self._tilt_max_rad, float(self.hover_motor), self._inclines, self._g,
+                             self._x, next_obs.numpy(), self._plant, self._prev, self._t, self._return, gravity)
         return next_obs, torch.from_numpy(out.reward).to(dtype), torch.from_numpy(done), info
 
 

@@ -67,9 +67,9 @@ def transposed_forward(net: nn.Sequential, x: torch.Tensor) -> torch.Tensor:
 class Actor(nn.Module):
     """Gaussian policy over the pre-squash action z (see :mod:`perchbench.learning.env`)."""
 
-    def __init__(self, hover_action: float = 0.0, init_log_std: float = -1.5, hidden=HIDDEN):
+    def __init__(self, hover_action: float = 0.0, init_log_std: float = -1.5, hidden=HIDDEN, obs_size: int = OBS_SIZE):
         super().__init__()
-        self.net = mlp((OBS_SIZE, *hidden, ACT_SIZE))
+        self.net = mlp((obs_size, *hidden, ACT_SIZE))
         last = self.net[-1]
         with torch.no_grad():
             last.weight.mul_(0.1)
@@ -102,9 +102,9 @@ class Actor(nn.Module):
 class Critic(nn.Module):
     """State-value function V(s)."""
 
-    def __init__(self, hidden=HIDDEN):
+    def __init__(self, hidden=HIDDEN, obs_size: int = OBS_SIZE):
         super().__init__()
-        self.net = mlp((OBS_SIZE, *hidden, 1))
+        self.net = mlp((obs_size, *hidden, 1))
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
         return self.net(obs).squeeze(-1)

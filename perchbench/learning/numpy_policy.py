@@ -24,7 +24,7 @@ class NumpyPolicy:
                         for w, b in weights]
 
     def mean_action(self, obs: np.ndarray) -> np.ndarray:
-        """Pre-squash action z (N, 4) for observations (N, 18)."""
+        """Pre-squash action z (N, 4) for observations (N, obs_size)."""
         h = np.asarray(obs, dtype=float)
         last = len(self.weights) - 1
         for i, (wt, b) in enumerate(self.weights):
@@ -33,6 +33,16 @@ class NumpyPolicy:
                 h = np.maximum(h, 0.0)
         return h
 
-    def thrust(self, state: np.ndarray, perch_point: np.ndarray, thrust_min: float, thrust_max: float) -> np.ndarray:
-        """Motor thrusts (N, 4) the policy commands in the flat states (N, 22)."""
-        return thrust_from_action(self.mean_action(observation(state, perch_point)), thrust_min, thrust_max)
+    @property
+    def obs_size(self) -> int:
+        """The observation size the first layer takes (18, or 21 for a surface-conditioned policy)."""
+        return int(self.weights[0][0].shape[0])
+
+    def thrust(self, state: np.ndarray, perch_point: np.ndarray, thrust_min: float, thrust_max: float,
+               condition: np.ndarray | None = None) -> np.ndarray:
+        """Motor thrusts (N, 4) the policy commands in the flat states (N, 22); a surface-conditioned policy
+        also observes ``condition`` (3,): world up in the frame of those states."""
+        obs = observation(state, perch_point)
+        if self.obs_size > obs.shape[1]:
+            obs = np.concatenate([obs, np.broadcast_to(np.asarray(condition, dtype=float), (len(obs), 3))], axis=1)
+        return thrust_from_action(self.mean_action(obs), thrust_min, thrust_max)

@@ -4,7 +4,8 @@ Arrays: ``W0, b0, W1, b1, W2, b2`` (``torch.nn.Linear`` layout, W of shape (out,
 and ``metadata`` (a 0-d string array holding JSON) with at least::
 
     format: "perchbench-policy"      version: 1
-    obs_size: 18   act_size: 4       env: the EnvConfig it was trained in (dt_s, integrator, ...)
+    obs_size: 18 (21 when surface-conditioned)   act_size: 4
+    env: the EnvConfig it was trained in (dt_s, integrator, ..., incline_range_deg)
     vehicle: Vehicle.to_dict() of the vehicle it was trained for
     train_config, command, seed, log_summary
 
@@ -12,8 +13,9 @@ A missing, corrupt or mismatched file raises :class:`~perchbench.errors.UserInpu
 and the problem; :func:`check_vehicle` warns when the policy is used on another vehicle.
 
 The ``rl`` planner and the ``policy`` tracker name their policy by a ``policy`` setting: a path, or one
-of the two shipped policies, ``"nominal"`` (also ``""``, :data:`SHIPPED_POLICY`) and ``"randomized"``
-(:data:`RANDOMIZED_POLICY`); :func:`resolve_policy` loads it (once per version of the file) and
+of the three shipped policies, ``"nominal"`` (also ``""``, :data:`SHIPPED_POLICY`), ``"randomized"``
+(:data:`RANDOMIZED_POLICY`), both for the wall, and ``"surfaces"`` (:data:`SURFACE_POLICY`, conditioned
+on the surface's incline); :func:`resolve_policy` loads it (once per version of the file) and
 :func:`policy_vehicle` gives the vehicle it was trained for.
 """
 
@@ -31,7 +33,7 @@ import numpy as np
 
 from perchbench.errors import UserInputError
 from perchbench.learning.numpy_policy import NumpyPolicy
-from perchbench.problem.task import OBS_SIZE
+from perchbench.problem.task import CONDITION_SIZE, OBS_SIZE
 from perchbench.problem.vehicle import Vehicle, vehicle_from_dict
 
 FORMAT = "perchbench-policy"
@@ -46,7 +48,12 @@ RANDOMIZED_POLICY = Path(str(files("perchbench.planners").joinpath("rl_policy_ra
 """The policy trained under a randomised plant (``perchbench/learning/train_robust.toml``, seed 0):
 ``"randomized"``, the ``rl`` planner's default."""
 
-PACKAGED_POLICIES = {"": SHIPPED_POLICY, "nominal": SHIPPED_POLICY, "randomized": RANDOMIZED_POLICY}
+SURFACE_POLICY = Path(str(files("perchbench.planners").joinpath("rl_policy_surfaces.npz")))
+"""The surface-conditioned policy (``perchbench/learning/train_surfaces.toml``, seed 0): ``"surfaces"``,
+the ``rl`` planner's policy off the wall."""
+
+PACKAGED_POLICIES = {"": SHIPPED_POLICY, "nominal": SHIPPED_POLICY, "randomized": RANDOMIZED_POLICY,
+                     "surfaces": SURFACE_POLICY}
 """The names a ``policy`` setting may give instead of a path."""
 
 
@@ -65,11 +72,18 @@ class PolicyFile:
     def env(self) -> dict:
         return self.metadata["env"]
 
+    @property
+    def incline_range_deg(self) -> tuple[float, float] | None:
+        """The inclines (deg) a surface-conditioned policy was trained over; None for a wall policy."""
+        inclines = self.env.get("incline_range_deg") or []
+        return (float(inclines[0]), float(inclines[1])) if len(inclines) == 2 else None
+
 
 def save_policy(path: str | Path, weights, log_std, metadata: dict) -> Path:
     """Write ``path`` (.npz); ``metadata`` gets ``format``, ``version``, sizes added."""
     path = Path(path)
-    meta = {"format": FORMAT, "version": VERSION, "obs_size": OBS_SIZE, "act_size": ACT_SIZE, **metadata}
+    obs_size = int(np.asarray(weights[0][0]).shape[1])
+    meta = {"format": FORMAT, "version": VERSION, "obs_size": obs_size, "act_size": ACT_SIZE, **metadata}
     arrays = {}
     for i, (w, b) in enumerate(weights):
         arrays[f"W{i}"] = np.asarray(w, dtype=np.float64)
@@ -116,9 +130,17 @@ def load_policy(path: str | Path) -> PolicyFile:
     trained = dict(meta["vehicle"])
     trained.pop("gravity_mps2", None)
     vehicle_from_dict(trained, f"{where}: metadata vehicle")
-    if meta.get("obs_size") != OBS_SIZE or meta.get("act_size") != ACT_SIZE:
+    inclines = env.get("incline_range_deg") or []
+    if not (isinstance(inclines, list) and len(inclines) in (0, 2) and all(
+            isinstance(v, (int, float)) and not isinstance(v, bool) for v in inclines)
+            and (not inclines or 0 <= inclines[0] <= inclines[1] <= 180)):
+        raise UserInputError(f"{where}: metadata env.incline_range_deg must be [] or [low, high] within [0, 180] deg, "
+                             f"got {inclines!r:.40}")
+    expected = OBS_SIZE + (CONDITION_SIZE if inclines else 0)
+    if meta.get("obs_size") != expected or meta.get("act_size") != ACT_SIZE:
         raise UserInputError(f"{where}: observation/action sizes {meta.get('obs_size')}/{meta.get('act_size')} "
-                             f"do not match this perchbench ({OBS_SIZE}/{ACT_SIZE})")
+                             f"do not match this perchbench ({expected}/{ACT_SIZE}"
+                             f"{' for a surface-conditioned policy' if inclines else ''})")
     weights = []
     i = 0
     while f"W{i}" in arrays:
@@ -128,7 +150,7 @@ def load_policy(path: str | Path) -> PolicyFile:
         i += 1
     if len(weights) < 1:
         raise UserInputError(f"{where}: no layers (W0, b0, ...) in the file")
-    size = OBS_SIZE
+    size = expected
     for k, (w, b) in enumerate(weights):
         if w.ndim != 2 or w.shape[1] != size or b.shape != (w.shape[0],):
             raise UserInputError(f"{where}: layer {k} has shapes W {w.shape}, b {b.shape}; expected W (out, {size}), b (out,)")

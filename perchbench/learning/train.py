@@ -39,7 +39,7 @@ import torch
 
 from perchbench.errors import UserInputError
 from perchbench.learning.env import EnvConfig, PerchEnv, action_from_thrust
-from perchbench.learning.evaluation import eval_plants, eval_states, evaluate
+from perchbench.learning.evaluation import eval_gravity, eval_plants, eval_states, evaluate
 from perchbench.learning.networks import Actor, Critic
 from perchbench.learning.rollout_buffer import collect_segment, episode_summary, keep_recent
 from perchbench.learning.train_config import ALGORITHMS, DEFAULT_CONFIG, TrainConfig, dump_config, load_config
@@ -79,14 +79,15 @@ class Trainer:
         self.best_eval = -1.0
         self._eval_states = eval_states(env_cfg, self.vehicle, train_cfg.eval_n, train_cfg.eval_seed)
         self._eval_plant = eval_plants(env_cfg, self.vehicle, train_cfg.eval_n, train_cfg.eval_seed)
+        self._eval_gravity = eval_gravity(env_cfg, self.vehicle, train_cfg.eval_n)
 
     def _build_networks(self) -> None:
         """The actor (its mean action starting at hover thrust) and the critic, from torch's seeded
         generator or from ``init_from``; ``log_std`` frozen unless ``learn_log_std``."""
         cfg = self.cfg
         hover_z = action_from_thrust(self.vehicle.hover_thrust_n / 4, self.vehicle.thrust_min_n, self.vehicle.thrust_max_n)
-        self.actor = Actor(hover_z, cfg.init_log_std)
-        self.critic = Critic()
+        self.actor = Actor(hover_z, cfg.init_log_std, obs_size=self.env_cfg.obs_size)
+        self.critic = Critic(obs_size=self.env_cfg.obs_size)
         if cfg.init_from:
             self._init_from(Path(cfg.init_from))
         if not cfg.learn_log_std:
@@ -108,7 +109,7 @@ class Trainer:
             "actor": self.actor.state_dict(), "critic": self.critic.state_dict(),
             "opt_actor": self.opt_actor.state_dict(), "opt_critic": self.opt_critic.state_dict(),
             "env_state": self.env.state, "env_t": self.env.t, "env_return": self.env.ep_return,
-            "env_plant": self.env.plant, "env_prev_applied": self.env.prev_applied,
+            "env_plant": self.env.plant, "env_prev_applied": self.env.prev_applied, "env_gravity": self.env.gravity,
             "env_gen": self.env.generator.get_state(), "sample_gen": self.sample_gen.get_state(),
             "torch_rng": torch.get_rng_state(), "obs": self.obs, "buffer": self.buffer,
             "iteration": self.iteration, "env_steps": self.env_steps, "wall_s": self.wall_s, "log": self.log,
@@ -124,6 +125,8 @@ class Trainer:
         self.env.state, self.env.t, self.env.ep_return = ck["env_state"], ck["env_t"], ck["env_return"]
         if "env_plant" in ck:
             self.env.plant, self.env.prev_applied = ck["env_plant"], ck["env_prev_applied"]
+        if "env_gravity" in ck:
+            self.env.gravity = ck["env_gravity"]
         self.env.generator.set_state(ck["env_gen"])
         self.sample_gen.set_state(ck["sample_gen"])
         torch.set_rng_state(ck["torch_rng"])
@@ -169,7 +172,7 @@ class Trainer:
         self.iteration += 1
         row = {"iteration": self.iteration, "env_steps": self.env_steps, **episode_summary(stats),
                "eval_success": float("nan"), "eval_return": float("nan"), "eval_contact_error_cm": float("nan"),
-               "actor_loss": a_loss, "critic_loss": c_loss, "std": float(self.actor.std().detach().mean())}
+               "eval_success_by_incline": "", "actor_loss": a_loss, "critic_loss": c_loss, "std": float(self.actor.std().detach().mean())}
         if self.iteration % self.cfg.eval_every == 0:
             row.update(self._evaluate_held_out())
         elapsed = time.perf_counter() - t0
@@ -182,12 +185,14 @@ class Trainer:
     def _evaluate_held_out(self) -> dict:
         """The evaluation columns of the log row; a new best success rate is exported as
         ``policy_best.npz``."""
-        ev = evaluate(self.actor, self.vehicle, self.env_cfg, self._eval_states, plant=self._eval_plant)
+        ev = evaluate(self.actor, self.vehicle, self.env_cfg, self._eval_states, plant=self._eval_plant,
+                      gravity=self._eval_gravity)
         if ev["success"] > self.best_eval and self.out is not None:
             self.best_eval = ev["success"]
             self.export(self.out / "policy_best.npz", {"eval": ev})
+        by_incline = " ".join(f"{a:g}:{r:.3f}" for a, r in ev.get("success_by_incline", {}).items())
         return {"eval_success": ev["success"], "eval_return": ev["return"],
-                "eval_contact_error_cm": ev["contact_error_cm"]}
+                "eval_contact_error_cm": ev["contact_error_cm"], "eval_success_by_incline": by_incline}
 
     # ------------------------------------------------------------ outputs
     def metadata(self, extra: dict | None = None) -> dict:

@@ -17,8 +17,9 @@ from perchbench.learning.policy_file import save_policy
 
 LOG_COLUMNS = ("iteration", "env_steps", "wall_s", "steps_per_s", "train_return", "train_success",
                "train_episodes", "eval_success", "eval_return", "eval_contact_error_cm", "actor_loss",
-               "critic_loss", "std")
-"""The columns of ``log.csv``, in order."""
+               "critic_loss", "std", "eval_success_by_incline")
+"""The columns of ``log.csv``, in order (``eval_success_by_incline``: ``"incline:rate ..."`` for a
+surface-conditioned policy, else empty)."""
 
 
 def evaluated_rows(log: list[dict]) -> list[dict]:

@@ -135,6 +135,22 @@ class Surface:
         return self.frame[:, 2] + 0.0
 
     @property
+    def up_in_frame(self) -> np.ndarray:
+        """World up in the surface's frame, ``R_S^T e_z = (-cos i, 0, sin i)`` (3,): ``(0, 0, 1)`` on the
+        wall, ``(-1, 0, 0)`` on a floor (up is out of the surface), ``(1, 0, 0)`` on a ceiling."""
+        c, s = cos_sin_deg(float(self.incline_deg))
+        return np.array([0.0 - c, 0.0, s])
+
+    def to_frame(self, states: np.ndarray, point_m) -> np.ndarray:
+        """Flat states (N, 22) in the surface's frame about ``point_m`` (3,): ``p_S = p* + R_S^T (p - p*)``,
+        ``v_S = R_S^T v``, ``R_S^T R``; body rates and motors unchanged. The identity on the wall."""
+        return _turn_states(states, self.frame.T, point_m)
+
+    def from_frame(self, states: np.ndarray, point_m) -> np.ndarray:
+        """The inverse of :meth:`to_frame`: states of the surface's frame back in the world (N, 22)."""
+        return _turn_states(states, self.frame, point_m)
+
+    @property
     def yaw_frame(self) -> np.ndarray:
         """``Rz(psi_S)`` (3, 3): the surface's heading alone (launch attitudes turn with it)."""
         return rotation_z(self.yaw_deg)
@@ -152,6 +168,19 @@ class Surface:
         return {"name": self.name, "incline_deg": float(self.incline_deg), "heading_deg": float(self.heading_deg),
                 "plate_size": None if self.plate_size_m is None else [float(w) for w in self.plate_size_m],
                 "floor_below_perch_m": self.floor_below_perch_m}
+
+
+def _turn_states(states: np.ndarray, turn: np.ndarray, point_m) -> np.ndarray:
+    """Flat states (N, 22) turned by ``turn`` (3, 3) about ``point_m``: positions, velocities and attitudes
+    (the identity turn returns them unchanged)."""
+    x = np.array(states, dtype=float)
+    if np.array_equal(turn, np.eye(3)):
+        return x  # p* + (p - p*) need not be p to the last digit
+    point = np.asarray(point_m, dtype=float)
+    x[:, 0:3] = point + np.einsum("ij,nj->ni", turn, x[:, 0:3] - point)
+    x[:, 3:6] = np.einsum("ij,nj->ni", turn, x[:, 3:6])
+    x[:, 6:15] = np.einsum("ij,njk->nik", turn, x[:, 6:15].reshape(-1, 3, 3)).reshape(-1, 9)
+    return x
 
 
 WALL = Surface()

@@ -79,6 +79,11 @@ POS_SCALE_M = 1.0
 VEL_SCALE_MPS = 2.0
 RATE_SCALE_RADPS = 10.0
 """The policy observes ``[(p - aim) / 1 m, v / 2 m/s, R row-major, Omega / 10 rad/s]`` (18 numbers)."""
+CONDITION_SIZE = 3
+"""A surface-conditioned policy observes 3 numbers more: world up in the surface's frame,
+``R_S^T e_z = (-cos i, 0, sin i)`` for incline i (:attr:`perchbench.problem.surface.Surface.up_in_frame`).
+It flies in the surface's frame, where every surface is the wall and only gravity, ``-g R_S^T e_z``, turns
+with the incline."""
 
 
 @jitable
@@ -176,12 +181,20 @@ def judge_contact(error, pitch_deg, normal_speed_mps, error_max, pitch_error_max
 def classify_step(x, perch, bounds, crossed):
     """The :class:`Outcome` code after a step that ended in flat state x (22,): contact when the step
     crossed the wall, else floor, diverged (non-finite or out of the box), spin, or running."""
+    return classify_step_up(x, perch, bounds, crossed, 0.0, 0.0, 1.0)
+
+
+@jitable
+def classify_step_up(x, perch, bounds, crossed, up_x, up_y, up_z):
+    """:func:`classify_step` in a frame whose world up is ``(up_x, up_y, up_z)`` (a surface's frame,
+    :data:`CONDITION_SIZE`): the floor is ``up . p <= bounds.floor_z_m`` (its height along up; with up
+    = e_z, ``z <= floor_z`` exactly); the box is that frame's."""
     if crossed:
         return 1
     for i in range(x.shape[0]):
         if not math.isfinite(x[i]):
             return 3
-    if x[2] <= bounds.floor_z_m:
+    if up_x * x[0] + up_y * x[1] + up_z * x[2] <= bounds.floor_z_m:
         return 2
     if x[0] < bounds.x_min_m or abs(x[1] - perch[1]) > bounds.yz_half_width_m or abs(x[2] - perch[2]) > bounds.yz_half_width_m:
         return 3
