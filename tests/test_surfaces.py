@@ -215,7 +215,8 @@ def test_rl_refuses_a_surface_its_policy_was_not_trained_on_in_one_line(capsys, 
     code = main(["run", "--planner", "rl", "--tracker", "policy", "--surface", "floor", "--n", "1",
                  "--out", str(tmp_path / "p"), "--set", "policy.surface_policy=randomized"])
     err = capsys.readouterr().err
-    assert code == 2 and err.count("\n") == 1 and "surface 'floor' has incline 0 deg" in err, err
+    assert code == 2 and err.count("\n") == 1 and err.startswith("perchbench: error: tracker 'policy': surface_policy "
+                                                                  "'randomized' was trained on the wall"), err
     assert not (tmp_path / "p").exists()
 
 

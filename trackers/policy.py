@@ -43,6 +43,7 @@ import numpy as np
 
 from perchbench.command_limits import limit_commands, pitch_trim_commands, trained_limits
 from perchbench.config import setting
+from perchbench.errors import UserInputError
 from perchbench.learning.policy_file import resolve_policy
 from perchbench.model import State
 from perchbench.replanning import reference_state
@@ -70,7 +71,11 @@ class PolicyTracker(Tracker):
     def __init__(self, vehicle, target, config=None):
         super().__init__(vehicle, target, config)
         self._preflight = None
-        self._new_preflight_planner()  # a bad file, or a policy not trained for the surface, fails before any work
+        try:  # a bad file, or a policy not trained for the surface, fails before any work
+            self._new_preflight_planner()
+        except UserInputError as err:
+            text = str(err)
+            raise UserInputError(text.replace("planner 'rl'", "tracker 'policy'", 1) if "was trained" in text else text) from None
 
     @property
     def policy_name(self) -> str:
