@@ -46,9 +46,13 @@ def _turned(launch: Launch, r: np.ndarray) -> Launch:
                   launch.body_rate_radps.copy())
 
 
-@pytest.mark.parametrize("planner,surface", [("minsnap", "incline-60"), ("collocation", "incline-60"),
-                                             ("rl", "incline-60"), ("rl", "wall")])
-@pytest.mark.parametrize("tracker", ["pd-geometric", "se3", "policy"])
+TURNED_CASES = [(planner, surface, tracker) for planner, surface in (("minsnap", "incline-60"), ("collocation", "incline-60"),
+                                                                    ("rl", "incline-60"), ("rl", "wall"))
+                for tracker in ("pd-geometric", "se3") + (("policy",) if planner == "rl" else ())]
+"""Every planner with pd-geometric and se3, and rl with the policy tracker (which flies with rl only)."""
+
+
+@pytest.mark.parametrize("planner,surface,tracker", TURNED_CASES)
 def test_a_surface_and_its_launches_turned_about_z_fly_the_same_flights_turned(planner, surface, tracker):
     """A surface at heading 180 and at heading 180 + 37 deg, each launch turned by 37 deg about world z.
 
@@ -58,8 +62,6 @@ def test_a_surface_and_its_launches_turned_about_z_fly_the_same_flights_turned(p
     gradient-based scaling is per variable and per row, so a turned problem is scaled differently): its
     plans agree to the solver's tolerance (constraint violation 1e-5, the optimum to ~0.5 %), and the
     flights to 0.2 mm. The ``policy`` tracker (rl only) flies the policy in the surface's frame."""
-    if tracker == "policy" and planner != "rl":
-        pytest.skip("the policy tracker flies with the rl planner only")
     tolerance_m = 2e-4 if planner == "collocation" else 1e-9
     from perchbench.problem.surface import rotation_z
     from perchbench.registry import planner_class, tracker_class
