@@ -39,6 +39,16 @@ def read_log(folder: Path) -> list[dict]:
     return rows
 
 
+WITHIN_MIN = 30
+"""The training time the printed summary reads the best held-out success within (min)."""
+
+
+def _by_incline(row: dict) -> str:
+    """``" (0°: 84, 30°: 97, ... %)"`` for a row with per-incline success, else ""."""
+    items = row[BY_INCLINE]
+    return " (" + ", ".join(f"{a:g}°: {100 * r:.0f}" for a, r in sorted(items.items())) + " %)" if items else ""
+
+
 def plot_by_incline(ax, label: str, ev: list[dict]) -> None:
     """Held-out success per incline against vehicle-steps (running means of ``SMOOTH_EVALUATIONS``)."""
     inclines = sorted(ev[-1][BY_INCLINE])
@@ -88,6 +98,13 @@ def main() -> None:
               + (f"; best {100 * best['eval_success']:.1f} % at {best['env_steps'] / 1e6:.1f} M steps" if best else "")
               + (f"; final {100 * ev[-1]['eval_success']:.1f} % ({ev[-1]['env_steps'] / 1e6:.1f} M steps, "
                  f"{ev[-1]['wall_s'] / 60:.1f} min)" if ev else ""))
+        within = [r for r in ev if r["wall_s"] <= WITHIN_MIN * 60]
+        if within:
+            early = max(within, key=lambda r: r["eval_success"])
+            print(f"  within {WITHIN_MIN} min ({within[-1]['env_steps'] / 1e6:.0f} M steps): best "
+                  f"{100 * early['eval_success']:.1f} % at {early['env_steps'] / 1e6:.1f} M steps" + _by_incline(early))
+        if best is not None and best[BY_INCLINE]:
+            print("  best overall" + _by_incline(best))
     ax[0].set_xlabel("vehicle-steps (millions)")
     ax[1].set_xlabel("training wall time (min)")
     for a in ax[:2]:

@@ -252,7 +252,8 @@ def test_an_unknown_surface_and_a_box_through_the_ground_are_one_line_errors(cap
 
 
 def test_the_surface_tables_in_the_docs_are_the_command_s_output():
-    """docs/surfaces.md's tables are generated from docs/results/surfaces/results.csv, not pasted."""
+    """The surface tables of docs/surfaces.md and docs/rl.md are generated from their committed CSVs in
+    docs/results/, not pasted."""
     import importlib.util
     root = Path(__file__).parent.parent
     spec = importlib.util.spec_from_file_location("surface_table", root / "benchmarks" / "surface_table.py")
@@ -262,3 +263,9 @@ def test_the_surface_tables_in_the_docs_are_the_command_s_output():
     text = (root / "docs" / "surfaces.md").read_text(encoding="utf-8")
     committed = text.split("<!-- surface-table -->\n", 1)[1].split("\n<!-- /surface-table -->", 1)[0]
     assert committed == made
+    # rl's held-out tables (docs/rl.md) and the vehicles' (docs/surfaces.md, the first table of each)
+    rl_text = (root / "docs" / "rl.md").read_text(encoding="utf-8")
+    assert module.table(module.rows([root / "docs" / "results" / "rl-surfaces" / "held_out_seed21.csv"])) in rl_text
+    for name in ("crazyflie", "light_lag", "heavy_thrust_floor"):
+        first = module.table(module.rows([root / "docs" / "results" / "vehicles" / f"{name}.csv"])).split("\n\n")[0]
+        assert f"`{name}`:\n\n{first}\n" in text, name
