@@ -28,7 +28,6 @@ from collections import deque
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.signal import lfilter
 
 from perchbench.problem.contact import interpolate_crossing
 from perchbench.model import Integrator, State, step
@@ -131,6 +130,8 @@ class _Disturbances:
         self.gust = None
         if not (scenario.has_sensor_noise or (scenario.has_aerodynamics and scenario.gust_sd_mps > 0)):
             return
+        from scipy.signal import lfilter  # ~1 s to import: only runs with gusts or noise pay it
+
         sd = np.repeat([scenario.position_noise_m, scenario.velocity_noise_mps, scenario.attitude_noise_rad,
                         scenario.body_rate_noise_radps], 3)
         noise = np.zeros((n, n_ticks, 12))

@@ -4,12 +4,22 @@
   about the perch attitude, with the scenario's motor lag and actuation delay (Pade);
 * :mod:`perchbench.analysis.margins`: gain, phase and disk margins, crossover and bandwidths;
 * :mod:`perchbench.analysis.design`: ``pd-geometric`` gains derived from stated design targets;
+* :mod:`perchbench.analysis.gain_cache`: designed gains kept on disk, keyed by everything they depend on;
 * :mod:`perchbench.analysis.report`: Bode plots (PNG) and the Markdown summary ``analysis.md``.
 
 The method and the numbers for the shipped gains are in ``docs/analysis.md``.
 """
 
-from perchbench.analysis.loops import AnalysisSettings, Loop, LoopContext, tracker_loops
-from perchbench.analysis.margins import LoopMargins, loop_margins
+import importlib
 
-__all__ = ["AnalysisSettings", "Loop", "LoopContext", "LoopMargins", "loop_margins", "tracker_loops"]
+_EXPORTS = {"AnalysisSettings": "loops", "Loop": "loops", "LoopContext": "loops", "tracker_loops": "loops",
+            "LoopMargins": "margins", "loop_margins": "margins"}
+__all__ = sorted(_EXPORTS)
+
+
+def __getattr__(name: str):
+    # Loaded on first use: both modules import python-control (~1.5 s), which a run whose tracker gains
+    # come from the cache never needs.
+    if name in _EXPORTS:
+        return getattr(importlib.import_module(f"perchbench.analysis.{_EXPORTS[name]}"), name)
+    raise AttributeError(f"module 'perchbench.analysis' has no attribute {name!r}")

@@ -33,17 +33,22 @@ from __future__ import annotations
 import functools
 import math
 from dataclasses import asdict, dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-import control as ct
 import numpy as np
 
-from perchbench.analysis.loops import AnalysisSettings, LoopContext, pd_geometric_loops
-from perchbench.analysis.margins import LoopMargins, loop_margins
+from perchbench.analysis.gain_cache import cached
 from perchbench.config import merge_config
 from perchbench.errors import UserInputError
 from perchbench.problem.scenario import Scenario
 from perchbench.problem.vehicle import Vehicle
+
+if TYPE_CHECKING:
+    from perchbench.analysis.loops import AnalysisSettings
+    from perchbench.analysis.margins import LoopMargins
+
+# python-control and the loop models are imported where a design runs: a run whose gains come from the
+# cache (perchbench.analysis.gain_cache) never loads them.
 
 
 @dataclass(frozen=True)
@@ -111,6 +116,8 @@ def place_double_integrator(omega: float, zeta: float) -> tuple[float, float]:
     a = np.array([[0.0, 1.0], [0.0, 0.0]])
     b = np.array([[0.0], [1.0]])
     poles = np.roots([1.0, 2 * zeta * omega, omega ** 2])
+    import control as ct
+
     k = np.asarray(ct.acker(a, b, poles)).reshape(-1)
     return float(k[0]), float(k[1])
 
@@ -135,6 +142,8 @@ class _Quick:
 
 
 def _quick_margins(open_loop) -> _Quick:
+    import control as ct
+
     gm, pm, *_ = ct.stability_margins(open_loop)
     gm_db = math.inf if not np.isfinite(gm) else 20 * math.log10(gm)
     stable = bool(np.all(np.real(ct.poles(ct.feedback(open_loop, 1))) < 0))
@@ -165,8 +174,15 @@ def _largest(ok, lo: float, hi: float, n_scan: int = 24, n_bisect: int = 10) -> 
 
 def design_pd_geometric(base_config: dict[str, Any], vehicle: Vehicle, scenario: Scenario,
                         targets: DesignTargets = DesignTargets(),
-                        settings: AnalysisSettings = AnalysisSettings()) -> DesignResult:
-    """Derive ``k_R, k_p, k_i, k_x, k_v`` (module docstring); other keys come from ``base_config``."""
+                        settings: AnalysisSettings | None = None, margins: bool = True) -> DesignResult:
+    """Derive ``k_R, k_p, k_i, k_x, k_v`` (module docstring); other keys come from ``base_config``.
+    ``settings``: the loop models' (default :class:`~perchbench.analysis.loops.AnalysisSettings`).
+    ``margins``: also report the full margins (disk margins included) of the designed loops in
+    ``DesignResult.margins``; False leaves it empty (the gains are the same, the search never uses them)."""
+    from perchbench.analysis.loops import AnalysisSettings, LoopContext, pd_geometric_loops
+    from perchbench.analysis.margins import loop_margins
+
+    settings = AnalysisSettings() if settings is None else settings
     ctx = LoopContext(vehicle, scenario, float(base_config["rate_hz"]), settings)
     omega_grid = settings.omega
     cfg = dict(base_config)
@@ -221,10 +237,10 @@ def design_pd_geometric(base_config: dict[str, Any], vehicle: Vehicle, scenario:
         cfg = position_config(w_p)
     if w_p is None:
         raise UserInputError(f"design: no position bandwidth meets the margin targets under scenario '{scenario.name}'")
-    margins = evaluate(cfg, {"rate", "attitude", "position"}, full=True)
+    loops = evaluate(cfg, {"rate", "attitude", "position"}, full=True) if margins else {}
     gains = {k: [float(v) for v in np.broadcast_to(np.asarray(cfg[k], dtype=float), (3,))]
              for k in ("k_x", "k_v", "k_R", "k_p", "k_i", "k_d")}
-    return DesignResult(gains, w_a, w_yaw, w_p, margins, scenario.name)
+    return DesignResult(gains, w_a, w_yaw, w_p, loops, scenario.name)
 
 
 DESIGNED_KEYS = ("k_x", "k_v", "k_R", "k_p", "k_i")
@@ -234,8 +250,9 @@ DESIGNED_KEYS = ("k_x", "k_v", "k_R", "k_p", "k_i")
 def designed_gains(config: dict[str, Any], vehicle: Vehicle) -> dict[str, list[float]]:
     """The gains of ``gains = "design"`` in a ``pd-geometric`` config: :func:`design_pd_geometric` for the
     config's ``[design]`` targets and ``design_scenario`` on ``vehicle`` (the vehicle the tracker is built
-    for). A pure function of those inputs, memoised per process, so a run's workers design once each
-    (~1-3 s) rather than once per task."""
+    for). A pure function of those inputs: memoised per process and kept on disk
+    (:mod:`perchbench.analysis.gain_cache`), so only the first run on a vehicle and settings designs
+    (~1-2 s); later runs and their workers read the same gains, bit for bit."""
     from perchbench.problem.scenario import load_scenario
 
     targets = DesignTargets.from_overrides(config.get("design"))
@@ -249,7 +266,18 @@ def designed_gains(config: dict[str, Any], vehicle: Vehicle) -> dict[str, list[f
 @functools.lru_cache(maxsize=32)
 def _designed(vehicle: Vehicle, scenario: Scenario, targets: DesignTargets, rate_hz: float,
               k_d: tuple[float, ...], derivative_filter_hz: float) -> tuple:
-    base = {"rate_hz": rate_hz, "k_d": list(k_d), "derivative_filter_hz": derivative_filter_hz,
-            **{k: [0.0] * 3 for k in DESIGNED_KEYS}}
-    result = design_pd_geometric(base, vehicle, scenario, targets)
-    return tuple((k, tuple(result.gains[k])) for k in DESIGNED_KEYS)
+    def design() -> dict[str, list[float]]:
+        base = {"rate_hz": rate_hz, "k_d": list(k_d), "derivative_filter_hz": derivative_filter_hz,
+                **{k: [0.0] * 3 for k in DESIGNED_KEYS}}
+        result = design_pd_geometric(base, vehicle, scenario, targets, margins=False)
+        return {k: [float(v) for v in result.gains[k]] for k in DESIGNED_KEYS}
+
+    def valid(value) -> bool:
+        return isinstance(value, dict) and all(
+            isinstance(value.get(k), list) and len(value[k]) == 3
+            and all(isinstance(v, float) and math.isfinite(v) for v in value[k]) for k in DESIGNED_KEYS)
+
+    inputs = {"vehicle": vehicle, "scenario": scenario, "targets": targets, "rate_hz": rate_hz, "k_d": k_d,
+              "derivative_filter_hz": derivative_filter_hz}
+    gains = cached("pd-geometric-gains", inputs, design, valid)
+    return tuple((k, tuple(gains[k])) for k in DESIGNED_KEYS)
