@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from perchbench.flatness import flat_state
-from perchbench.trajectory import Trajectory
+from perchbench.trajectory import FlatOutput, Trajectory
 from perchbench.problem.vehicle import Vehicle
 
 
@@ -56,9 +56,11 @@ class ReferenceTable:
         """
         k = int(np.floor(horizon_s / dt_s + 1e-9)) + 1
         t = np.arange(k) * dt_s
-        rows = [_rows(traj, t, vehicle, dt_s, use_plan_attitude) for traj in trajectories]
+        rows = _columns([traj.sample(t) for traj in trajectories], vehicle, dt_s, use_plan_attitude)
         arrays = {name: np.stack([r[name] for r in rows]) for name in _COLUMNS}
-        end = np.stack([_end_attitude(traj, vehicle, dt_s, use_plan_attitude) for traj in trajectories])
+        ends = _columns([traj.sample(np.array([traj.duration])) for traj in trajectories], vehicle, dt_s,
+                        use_plan_attitude)
+        end = np.stack([r["attitude"][0] for r in ends])
         return cls(dt_s=dt_s, t_s=t, duration_s=np.array([tr.duration for tr in trajectories]),
                    end_attitude=end, **arrays)
 
@@ -92,19 +94,44 @@ def _end_attitude(traj: Trajectory, vehicle: Vehicle, dt_s: float, use_plan_atti
 
 def _rows(traj: Trajectory, t: np.ndarray, vehicle: Vehicle, dt_s: float, use_plan_attitude: bool) -> dict:
     """The table's columns for one trajectory at times ``t`` (K,), each with a leading K axis."""
-    s = traj.sample(t)
-    fs = flat_state(vehicle, s)
-    plan_att = use_plan_attitude and s.attitude is not None
-    plan_rate = use_plan_attitude and s.body_rate_radps is not None
-    if plan_rate:
-        body_accel = np.gradient(s.body_rate_radps, dt_s, axis=0) if len(t) > 1 else np.zeros_like(s.body_rate_radps)
-    else:
-        body_accel = fs.body_accel_radps2
-    return {
-        "position_m": s.position_m, "velocity_mps": s.velocity_mps, "acceleration_mps2": s.acceleration_mps2,
-        "jerk_mps3": s.jerk_mps3, "yaw_rad": s.yaw_rad,
-        "attitude": s.attitude if plan_att else fs.attitude,
-        "body_rate_radps": s.body_rate_radps if plan_rate else fs.body_rate_radps,
-        "body_accel_radps2": body_accel,
-        "thrust_n": s.thrust_n if (use_plan_attitude and s.thrust_n is not None) else fs.thrust_n,
-    }
+    return _columns([traj.sample(t)], vehicle, dt_s, use_plan_attitude)[0]
+
+
+def _joined(samples: list[FlatOutput]) -> FlatOutput:
+    """The samples of several trajectories end to end (what the flatness map needs of them): the map is
+    row by row, so one pass over the joined rows gives each trajectory's rows exactly."""
+    def cat(name: str, default_like: str | None = None) -> np.ndarray:
+        parts = [getattr(s, name) if getattr(s, name) is not None else np.zeros_like(getattr(s, default_like))
+                 for s in samples]
+        return np.concatenate(parts)
+
+    return FlatOutput(t_s=cat("t_s"), position_m=cat("position_m"), velocity_mps=cat("velocity_mps"),
+                      acceleration_mps2=cat("acceleration_mps2"), jerk_mps3=cat("jerk_mps3"),
+                      snap_mps4=cat("snap_mps4", "jerk_mps3"), yaw_rad=cat("yaw_rad"),
+                      yaw_rate_radps=cat("yaw_rate_radps"), yaw_accel_radps2=cat("yaw_accel_radps2", "yaw_rate_radps"))
+
+
+def _columns(samples: list[FlatOutput], vehicle: Vehicle, dt_s: float, use_plan_attitude: bool) -> list[dict]:
+    """The table's columns of each trajectory from its samples (a leading axis K each), with one pass
+    of the flatness map over all of them (a pass per trajectory costs milliseconds of numpy calls)."""
+    fs = flat_state(vehicle, _joined(samples))
+    out, start = [], 0
+    for s in samples:
+        rows = slice(start, start + len(s.t_s))
+        start = rows.stop
+        plan_att = use_plan_attitude and s.attitude is not None
+        plan_rate = use_plan_attitude and s.body_rate_radps is not None
+        if plan_rate:
+            body_accel = (np.gradient(s.body_rate_radps, dt_s, axis=0) if len(s.t_s) > 1
+                          else np.zeros_like(s.body_rate_radps))
+        else:
+            body_accel = fs.body_accel_radps2[rows]
+        out.append({
+            "position_m": s.position_m, "velocity_mps": s.velocity_mps, "acceleration_mps2": s.acceleration_mps2,
+            "jerk_mps3": s.jerk_mps3, "yaw_rad": s.yaw_rad,
+            "attitude": s.attitude if plan_att else fs.attitude[rows],
+            "body_rate_radps": s.body_rate_radps if plan_rate else fs.body_rate_radps[rows],
+            "body_accel_radps2": body_accel,
+            "thrust_n": s.thrust_n if (use_plan_attitude and s.thrust_n is not None) else fs.thrust_n[rows],
+        })
+    return out

@@ -20,6 +20,10 @@ Each flight ends at the first of:
   contact.
 
 A finished flight is frozen while the rest of the batch flies on.
+
+With the ``se3`` tracker and no replanning the same loop runs compiled, flight by flight
+(:mod:`perchbench.compiled_flight`: ~10x faster, the same flights to 1e-9);
+``SimulationConfig.compiled_loop = False`` keeps every batch on the loop written out here.
 """
 
 from __future__ import annotations
@@ -57,8 +61,11 @@ class SimulationConfig:
     max_time_s: float = 10.0
     diverge_distance_m: float = 10.0
     diverge_body_rate_radps: float = 100.0
+    compiled_loop: bool = True
 
     def __post_init__(self) -> None:
+        if not isinstance(self.compiled_loop, bool):
+            raise UserInputError(f"simulation: 'compiled_loop' must be true or false, got {self.compiled_loop!r:.40}")
         if self.integrator not in INTEGRATORS:
             raise UserInputError(f"simulation: 'integrator' must be one of {', '.join(INTEGRATORS)}, got {self.integrator!r:.40}")
         ranges = {"plant_dt_s": (1e-6, 0.1), "timeout_after_plan_s": (0.0, 1e3), "max_time_s": (1e-3, 1e3),
@@ -219,6 +226,13 @@ def fly(tracker: Tracker, plant_vehicle: Vehicle, scenario: Scenario, target: Ta
     record = sorted(set(int(i) for i in record))
     logs = {i: {"t": [], "x": [], "u": [], "stage": [], "plan": []} for i in record}
     ref_log = {i: trajectories[i].sample(np.arange(n_steps + 1) * dt).position_m for i in record}
+
+    if config.compiled_loop:
+        from perchbench import compiled_flight
+
+        if compiled_flight.supports(tracker, replanner):
+            return compiled_flight.fly_batch(tracker, plant_vehicle, scenario, target, state, end_time, n_steps,
+                                             ratio, dt, delay_steps, disturbance, ref_tick, record, ref_log, config)
 
     active = np.ones(n, dtype=bool)
     results: list[FlightResult | None] = [None] * n
