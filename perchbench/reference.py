@@ -83,6 +83,43 @@ class ReferenceTable:
         return int(min(max(round(t_s / self.dt_s), 0), len(self.t_s) - 1))
 
 
+class SharedReferences:
+    """The tables and reference positions of one set of plans, built once for all the flights of a work
+    unit that fly them without replanning (every tracker x scenario of the unit): a table depends only on
+    the plans, the nominal vehicle, the tick and the horizon, and nothing writes into it unless a replan
+    takes over (:meth:`ReferenceTable.splice`), so those flights may share it.
+
+    A request for other plans (compared by identity, one by one) starts afresh."""
+
+    def __init__(self) -> None:
+        self._plans: tuple = ()
+        self._tables: dict = {}
+        self._positions: dict = {}
+
+    def _for(self, trajectories: list[Trajectory]) -> None:
+        if len(trajectories) != len(self._plans) or any(a is not b for a, b in zip(trajectories, self._plans)):
+            self._plans = tuple(trajectories)
+            self._tables, self._positions = {}, {}
+
+    def table(self, trajectories: list[Trajectory], vehicle: Vehicle, dt_s: float, horizon_s: float,
+              use_plan_attitude: bool) -> "ReferenceTable":
+        """``ReferenceTable.build(...)`` of these arguments, built on the first request."""
+        self._for(trajectories)
+        key = (id(vehicle), dt_s, horizon_s, bool(use_plan_attitude))  # the entry keeps the vehicle alive
+        if key not in self._tables:
+            self._tables[key] = (vehicle, ReferenceTable.build(trajectories, vehicle, dt_s, horizon_s,
+                                                               use_plan_attitude=use_plan_attitude))
+        return self._tables[key][1]
+
+    def positions(self, trajectories: list[Trajectory], times_s: np.ndarray) -> np.ndarray:
+        """(N, K, 3) positions of the plans at ``times_s`` (K,), sampled on the first request."""
+        self._for(trajectories)
+        key = np.asarray(times_s, dtype=float).tobytes()
+        if key not in self._positions:
+            self._positions[key] = np.stack([tr.sample(times_s).position_m for tr in trajectories])
+        return self._positions[key]
+
+
 _COLUMNS = ("position_m", "velocity_mps", "acceleration_mps2", "jerk_mps3", "yaw_rad", "attitude",
             "body_rate_radps", "body_accel_radps2", "thrust_n")
 

@@ -37,6 +37,7 @@ from perchbench.problem.contact import interpolate_crossing
 from perchbench.model import Integrator, State, step
 from perchbench.errors import UserInputError
 from perchbench.problem.launches import Launch, Target
+from perchbench.reference import SharedReferences
 from perchbench.replanning import Replanner, ReplanRecord
 from perchbench.rotations import expm_so3
 from perchbench.problem.scenario import Scenario
@@ -187,7 +188,7 @@ def initial_state(vehicle: Vehicle, launches: list[Launch]) -> State:
 def fly(tracker: Tracker, plant_vehicle: Vehicle, scenario: Scenario, target: Target,
         trajectories: list[Trajectory], launches: list[Launch],
         config: SimulationConfig = SimulationConfig(), record=(), seed: int = 0,
-        replanner: Replanner | None = None) -> list[FlightResult]:
+        replanner: Replanner | None = None, shared: SharedReferences | None = None) -> list[FlightResult]:
     """Fly ``launches[i]`` along ``trajectories[i]`` for all i at once; see the module docstring.
 
     Args:
@@ -197,6 +198,9 @@ def fly(tracker: Tracker, plant_vehicle: Vehicle, scenario: Scenario, target: Ta
         record: indices of flights whose full plant trace is kept (``FlightResult.log``).
         seed: run seed; with the launch index it seeds each flight's noise and gusts.
         replanner: replans during the flights (None: the launch plans are flown to the end).
+        shared: the references of these plans, built once for every flight of them that does not replan
+            (:class:`~perchbench.reference.SharedReferences`; the trackers' tables and the reference
+            positions of the tracking error); None: built for this call.
     """
     n = len(launches)
     dt = config.plant_dt_s
@@ -204,6 +208,10 @@ def fly(tracker: Tracker, plant_vehicle: Vehicle, scenario: Scenario, target: Ta
     end_time = np.minimum(durations + config.timeout_after_plan_s, config.max_time_s)
     # a replan may end later than the launch plan: the tables then cover the longest flight allowed
     horizon = config.max_time_s if replanner is not None else float(end_time.max())
+    if replanner is not None:
+        shared = None  # a replan writes into the tables
+    if hasattr(tracker, "share_references"):
+        tracker.share_references(shared)
     tracker.reset(trajectories, launches, horizon)
     ratio = max(1, int(round(1.0 / (tracker.rate_hz * dt))))
     n_steps = int(np.ceil(horizon / dt))
@@ -218,7 +226,8 @@ def fly(tracker: Tracker, plant_vehicle: Vehicle, scenario: Scenario, target: Ta
 
     ticks = np.arange(0, n_steps + 1, ratio) * dt
     disturbance = _Disturbances(scenario, launches, seed, len(ticks), n_steps, dt)
-    ref_tick = np.stack([tr.sample(ticks).position_m for tr in trajectories])  # (N, ticks, 3)
+    ref_tick = (shared.positions(trajectories, ticks) if shared is not None  # (N, ticks, 3)
+                else np.stack([tr.sample(ticks).position_m for tr in trajectories]))
     sq_err = np.zeros(n)
     n_err = np.zeros(n)
     plan_index = np.zeros(n, dtype=int)

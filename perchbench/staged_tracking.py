@@ -77,7 +77,7 @@ from perchbench.allocation import PRIORITIES, motor_thrusts
 from perchbench.config import NON_NEGATIVE, Range, setting
 from perchbench.problem.launches import Launch, Target
 from perchbench.model import numpy_backend
-from perchbench.reference import ReferenceTable
+from perchbench.reference import ReferenceTable, SharedReferences
 from perchbench.rotations import axis_angle, rotation_from_thrust_axis, tilt_to_thrust_axis
 from perchbench.tracking import Tracker, TrackerSettings
 from perchbench.trajectory import Trajectory
@@ -189,9 +189,17 @@ class StagedReferenceTracker(Tracker):
         """Switching distance to the surface along its normal (m), eq. switching_condition."""
         return float(self.config["epsilon_m"])
 
+    def share_references(self, shared: SharedReferences | None) -> None:
+        """Take the reference table of the next :meth:`reset` from ``shared`` (built there once for every
+        flight of the plans); only for flights that do not replan, which would write into it. None:
+        tabulate at every reset (the default)."""
+        self._shared = shared
+
     def reset(self, trajectories: list[Trajectory], launches: list[Launch], horizon_s: float) -> None:
-        self.table = ReferenceTable.build(trajectories, self.vehicle, 1.0 / self.rate_hz, horizon_s,
-                                          use_plan_attitude=bool(self.config["use_plan_attitude"]))
+        shared = getattr(self, "_shared", None)
+        build = ReferenceTable.build if shared is None else shared.table
+        self.table = build(trajectories, self.vehicle, 1.0 / self.rate_hz, horizon_s,
+                           use_plan_attitude=bool(self.config["use_plan_attitude"]))
         self._stage = np.full(len(trajectories), STAGE_PATH)
         self._t_switch = np.full(len(trajectories), np.inf)
         self._offset = np.zeros((len(trajectories), 3))

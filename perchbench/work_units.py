@@ -24,6 +24,7 @@ from perchbench.errors import PlanFailed
 from perchbench.feasibility import check_feasibility
 from perchbench.problem.launches import Launch, Target
 from perchbench.metrics import SuccessCriteria, flight_metrics
+from perchbench.reference import SharedReferences
 from perchbench.registry import planner_class, tracker_class
 from perchbench.replanning import Replanner, ReplanSettings
 from perchbench.results import flight_filename
@@ -212,16 +213,18 @@ def _run_task(task: Task, cache: PlannerCache | None) -> TaskResult:
         prepare_retime()  # toppra's import is set-up, not retime time
     plans = plan_launches(planner, task.launches, task.vehicle, task.feasibility_margin, task.retime)
     result = TaskResult([], build_ms)
+    shared = SharedReferences()  # the plans' references, tabulated once for every (tracker, scenario)
     for tracker_name, scenario_index in task.combos:
         rows, flights = _fly_plans(task, tracker_name, task.scenarios[scenario_index], scenario_index, plans,
-                                   planner)
+                                   planner, shared)
         result.rows += rows
         result.flights += flights
     return result
 
 
 def _fly_plans(task: Task, tracker_name: str, scenario: Scenario, scenario_index: int,
-               plans: list[PlanRecord], planner) -> tuple[list[dict], list[tuple[str, FlightLog]]]:
+               plans: list[PlanRecord], planner,
+               shared: SharedReferences | None = None) -> tuple[list[dict], list[tuple[str, FlightLog]]]:
     """The rows of one (tracker, scenario): a ``plan_failed`` row per failed plan, then a row per flight
     of the others; and the flights recorded (every one with ``save_flights``, else the figure launches).
     With ``replan.hz > 0`` on this scenario, ``planner`` replans during the flights."""
@@ -239,7 +242,7 @@ def _fly_plans(task: Task, tracker_name: str, scenario: Scenario, scenario_index
                  if settings is not None and settings.enabled else None)
     flown = fly(tracker, scenario.plant_vehicle(task.vehicle), scenario, task.target,
                 [r.trajectory for r in planned], [r.launch for r in planned], task.sim_config, record=record,
-                seed=task.seed, replanner=replanner)
+                seed=task.seed, replanner=replanner, shared=shared)
     flights = []
     for rec, res in zip(planned, flown):
         row = {**base_row(task.planner, tracker_name, scenario.name, task.seed, rec, task.target),
