@@ -12,7 +12,8 @@ upward from a toppra time-optimal lower bound. The math and the search are in ``
 * :mod:`perchbench.planners.minsnap_feasibility`: the vectorised feasibility slack of many plans;
 * :mod:`perchbench.planners.minsnap_duration`: the lower bound (kinematic, toppra) and the search.
 
-The returned plan is always OSQP's solution at the chosen duration.
+The returned plan is the QP's optimum at the chosen duration: the closed form (the equality-constrained
+KKT solution) where it meets every inequality row, which it then is exactly, else OSQP's solution.
 """
 
 from __future__ import annotations
@@ -365,16 +366,21 @@ class MinSnapPlanner(Planner):
                 f"no feasible duration in [{infeasible:.3g}, {t_max:.3g}] s with feasibility margin "
                 f"{self.config['feasibility_margin']:g} ({stats.candidates} durations tried, "
                 f"{stats.qp_infeasible} QP-infeasible or unsolved); at {t_max:.3g} s: {self._report(prob, t_max)}")
-        # the returned plan: OSQP at the chosen duration
+        # the returned plan: the closed form where it meets every inequality row (it is then the QP's
+        # optimum, exactly), else OSQP at the chosen duration
         closed, inactive = self._closed_form(prob, [feasible])
-        x, res = self._qp.osqp_solve(prob, feasible, closed[0] if self.config["osqp_warm_start"] else None)
-        if x is None:  # pragma: no cover - the search only accepts QP-feasible durations
-            raise PlanFailed(f"QP infeasible at the chosen duration {feasible:.4g} s")
+        if inactive[0]:
+            x, status, iterations = closed[0], "closed form", 0
+        else:
+            x, res = self._qp.osqp_solve(prob, feasible, closed[0] if self.config["osqp_warm_start"] else None)
+            if x is None:  # pragma: no cover - the search only accepts QP-feasible durations
+                raise PlanFailed(f"QP infeasible at the chosen duration {feasible:.4g} s")
+            status, iterations = str(res.info.status), int(res.info.iter)
         self.last_info = PlanInfo(
             duration_s=feasible, lower_bound_s=t_lb, lower_bound_source=source, reference_duration_s=t_ref,
             bracket_s=None if infeasible is None else (infeasible, feasible),
-            candidates=stats.candidates, passes=stats.passes, osqp_status=str(res.info.status),
-            osqp_iterations=int(res.info.iter), inequalities_active=not bool(inactive[0]),
+            candidates=stats.candidates, passes=stats.passes, osqp_status=status,
+            osqp_iterations=iterations, inequalities_active=not bool(inactive[0]),
         )
         return self._trajectory(x, feasible)
 

@@ -302,7 +302,8 @@ def test_osqp_problem_is_built_once(vehicle, launch_set, launches, monkeypatch):
     p = MinSnapPlanner(vehicle, launch_set.target)
     p.setup()
     for la in launches[:4]:
-        p.plan(la)
+        p.plan(la)  # the closed form where no row is active: no solve
+        p.solve_for_duration(la, 1.5)  # always a solve
     assert calls["setup"] == 1
     assert calls["update"] >= 4
 
@@ -445,3 +446,33 @@ def test_impossible_target_gives_plan_failed(vehicle):
 def test_bad_parameters_are_user_errors(vehicle, launch_set, override, word):
     with pytest.raises(UserInputError, match=word):
         MinSnapPlanner(vehicle, launch_set.target, override)
+
+
+def test_closed_form_plans_are_the_qp_optimum_on_1000_launches(vehicle, launch_set):
+    """Where no inequality row is active the plan is the closed form, no solver run: OSQP at the same
+    duration (warm-started) finds the same optimum, its cost within 1e-9 (relative) and the boundary rows
+    as exact; where a row is active the plan is OSQP's."""
+    from perchbench.planners.minsnap_qp import snap_cost
+
+    p = MinSnapPlanner(vehicle, launch_set.target)
+    p.setup()
+    closed = active = 0
+    for la in launch_set.generate(1000, 17):
+        try:
+            traj = p.plan(la)
+        except PlanFailed:
+            continue
+        info = p.last_info
+        if info.inequalities_active:
+            assert info.osqp_status != "closed form"
+            active += 1
+            continue
+        assert info.osqp_status == "closed form" and info.osqp_iterations == 0
+        closed += 1
+        qp = p.solve_for_duration(la, traj.duration)
+        c_plan, c_qp = snap_cost(traj.coeffs, traj.breaks_s), snap_cost(qp.coeffs, qp.breaks_s)
+        assert abs(c_plan - c_qp) <= 1e-9 * c_qp
+        s_plan, s_qp = traj.sample(traj.duration), qp.sample(traj.duration)
+        for name in ("position_m", "velocity_mps", "acceleration_mps2"):
+            np.testing.assert_allclose(getattr(s_plan, name), getattr(s_qp, name), atol=1e-9)
+    assert closed >= 900
