@@ -66,7 +66,7 @@ def main(argv=None) -> int:
             br = "-" if info.bracket_s is None else f"{info.bracket_s[0]:.3f}..{info.bracket_s[1]:.3f}"
             print(f"launch {launch.index:3d}  plan {1e3 * best:6.3f} ms  T {traj.duration:6.3f} s  "
                   f"bound {info.lower_bound_s:5.3f} s ({info.lower_bound_source})  bracket {br}  "
-                  f"cands {info.candidates:2d} passes {info.passes}  osqp {info.osqp_status}/{info.osqp_iterations}"
+                  f"cands {info.candidates:2d} passes {info.passes}  qp {info.qp_status}/{info.qp_iterations}"
                   f"  feasible {rep.feasible}")
 
     t = np.array(times)

@@ -13,7 +13,8 @@ upward from a toppra time-optimal lower bound. The math and the search are in ``
 * :mod:`perchbench.planners.minsnap_duration`: the lower bound (kinematic, toppra) and the search.
 
 The returned plan is the QP's optimum at the chosen duration: the closed form (the equality-constrained
-KKT solution) where it meets every inequality row, which it then is exactly, else OSQP's solution.
+KKT solution) where it meets every inequality row, which it then is exactly, else the optimum of the
+``qp_solver`` (DAQP on the null space of the equality rows by default, or OSQP).
 """
 
 from __future__ import annotations
@@ -42,8 +43,10 @@ from perchbench.planners.minsnap_qp import (
     END_ORDERS,
     N_COEFFS,
     START_ORDERS,
+    QP_SOLVERS,
     MinSnapQP,
     QPSettings,
+    SolveStatus,
     SegmentLayout,
     _Problem,
     derivative_factors,
@@ -92,6 +95,7 @@ class MinSnapSettings:
     toppra_path: str = setting(choices=("analytic", "spline"))
     toppra_arclength_samples: int = setting(Range(4, None))
     toppra_reference_duration_s: float = setting(NON_NEGATIVE)
+    qp_solver: str = setting(choices=QP_SOLVERS)
     osqp_eps_abs: float = setting(POSITIVE)
     osqp_eps_rel: float = setting(POSITIVE)
     osqp_max_iter: int = setting(Range(1, None))
@@ -112,7 +116,8 @@ class PlanInfo:
         bracket_s: (largest infeasible, smallest feasible) duration found, or None where the search
             hit ``duration_min_s``.
         candidates: durations evaluated; passes: vectorised feasibility passes.
-        osqp_status, osqp_iterations: of the final solve.
+        qp_status, qp_iterations: how the returned plan was solved (``closed form`` and 0 where no
+            inequality row is active, else the ``qp_solver``'s status and iterations).
         inequalities_active: the final solution differs from the equality-constrained closed form.
     """
 
@@ -123,8 +128,8 @@ class PlanInfo:
     bracket_s: tuple[float, float] | None
     candidates: int
     passes: int
-    osqp_status: str
-    osqp_iterations: int
+    qp_status: str
+    qp_iterations: int
     inequalities_active: bool
 
 
@@ -188,6 +193,7 @@ class MinSnapPlanner(Planner):
             floor=bool(c["floor_constraint"]), floor_min_z_m=float(self.target.floor_z_m + c["floor_clearance_m"]),
             eps_abs=float(c["osqp_eps_abs"]), eps_rel=float(c["osqp_eps_rel"]), max_iter=int(c["osqp_max_iter"]),
             polish=bool(c["osqp_polish"]), check_termination=int(c["osqp_check_termination"]),
+            solver=str(c["qp_solver"]),
         ))
         v = self.vehicle
         self._limits = FeasibilityLimits.from_vehicle(v, float(c["feasibility_margin"]), float(c["feasibility_dt_s"]))
@@ -343,10 +349,8 @@ class MinSnapPlanner(Planner):
             return self._plan_between(start, end)
         self._check_endpoints(start, end)
         prob = self._problem(start, end)
-        closed, inactive = self._closed_form(prob, [remaining])
-        coef = closed[0]
-        if not inactive[0]:
-            coef, _ = self._qp.osqp_solve(prob, remaining, coef if self.config["osqp_warm_start"] else None)
+        closed, _ = self._closed_form(prob, [remaining])
+        coef, _, _ = self._qp.solve(prob, remaining, closed[0] if self.config["osqp_warm_start"] else None)
         if coef is None:
             raise PlanFailed(f"QP infeasible at the remaining {remaining:.4g} s (wall/floor constraints)")
         if self._slack(coef[None], [remaining])[0] < 0:
@@ -367,20 +371,16 @@ class MinSnapPlanner(Planner):
                 f"{self.config['feasibility_margin']:g} ({stats.candidates} durations tried, "
                 f"{stats.qp_infeasible} QP-infeasible or unsolved); at {t_max:.3g} s: {self._report(prob, t_max)}")
         # the returned plan: the closed form where it meets every inequality row (it is then the QP's
-        # optimum, exactly), else OSQP at the chosen duration
+        # optimum, exactly), else the QP solver's optimum at the chosen duration
         closed, inactive = self._closed_form(prob, [feasible])
-        if inactive[0]:
-            x, status, iterations = closed[0], "closed form", 0
-        else:
-            x, res = self._qp.osqp_solve(prob, feasible, closed[0] if self.config["osqp_warm_start"] else None)
-            if x is None:  # pragma: no cover - the search only accepts QP-feasible durations
-                raise PlanFailed(f"QP infeasible at the chosen duration {feasible:.4g} s")
-            status, iterations = str(res.info.status), int(res.info.iter)
+        x, status, iterations = self._qp.solve(prob, feasible, closed[0] if self.config["osqp_warm_start"] else None)
+        if x is None:  # pragma: no cover - the search only accepts QP-feasible durations
+            raise PlanFailed(f"QP infeasible at the chosen duration {feasible:.4g} s")
         self.last_info = PlanInfo(
             duration_s=feasible, lower_bound_s=t_lb, lower_bound_source=source, reference_duration_s=t_ref,
             bracket_s=None if infeasible is None else (infeasible, feasible),
-            candidates=stats.candidates, passes=stats.passes, osqp_status=status,
-            osqp_iterations=iterations, inequalities_active=not bool(inactive[0]),
+            candidates=stats.candidates, passes=stats.passes, qp_status=status.value,
+            qp_iterations=iterations, inequalities_active=not bool(inactive[0]),
         )
         return self._trajectory(x, feasible)
 
@@ -406,7 +406,7 @@ class MinSnapPlanner(Planner):
         coef, inactive = self._closed_form(prob, [duration])
         if not inactive[0]:
             try:
-                x, _ = self._qp.osqp_solve(prob, duration, None)
+                x, _, _ = self._qp.solve(prob, duration)
             except PlanFailed as err:
                 return str(err)
             if x is None:

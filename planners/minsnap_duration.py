@@ -204,8 +204,8 @@ class DurationSearch:
 
     def evaluate(self, prob: _Problem, durations, stats: SearchStats, prefix: bool = False):
         """Slack of the QP optimum at each duration: (durations evaluated (K,), slack (K,)). The closed
-        form is used where it meets the wall/floor rows (then it is the QP optimum); OSQP solves the
-        others (slack -inf where the QP is infeasible). ``prefix``: stop at the first duration that
+        form is used where it meets the wall/floor rows (then it is the QP optimum); the QP solver solves
+        the others (slack -inf where the QP is infeasible). ``prefix``: stop at the first duration that
         needs OSQP (evaluating it alone if it is the first), so a scan pass pays no solve beyond need."""
         durations = np.asarray(durations, float)
         coef, inactive = self.qp.closed_form(prob, durations)
@@ -215,7 +215,7 @@ class DurationSearch:
         qp_ok = np.ones(len(durations), bool)
         for i in np.flatnonzero(~inactive):
             try:
-                x, _ = self.qp.osqp_solve(prob, float(durations[i]), None)
+                x, _, _ = self.qp.solve(prob, float(durations[i]))
             except PlanFailed as err:  # not converged: this duration is no candidate
                 stats.osqp_failures.append(str(err))
                 x = None

@@ -17,14 +17,29 @@ method); for one launch it is a polynomial in T (:class:`_Problem`), evaluated f
 once by :meth:`MinSnapQP.closed_form`. Whenever it also satisfies the inequality rows it *is* the QP
 optimum.
 
+Where the closed form breaks an inequality row the QP is solved by one of two solvers (``qp_solver``):
+
+* ``daqp`` (default): on the null space of the equality rows. With N a basis of null(A_eq) and c0 the
+  closed form, every coefficient vector meeting the equalities is ``c = c0 + N xi``, and because c0 is
+  the equality-constrained optimum (``N^T P c0 = 0``) the cost is ``c0^T P c0 + xi^T (N^T P N) xi``. So
+  the QP is ``min xi^T H xi`` subject to ``g_lo - G c0 <= (G N) xi <= g_hi - G c0``, with
+  ``H = N^T P N`` and ``G N`` fixed at set-up: ``3 S`` variables (3 for one segment), solved exactly by
+  DAQP's dual active-set method (a few tens of microseconds);
+* ``osqp``: OSQP (ADMM, then polishing) on the full problem, warm-started at the closed form.
+
+Both return the same optimum (cost to ~1e-11 in the tests); a solve reports its outcome as a
+:class:`SolveStatus`.
+
 Coefficient vectors have length ``n = S * 3 * 8``, ordered (segment, axis, power).
 """
 
 from __future__ import annotations
 
+import enum
 import math
 from dataclasses import dataclass
 
+import daqp
 import numpy as np
 import osqp
 import scipy.sparse as sp
@@ -38,7 +53,9 @@ N_COEFFS = DEGREE + 1
 START_ORDERS = 4  # p, v, a, j fixed at launch
 END_ORDERS = 3  # p, v, a fixed at the perch (jerk free unless terminal_jerk_zero)
 CONTINUITY_ORDERS = 7  # derivatives 0..6 continuous at interior knots (C^6)
-_OSQP_INF = 1e30
+_OSQP_INF = 1e30  # also DAQP's infinity
+_DAQP_OPTIMAL = (1, 2)  # DAQP's exit flags: 1 optimal, 2 soft optimal
+_DAQP_INFEASIBLE = -1
 
 
 # ------------------------------------------------------------------------------------ polynomials
@@ -143,6 +160,18 @@ class SegmentLayout:
 
 
 # ------------------------------------------------------------------------------------ the QP
+QP_SOLVERS = ("daqp", "osqp")
+"""Values of ``qp_solver`` (module docstring)."""
+
+
+class SolveStatus(enum.Enum):
+    """How one solve of the QP ended."""
+
+    CLOSED_FORM = "closed form"  # no inequality row active: the equality-constrained optimum, no solver run
+    SOLVED = "solved"            # the solver's optimum
+    INFEASIBLE = "infeasible"    # no coefficients meet the wall/floor rows at this duration
+
+
 @dataclass(frozen=True)
 class QPSettings:
     """Rows and solver options of the QP.
@@ -154,6 +183,7 @@ class QPSettings:
         wall: add the surface rows ``-n . p <= -n . p*`` (``surface_normal`` n, ``surface_point_m`` p*;
             on the wall ``x <= x*``); floor: add ``z >= floor_min_z_m`` rows (m).
         eps_abs, eps_rel, max_iter, polish, check_termination: OSQP settings.
+        solver: one of :data:`QP_SOLVERS`, for the solves where an inequality row is active.
     """
 
     terminal_jerk_zero: bool
@@ -168,6 +198,7 @@ class QPSettings:
     max_iter: int
     polish: bool
     check_termination: int
+    solver: str = "daqp"
 
 
 @dataclass
@@ -258,6 +289,14 @@ class MinSnapQP:
         self.g_lo, self.g_hi = np.array(g_lo, float), np.array(g_hi, float)
         self.m_eq, self.n = m_eq, n
         self._z_map, self._sizes = self._kkt_map(p, a_eq, g, orders, src, row_scale)
+        # the reduced problem of DAQP (module docstring): a basis of null(A_eq), H = N^T P N, G N
+        if settings.solver not in QP_SOLVERS:
+            raise UserInputError(f"planner 'minsnap': qp_solver must be one of {', '.join(QP_SOLVERS)}, "
+                                 f"got {settings.solver!r}")
+        self.solver = settings.solver
+        self._null = np.linalg.svd(a_eq)[2][m_eq:].T
+        self._h_null = self._null.T @ p @ self._null
+        self._g_null = g @ self._null if len(g) else np.zeros((0, self._null.shape[1]))
         # OSQP, built once; each solve updates l, u (and warm-starts x, y)
         a_full = np.vstack([a_eq, g]) if len(g) else a_eq
         self._l = np.concatenate([np.zeros(m_eq), self.g_lo])
@@ -323,6 +362,33 @@ class MinSnapQP:
         else:
             inactive = np.ones(len(pw), bool)
         return coef, inactive
+
+    def solve(self, prob: _Problem, duration: float, warm: np.ndarray | None = None):
+        """The QP's optimum at ``duration`` (s) with the configured solver: (coefficients (n,) or None,
+        :class:`SolveStatus`, iterations). The closed form where it meets every inequality row; else DAQP
+        or OSQP (``warm``: OSQP's start, see :meth:`osqp_solve`). Raises PlanFailed where the solver
+        fails."""
+        coef, inactive = self.closed_form(prob, [duration])
+        if inactive[0]:
+            return coef[0], SolveStatus.CLOSED_FORM, 0
+        if self.solver == "daqp":
+            return self.daqp_solve(prob, duration, coef[0])
+        x, res = self.osqp_solve(prob, duration, warm)
+        return x, (SolveStatus.INFEASIBLE if x is None else SolveStatus.SOLVED), int(res.info.iter)
+
+    def daqp_solve(self, prob: _Problem, duration: float, closed: np.ndarray):
+        """DAQP on the null space of the equality rows (module docstring), from the closed form
+        ``closed`` (n,) at ``duration``: (coefficients or None where infeasible, status, iterations)."""
+        gc = self.G @ closed
+        lower = np.where(self.g_lo <= -_OSQP_INF, -_OSQP_INF, self.g_lo - gc)
+        upper = np.where(self.g_hi >= _OSQP_INF, _OSQP_INF, self.g_hi - gc)
+        xi, _, flag, info = daqp.solve(self._h_null, np.zeros(len(self._h_null)), self._g_null, upper, lower,
+                                       None, primal_tol=1e-12)
+        if flag == _DAQP_INFEASIBLE:
+            return None, SolveStatus.INFEASIBLE, int(info["iterations"])
+        if flag not in _DAQP_OPTIMAL:
+            raise PlanFailed(f"DAQP exit flag {flag} at duration {duration:.4g} s")
+        return closed + self._null @ xi, SolveStatus.SOLVED, int(info["iterations"])
 
     def osqp_solve(self, prob: _Problem, duration: float, warm: np.ndarray | None):
         """OSQP at ``duration`` (s): (coefficients (n,) or None when the QP is infeasible, OSQP result).

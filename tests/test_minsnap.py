@@ -464,10 +464,10 @@ def test_closed_form_plans_are_the_qp_optimum_on_1000_launches(vehicle, launch_s
             continue
         info = p.last_info
         if info.inequalities_active:
-            assert info.osqp_status != "closed form"
+            assert info.qp_status == "solved"
             active += 1
             continue
-        assert info.osqp_status == "closed form" and info.osqp_iterations == 0
+        assert info.qp_status == "closed form" and info.qp_iterations == 0
         closed += 1
         qp = p.solve_for_duration(la, traj.duration)
         c_plan, c_qp = snap_cost(traj.coeffs, traj.breaks_s), snap_cost(qp.coeffs, qp.breaks_s)
@@ -476,3 +476,69 @@ def test_closed_form_plans_are_the_qp_optimum_on_1000_launches(vehicle, launch_s
         for name in ("position_m", "velocity_mps", "acceleration_mps2"):
             np.testing.assert_allclose(getattr(s_plan, name), getattr(s_qp, name), atol=1e-9)
     assert closed >= 900
+
+
+@pytest.mark.parametrize("surface", ["overhang-120", "incline-30"])
+def test_daqp_and_osqp_give_the_same_plans_where_rows_are_active(vehicle, surface):
+    """The default QP solver (DAQP on the null space of the equality rows) against OSQP on the full QP:
+    the same optimum at the same duration (cost to 1e-9, relative), and the same plans."""
+    from perchbench.planners.minsnap_qp import SolveStatus
+    from perchbench.problem.surface import load_surface
+
+    ls = load_launch_set("paper").on_surface(load_surface(surface))
+    daqp_p = MinSnapPlanner(vehicle, ls.target)
+    osqp_p = MinSnapPlanner(vehicle, ls.target, {"qp_solver": "osqp"})
+    daqp_p.setup(), osqp_p.setup()
+    active = 0
+    for la in ls.generate(15, 3):
+        try:
+            a = daqp_p.plan(la)
+        except PlanFailed:
+            continue
+        prob = daqp_p._problem(*daqp_p.boundary_conditions(la))
+        x, status, _ = daqp_p._qp.solve(prob, a.duration)
+        if status is SolveStatus.CLOSED_FORM:
+            continue
+        active += 1
+        assert status is SolveStatus.SOLVED and daqp_p.last_info.qp_status == "solved"
+        closed, _ = osqp_p._qp.closed_form(prob, [a.duration])
+        y, _ = osqp_p._qp.osqp_solve(prob, a.duration, closed[0])
+        cost = lambda c: c @ daqp_p._qp.P @ c  # noqa: E731
+        assert abs(cost(x) - cost(y)) <= 1e-9 * cost(y)
+        assert np.all(daqp_p._qp.G @ x <= daqp_p._qp.g_hi + 1e-9) and np.all(daqp_p._qp.G @ x >= daqp_p._qp.g_lo - 1e-9)
+        b = osqp_p.plan(la)
+        assert abs(a.duration - b.duration) <= 1e-9 * b.duration
+    if surface == "overhang-120":
+        assert active >= 10
+
+
+def test_daqp_solves_what_osqp_calls_infeasible_and_detects_infeasibility(vehicle, launch_set):
+    """The launch of test_impossible_target_gives_plan_failed (sinking 2 cm above the floor clearance):
+    where OSQP stops at its iteration cap or reports the QP primal infeasible, DAQP finds coefficients
+    that meet every row (to 1e-12) and the boundary rows; a QP whose rows contradict each other (one
+    sample asked to lie both above 5 m and below 4 m) DAQP calls infeasible."""
+    from perchbench.planners.minsnap_qp import SolveStatus
+
+    launch = Launch(0, np.array([-1.0, 0.0, -0.28]), np.array([0.0, 0.0, -0.5]), np.eye(3), np.zeros(3))
+    p = MinSnapPlanner(vehicle, Target(np.zeros(3), -0.6))
+    p.setup()
+    qp = p._qp
+    prob = p._problem(*p.boundary_conditions(launch))
+    solved = 0
+    for duration in np.geomspace(0.2, 4.0, 12):
+        x, status, _ = qp.solve(prob, duration)
+        assert status in (SolveStatus.CLOSED_FORM, SolveStatus.SOLVED)
+        assert np.all(qp.G @ x <= qp.g_hi + 1e-12) and np.all(qp.G @ x >= qp.g_lo - 1e-12)
+        b = qp.A_eq @ qp.closed_form(prob, [duration])[0][0]
+        assert np.abs(qp.A_eq @ x - b).max() <= 1e-9 * max(1.0, np.abs(b).max())
+        solved += status is SolveStatus.SOLVED
+    assert solved >= 8
+
+    p = MinSnapPlanner(vehicle, launch_set.target)
+    p.setup()
+    prob = p._problem(*p.boundary_conditions(launch_set.generate(1, 0)[0]))
+    floor_row = int(np.flatnonzero(p._qp.g_lo > -1e29)[0])
+    p._qp.g_lo, p._qp.g_hi = p._qp.g_lo.copy(), p._qp.g_hi.copy()
+    p._qp.g_lo[floor_row], p._qp.g_hi[floor_row] = 5.0, 4.0
+    x, status, _ = p._qp.solve(prob, 2.0)
+    assert x is None and status is SolveStatus.INFEASIBLE
