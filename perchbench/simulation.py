@@ -22,7 +22,7 @@ Each flight ends at the first of:
 A finished flight is frozen while the rest of the batch flies on.
 
 With the ``se3`` tracker and no replanning the same loop runs compiled, flight by flight
-(:mod:`perchbench.compiled_flight`: ~10x faster, the same flights to 1e-9);
+(:mod:`perchbench.compiled_flight`: the loop ~9x faster, the same flights to 1e-9);
 ``SimulationConfig.compiled_loop = False`` keeps every batch on the loop written out here.
 """
 
