@@ -584,13 +584,26 @@ def fly_staged(kind, x0, end_time, n_steps, ratio, dt, rk4, p_plant, lo, hi, hov
 
 
 # ------------------------------------------------------------------------------------ from fly()
-def supports(tracker, replanner) -> bool:
-    """Whether :func:`fly_batch` flies this batch exactly as the numpy loop would: the ``se3`` or
-    ``pd-geometric`` tracker itself (not a subclass, which may change ``command``) and no replanning."""
+def flies(tracker_class) -> bool:
+    """Whether flights of this tracker class can run compiled (``se3`` and ``pd-geometric`` themselves)."""
     from perchbench.trackers.pd_geometric import PDGeometricTracker
     from perchbench.trackers.se3 import SE3Tracker
 
-    return replanner is None and type(tracker) in (SE3Tracker, PDGeometricTracker)
+    return tracker_class in (SE3Tracker, PDGeometricTracker)
+
+
+def is_compiled() -> bool:
+    """True when :func:`fly_staged` has machine code cached on disk (loading it takes a fraction of a
+    second; compiling it ~25 s)."""
+    from perchbench.model.compile import is_cached
+
+    return is_cached(fly_staged)
+
+
+def supports(tracker, replanner) -> bool:
+    """Whether :func:`fly_batch` flies this batch exactly as the numpy loop would: the ``se3`` or
+    ``pd-geometric`` tracker itself (not a subclass, which may change ``command``) and no replanning."""
+    return replanner is None and flies(type(tracker))
 
 
 def _parameters(tracker) -> tuple[int, np.ndarray, np.ndarray, np.ndarray]:

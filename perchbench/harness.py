@@ -199,8 +199,8 @@ class Harness:
 
     def _build_every_component(self) -> bool:
         """Construct every planner and tracker, with the run's settings and with each scenario's own, so
-        bad parameters fail before any work; keeps their resolved configs. True when a planner has
-        kernels to compile."""
+        bad parameters fail before any work; keeps their resolved configs. True when a planner, or the
+        compiled loop of a tracker (:mod:`perchbench.compiled_flight`), has kernels to compile."""
         spec = self.spec
         planners = {name: cls(self.vehicle, self.target, spec.overrides.get(name))
                     for name, cls in self.planner_classes.items()}
@@ -209,6 +209,11 @@ class Harness:
         self.tracker_configs = {}
         for t_name, cls in self.tracker_classes.items():
             self.tracker_configs[t_name] = cls(self.vehicle, self.target, spec.overrides.get(t_name)).config
+        if self.sim_config.compiled_loop and not compiling:
+            from perchbench import compiled_flight
+
+            compiling = (any(compiled_flight.flies(cls) for cls in self.tracker_classes.values())
+                         and not compiled_flight.is_compiled())
         for name, table in spec.point_overrides.items():  # every swept value is accepted, before any work
             merged = merge_overrides(spec.overrides, table)
             target = self.target_of(name)
