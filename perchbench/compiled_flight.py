@@ -600,10 +600,17 @@ def is_compiled() -> bool:
     return is_cached(fly_staged)
 
 
-def supports(tracker, replanner) -> bool:
+TRACE_BYTES_MAX = 512 * 2 ** 20
+"""The most memory the traces of a batch's recorded flights may take in the compiled loop, which holds
+room for every plant step of the horizon up front (the numpy loop grows them as the flights go)."""
+
+
+def supports(tracker, replanner, n_recorded: int = 0, n_steps: int = 0) -> bool:
     """Whether :func:`fly_batch` flies this batch exactly as the numpy loop would: the ``se3`` or
-    ``pd-geometric`` tracker itself (not a subclass, which may change ``command``) and no replanning."""
-    return replanner is None and flies(type(tracker))
+    ``pd-geometric`` tracker itself (not a subclass, which may change ``command``), no replanning, and
+    the traces of the ``n_recorded`` flights over ``n_steps`` plant steps within :data:`TRACE_BYTES_MAX`."""
+    trace_bytes = n_recorded * (n_steps + 1) * (STATE_SIZE + 4 + 1) * 8
+    return replanner is None and flies(type(tracker)) and trace_bytes <= TRACE_BYTES_MAX
 
 
 def _parameters(tracker) -> tuple[int, np.ndarray, np.ndarray, np.ndarray]:

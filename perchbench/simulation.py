@@ -239,7 +239,7 @@ def fly(tracker: Tracker, plant_vehicle: Vehicle, scenario: Scenario, target: Ta
     if config.compiled_loop:
         from perchbench import compiled_flight
 
-        if compiled_flight.supports(tracker, replanner):
+        if compiled_flight.supports(tracker, replanner, len(record), n_steps):
             return compiled_flight.fly_batch(tracker, plant_vehicle, scenario, target, state, end_time, n_steps,
                                              ratio, dt, delay_steps, disturbance, ref_tick, record, ref_log, config)
 

@@ -141,6 +141,7 @@ def test_subclasses_and_replanning_keep_the_numpy_loop(monkeypatch):
     assert not compiled_flight.supports(Custom(v, target), None)
     assert not compiled_flight.supports(tracker_class("se3")(v, target), object())
     assert not compiled_flight.supports(tracker_class("policy")(v, target), None)
+    assert not compiled_flight.supports(tracker_class("se3")(v, target), None, 64, 10 ** 6)  # traces too large
     assert compiled_flight.flies(tracker_class("se3")) and compiled_flight.flies(tracker_class("pd-geometric"))
     assert not compiled_flight.flies(Custom) and not compiled_flight.flies(tracker_class("policy"))
     monkeypatch.setattr(compiled_flight, "fly_batch", lambda *a, **k: pytest.fail("compiled loop used"))
