@@ -150,12 +150,19 @@ def _joined(samples: list[FlatOutput]) -> FlatOutput:
 
 def _columns(samples: list[FlatOutput], vehicle: Vehicle, dt_s: float, use_plan_attitude: bool) -> list[dict]:
     """The table's columns of each trajectory from its samples (a leading axis K each), with one pass
-    of the flatness map over all of them (a pass per trajectory costs milliseconds of numpy calls)."""
-    fs = flat_state(vehicle, _joined(samples))
+    of the flatness map over all that need it (a pass per trajectory costs milliseconds of numpy calls;
+    a plan with its own attitude, rates and thrust needs none with ``use_plan_attitude``)."""
+    def own(s: FlatOutput) -> bool:
+        return use_plan_attitude and not (s.attitude is None or s.body_rate_radps is None or s.thrust_n is None)
+
+    needing = [s for s in samples if not own(s)]
+    fs = flat_state(vehicle, _joined(needing)) if needing else None
     out, start = [], 0
     for s in samples:
-        rows = slice(start, start + len(s.t_s))
-        start = rows.stop
+        rows = None
+        if not own(s):
+            rows = slice(start, start + len(s.t_s))
+            start = rows.stop
         plan_att = use_plan_attitude and s.attitude is not None
         plan_rate = use_plan_attitude and s.body_rate_radps is not None
         if plan_rate:
