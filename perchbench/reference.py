@@ -3,7 +3,7 @@
 Sampling N Python trajectory objects at every control tick would dominate a batched flight, so the
 tracker tabulates them once: ``ReferenceTable.build`` samples each trajectory on ``t_k = k / rate`` for
 ``k = 0..K-1`` and adds what differential flatness implies (attitude, body rates and their derivative,
-thrust). Arrays are (N, K, ...).
+thrust), with the flatness map compiled (:mod:`perchbench.flatness_compiled`). Arrays are (N, K, ...).
 """
 
 from __future__ import annotations
@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from perchbench.flatness import flat_state
+from perchbench.flatness_compiled import reference_flatness
 from perchbench.trajectory import FlatOutput, Trajectory
 from perchbench.problem.vehicle import Vehicle
 
@@ -156,7 +156,8 @@ def _columns(samples: list[FlatOutput], vehicle: Vehicle, dt_s: float, use_plan_
         return use_plan_attitude and not (s.attitude is None or s.body_rate_radps is None or s.thrust_n is None)
 
     needing = [s for s in samples if not own(s)]
-    fs = flat_state(vehicle, _joined(needing)) if needing else None
+    if needing:  # the compiled map: the numpy one's numbers (tests/test_flatness.py), ~10x faster
+        f_att, f_thrust, f_rate, f_accel = reference_flatness(vehicle, _joined(needing))
     out, start = [], 0
     for s in samples:
         rows = None
@@ -169,13 +170,13 @@ def _columns(samples: list[FlatOutput], vehicle: Vehicle, dt_s: float, use_plan_
             body_accel = (np.gradient(s.body_rate_radps, dt_s, axis=0) if len(s.t_s) > 1
                           else np.zeros_like(s.body_rate_radps))
         else:
-            body_accel = fs.body_accel_radps2[rows]
+            body_accel = f_accel[rows]
         out.append({
             "position_m": s.position_m, "velocity_mps": s.velocity_mps, "acceleration_mps2": s.acceleration_mps2,
             "jerk_mps3": s.jerk_mps3, "yaw_rad": s.yaw_rad,
-            "attitude": s.attitude if plan_att else fs.attitude[rows],
-            "body_rate_radps": s.body_rate_radps if plan_rate else fs.body_rate_radps[rows],
+            "attitude": s.attitude if plan_att else f_att[rows],
+            "body_rate_radps": s.body_rate_radps if plan_rate else f_rate[rows],
             "body_accel_radps2": body_accel,
-            "thrust_n": s.thrust_n if (use_plan_attitude and s.thrust_n is not None) else fs.thrust_n[rows],
+            "thrust_n": s.thrust_n if (use_plan_attitude and s.thrust_n is not None) else f_thrust[rows],
         })
     return out

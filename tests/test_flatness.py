@@ -1,4 +1,4 @@
-"""Tests of perchbench.flatness: analytic hover and perch cases, body rates and thrust rate against
+"""Tests of perchbench.flatness (and its compiled rows, perchbench.flatness_compiled): analytic hover and perch cases, body rates and thrust rate against
 finite differences, and the plant (perchbench.model) driven open loop by the flat inputs."""
 
 from __future__ import annotations
@@ -228,3 +228,33 @@ def test_open_loop_without_feedforward_torque_drifts(quad):
     for k in range(n):
         s = step(quad, s, motors[k:k + 1], dt)
     assert np.linalg.norm(s.position_m[0] - traj.sample(traj.duration).position_m) > 0.01
+
+
+def test_the_compiled_map_is_the_numpy_one():
+    """perchbench.flatness_compiled (the trackers' reference tables) against flat_state: minsnap plans,
+    rl and collocation-like random samples with yaw, yaw rate and acceleration, snap absent and given."""
+    from perchbench.flatness_compiled import reference_flatness
+    from perchbench.problem.launches import load_launch_set
+    from perchbench.registry import planner_class
+    from perchbench.trajectory import FlatOutput
+
+    v = load_vehicle("default")
+    ls = load_launch_set("paper")
+    p = planner_class("minsnap")(v, ls.target)
+    p.setup()
+    samples = [p.plan(la).sample(np.linspace(0.0, 2.0, 300)) for la in ls.generate(4, 3)]
+    rng = np.random.default_rng(5)
+    k = 500
+    samples.append(FlatOutput(
+        t_s=np.arange(k) * 0.01, position_m=rng.normal(size=(k, 3)), velocity_mps=rng.normal(size=(k, 3)),
+        acceleration_mps2=rng.normal(scale=4.0, size=(k, 3)), jerk_mps3=rng.normal(scale=20.0, size=(k, 3)),
+        snap_mps4=rng.normal(scale=100.0, size=(k, 3)), yaw_rad=rng.uniform(-np.pi, np.pi, k),
+        yaw_rate_radps=rng.normal(size=k), yaw_accel_radps2=rng.normal(size=k)))
+    for s in samples:
+        ref = flat_state(v, s)
+        attitude, thrust, rate, accel = reference_flatness(v, s)
+        np.testing.assert_allclose(attitude, ref.attitude, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(thrust, ref.thrust_n, rtol=1e-12)
+        np.testing.assert_allclose(rate, ref.body_rate_radps, rtol=0, atol=1e-12 * max(1.0, np.abs(ref.body_rate_radps).max()))
+        np.testing.assert_allclose(accel, ref.body_accel_radps2, rtol=0,
+                                   atol=1e-9 * max(1.0, np.abs(ref.body_accel_radps2).max()))
