@@ -5,7 +5,7 @@
 For each planner, each surface preset (floor ... ceiling) is planned on the same ``--n`` launches of
 ``--seed`` (drawn in front of it), ``--repeats`` times in turn (surfaces interleaved, so that a change
 of the machine's load falls on all of them); printed: the median planning time (ms) per surface, the
-ratio to the wall's, and how many launches planned. The issue's target: every ratio <= 1.2.
+ratio to the wall's, and how many launches planned.
 """
 
 from __future__ import annotations
