@@ -54,7 +54,7 @@ def main() -> None:
                         planners[s].plan(la)
                         planned[s] += rep == 0
                     except PlanFailed:
-                        pass
+                        pass  # a failed plan is timed like the others
                     times[s].append(time.perf_counter() - t)
         wall = statistics.median(times["wall"])
         print(f"\n{name}: median planning time (ms), ratio to the wall's, planned of {args.n}")

@@ -297,6 +297,18 @@ def _thrust_attitude(f, yaw, r_ref, mass, out, w3):
 
 
 @jitable
+def _in_target_axes(reexpress, r_d, r_ref, v, out, work):
+    """The reference's rate (or its derivative) ``v`` in the target's axes, ``(R_d^T R_ref) v`` with
+    ``reexpress_reference_rate``, else ``v`` itself, into ``out``; ``work`` (3, 3)."""
+    if reexpress:
+        _matmul_tn(r_d, r_ref, work)
+        _matvec(work, v, out)
+    else:
+        for j in range(3):
+            out[j] = v[j]
+
+
+@jitable
 def _command(kind, i, k, t, x, v, r, omega, tab_p, tab_v, tab_a, tab_yaw, tab_att, tab_w, tab_dw, duration,
              end_att, tab_dt, gains, flags, reals, inertia, gravity, normal, point, a_inv, lo, hi, stage, t_switch,
              memory, first, out, w3, w33, w333, w4):
@@ -324,14 +336,8 @@ def _command(kind, i, k, t, x, v, r, omega, tab_p, tab_v, tab_a, tab_yaw, tab_at
                     + mass * (tab_a[i, k, j] - gravity[j]))
         thrust = f[0] * r[0, 2] + f[1] * r[1, 2] + f[2] * r[2, 2]
         _thrust_attitude(f, yaw, r_ref, mass, r_d, w3)
-        if reexpress:
-            _matmul_tn(r_d, r_ref, rel)
-            _matvec(rel, plan_w, w_d)
-            _matvec(rel, plan_dw, dw_d)
-        else:
-            for j in range(3):
-                w_d[j] = plan_w[j]
-                dw_d[j] = plan_dw[j]
+        _in_target_axes(reexpress, r_d, r_ref, plan_w, w_d, rel)
+        _in_target_axes(reexpress, r_d, r_ref, plan_dw, dw_d, rel)
         if _stage(i, t, x, normal, point, epsilon, window, duration, stage, t_switch):
             _rotation_from_thrust_axis(normal, yaw, r_p, w3[13:15])
             _perch_reference(i, t, r_p, r_ref, plan_w, plan_dw, duration, end_att, tab_dt, perch_ff, blend,
@@ -372,12 +378,7 @@ def _command(kind, i, k, t, x, v, r, omega, tab_p, tab_v, tab_a, tab_yaw, tab_at
             _tilt_to_thrust_axis(r_ref, w3[10], r_d, w333)
     else:
         _thrust_attitude(f, yaw, r_ref, mass, r_d, w3)
-    if reexpress:
-        _matmul_tn(r_d, r_ref, rel)
-        _matvec(rel, plan_w, w_d)
-    else:
-        for j in range(3):
-            w_d[j] = plan_w[j]
+    _in_target_axes(reexpress, r_d, r_ref, plan_w, w_d, rel)
     perch = _stage(i, t, x, normal, point, epsilon, window, duration, stage, t_switch)
     if perch:
         if from_plan:
@@ -414,12 +415,7 @@ def _command(kind, i, k, t, x, v, r, omega, tab_p, tab_v, tab_a, tab_yaw, tab_at
         else:
             for j in range(3):
                 plan_dw[j] = tab_dw[i, k, j]
-            if reexpress:
-                _matmul_tn(r_d, r_ref, m1)
-                _matvec(m1, plan_dw, dw_d)
-            else:
-                for j in range(3):
-                    dw_d[j] = plan_dw[j]
+            _in_target_axes(reexpress, r_d, r_ref, plan_dw, dw_d, m1)
         _matvec(rel, dw_d, w3[12])
         for j in range(3):
             accel[j] = accel[j] + w3[12][j]

@@ -110,7 +110,7 @@ def cached(kind: str, inputs: dict[str, Any], compute: Callable[[], Any],
         if entry.get("kind") == kind and "value" in entry and valid(entry["value"]):
             return entry["value"]
     except (OSError, ValueError, AttributeError, TypeError, KeyError):
-        pass
+        pass  # no entry, or one that is unreadable or malformed: design, and write it anew
     value = compute()
     tmp = None
     try:
@@ -121,7 +121,7 @@ def cached(kind: str, inputs: dict[str, Any], compute: Callable[[], Any],
         os.replace(tmp, path)
         tmp = None
     except OSError:
-        pass
+        pass  # a folder that cannot be written only costs the saving
     finally:
         if tmp is not None:
             Path(tmp).unlink(missing_ok=True)
