@@ -43,6 +43,7 @@ from perchbench.rotations import from_quaternion, to_quaternion
 from perchbench.trajectory import KnotReferences, PiecewisePolynomialTrajectory, hermite_matrix
 from perchbench.problem.vehicle import Vehicle
 from perchbench.planners import collocation_nlp as nlp_parts
+from perchbench.planners import collocation_stages as stages
 from perchbench.model import casadi_backend as casadi_model
 
 METHODS = ("hermite-simpson", "legendre")
@@ -106,6 +107,15 @@ class CollocationSettings:
     guess_normal_speed_mps: float = setting(POSITIVE)
     guess_feasibility_margin: float = setting(Range(0.0, 0.5, high_open=True))  # minsnap's feasibility_margin
     guess_duration_scale: float = setting(POSITIVE)
+    # NLP solver
+    solver: str = setting(choices=("fatrop", "ipopt"))
+    fatrop_max_iter: int = setting(Range(1, 1_000_000))
+    fatrop_tol: float = setting(POSITIVE)
+    fatrop_acceptable_tol: float = setting(POSITIVE)
+    fatrop_acceptable_iter: int = setting(Range(0, 1_000_000))
+    fatrop_constr_viol_tol: float = setting(POSITIVE)
+    fatrop_mu_init: float = setting(POSITIVE)
+    fatrop_print_level: int = setting(Range(0, 12))
     # IPOPT
     ipopt_max_iter: int = setting(Range(1, 1_000_000))
     ipopt_tol: float = setting(POSITIVE)
@@ -207,12 +217,17 @@ class CollocationPlanner(Planner):
         if not float(c["launch_duration_min_s"]) < float(c["duration_max_s"]):
             raise UserInputError(f"{where}: parameter 'launch_duration_min_s' must be < duration_max_s = "
                                  f"{c['duration_max_s']} (0 leaves only duration_min_s), got {c['launch_duration_min_s']!r}")
+        if c["solver"] == "fatrop" and c["method"] != "hermite-simpson":
+            raise UserInputError(f"{where}: solver = 'fatrop' needs method = 'hermite-simpson' (its stage form), "
+                                 f"got method = {c['method']!r}")
         if int(c["replan_intervals"]) == 1:
             raise UserInputError(f"{where}: parameter 'replan_intervals' must be 0 (as intervals) or 2 .. 2000, got 1")
         self.model_vehicle = planning_model_vehicle(vehicle, float(c["model_motor_time_constant_s"]))
         self._ready = False
         self.last_solution: Solution | None = None
         self._previous: dict | None = None  # the last launch plan's solution (warm_start between launches)
+        self._solver_name = "IPOPT"  # of the last solve
+        self._dual_infeasibility = None  # () -> the last FATROP iterate's dual infeasibility
 
     # ------------------------------------------------------------------ build
     def setup(self) -> None:
@@ -258,27 +273,41 @@ class CollocationPlanner(Planner):
             tr = nlp_parts.hermite_simpson(builder, model, hvec, compressed=self._compressed)
         else:
             tr = nlp_parts.legendre(builder, model, hvec, degree=int(c["legendre_degree"]))
-        x_index, z_index = nlp_parts.add_path_constraints(
-            builder, tr, model, command_bounds_n=(self.u_lo, self.u_hi),
-            body_rate_max_radps=self.body_rate_limit_radps, angular_acceleration_max_radps2=float(c["angular_acceleration_max_radps2"]),
-            heading_constraint=bool(c["heading_constraint"]), surface_normal=self.target.normal,
-            surface_constraint=bool(c["wall_constraint"]))
-        nlp_parts.add_terminal_constraints(
-            builder, tr, model, normal_speed_min_mps=float(c["normal_speed_min_mps"]),
-            normal_speed_max_mps=float(c["normal_speed_max_mps"]),
+        path = dict(body_rate_max_radps=self.body_rate_limit_radps,
+                    angular_acceleration_max_radps2=float(c["angular_acceleration_max_radps2"]),
+                    heading_constraint=bool(c["heading_constraint"]), surface_normal=self.target.normal,
+                    surface_constraint=bool(c["wall_constraint"]))
+        terminal = dict(
+            normal_speed_min_mps=float(c["normal_speed_min_mps"]), normal_speed_max_mps=float(c["normal_speed_max_mps"]),
             tangential_speed_max_mps=float(c["tangential_speed_max_mps"]),
             terminal_body_rate_max_radps=float(c["terminal_body_rate_max_radps"]),
             terminal_thrust_min_n=float(c["terminal_thrust_min_weight"]) * v.mass_kg * v.gravity_mps2,
             fixed_yaw=c["terminal_yaw"] == "fixed", heading_constraint=bool(c["heading_constraint"]),
             surface_frame=self.target.surface.frame)
-        cost = nlp_parts.collocation_cost(
-            builder, tr, model, t_final, weight_effort=float(c["weight_effort"]),
-            weight_body_rate=float(c["weight_body_rate"]), weight_heading=float(c["weight_heading"]),
-            weight_time=float(c["weight_time"]), heading_constraint=bool(c["heading_constraint"]))
+        weights = dict(weight_effort=float(c["weight_effort"]), weight_body_rate=float(c["weight_body_rate"]),
+                       weight_heading=float(c["weight_heading"]), weight_time=float(c["weight_time"]),
+                       heading_constraint=bool(c["heading_constraint"]))
+        x_index, z_index = nlp_parts.add_path_constraints(builder, tr, model, command_bounds_n=(self.u_lo, self.u_hi), **path)
+        nlp_parts.add_terminal_constraints(builder, tr, model, **terminal)
+        cost = nlp_parts.collocation_cost(builder, tr, model, t_final, **weights)
         nlp = builder.finish()
         opts, launch_warm, replan_warm = nlp_parts.ipopt_options(c, self.extra_ipopt_options)
         problem = {"x": nlp.w, "f": cost, "g": nlp.g, "p": nlp.p}
         tag = f"collocation_{n}"
+        staged = fatrop = fatrop_replan = fatrop_next = None
+        if c["solver"] == "fatrop":  # the same NLP in stage order, FATROP's Riccati recursion
+            staged = stages.hermite_simpson_stages(nlp, n, model, builder, compressed=self._compressed,
+                                                   terminal=terminal, cost=weights, **path)
+            staged_problem = {"x": staged.w, "f": staged.f, "g": staged.g, "p": staged.p}
+            fatrop = ca.nlpsol(tag + "_fatrop", "fatrop", staged_problem, stages.fatrop_options(c, staged.structure))
+            if c["replan_warm_start"]:  # the replans' caps, as IPOPT's: a flight's first replan on a replans' grid, the next
+                cap = int(c["replan_ipopt_max_iter"] if launches else c["replan_first_ipopt_max_iter"])
+                fatrop_replan = ca.nlpsol(tag + "_fatrop_replan", "fatrop", staged_problem, stages.fatrop_options(
+                    c, staged.structure, max_iter=min(int(c["fatrop_max_iter"]), cap), warm=True))
+                if not launches:
+                    fatrop_next = ca.nlpsol(tag + "_fatrop_next_replan", "fatrop", staged_problem, stages.fatrop_options(
+                        c, staged.structure, max_iter=min(int(c["fatrop_max_iter"]), int(c["replan_ipopt_max_iter"])),
+                        warm=True))
         # IPOPT's warm-start mode, for the solves that start from a previous solution: a launch from the
         # previous launch's, a replan (with its iteration cap) from the flight's plan
         return nlp_parts.Grid(
@@ -290,6 +319,8 @@ class CollocationPlanner(Planner):
             first_replan_solver=(None if launches else ca.nlpsol(tag + "_first_replan", "ipopt", problem, {
                 **opts, "ipopt": {**opts["ipopt"], "max_iter": min(int(c["ipopt_max_iter"]),
                                                                     int(c["replan_first_ipopt_max_iter"]))}})),
+            staged=staged, fatrop_solver=fatrop, fatrop_replan_solver=fatrop_next or fatrop_replan,
+            fatrop_first_replan_solver=fatrop_replan if fatrop_next is not None else None,
             g_fun=ca.Function("g", [nlp.w, nlp.p], [nlp.g]),
             mid_fun=ca.Function("xm", [nlp.w, nlp.p], [tr.mid_states]))
 
@@ -387,8 +418,8 @@ class CollocationPlanner(Planner):
         x0 = self.launch_state(launch)
         warm = None
         if self.config["warm_start"] and self._previous is not None:
-            multipliers = ((self._previous["lam_x"], self._previous["lam_g"]) if self.config["warm_start_multipliers"]
-                           else None)
+            multipliers = ((self._previous["lam_x"], self._previous["lam_g"])
+                           if self.config["warm_start_multipliers"] and self._previous["lam_x"] is not None else None)
             warm = (self._shifted_previous(x0), multipliers)
         traj = self._solve_from(launch, x0, warm)
         self._previous = traj.warm_start
@@ -435,7 +466,8 @@ class CollocationPlanner(Planner):
             # the launch grid (the flight's first replan) the multipliers do not carry over: IPOPT's normal
             # mode from the shifted plan, up to replan_first_ipopt_max_iter iterations
             same_grid = own.get("grid", self.n) == grid.n
-            warm = (self._time_shifted(own, shift, x0, grid), (own["lam_x"], own["lam_g"]) if same_grid else None)
+            warm = (self._time_shifted(own, shift, x0, grid),
+                    (own["lam_x"], own["lam_g"]) if same_grid and own["lam_x"] is not None else None)
         c = self.config
         first = None
         if c["replan_fix_first_command"]:
@@ -450,12 +482,14 @@ class CollocationPlanner(Planner):
         # a replan that fails leaves the flight on its plan: no second, cold solve
         return self._solve_from(launch, x0, warm, duration_s=duration, first_command=first, fallback=False,
                                 accept_feasible=bool(c["replan_accept_feasible"]),
-                                tolerance=float(c["replan_solution_tolerance"]), grid=grid, replanning=True)
+                                tolerance=float(c["replan_solution_tolerance"]), grid=grid, replanning=True,
+                                first_on_grid=own is not None and own.get("grid", self.n) != grid.n)
 
     def _solve_from(self, launch: Launch, x0: np.ndarray, warm, duration_s: float | None = None,
                     first_command: np.ndarray | None = None, fallback: bool = True,
                     accept_feasible: bool = False, tolerance: float | None = None,
-                    grid: nlp_parts.Grid | None = None, replanning: bool = False) -> "CollocationTrajectory":
+                    grid: nlp_parts.Grid | None = None, replanning: bool = False,
+                    first_on_grid: bool = False) -> "CollocationTrajectory":
         """Solve from launch state ``x0``; ``warm`` = (initial point, multipliers (lam_x, lam_g) or None),
         or None for the minsnap guess; ``duration_s``: the final time fixed (None: free);
         ``first_command``: (4,) the commands at t = 0 fixed (None: free); ``fallback``: a failed warm
@@ -463,7 +497,8 @@ class CollocationPlanner(Planner):
         solve stopped at its iteration cap returns its iterate when that meets every constraint to
         the tolerance (the Solution's status says so); ``tolerance``: the largest constraint violation
         accepted on re-evaluation (None: ``solution_tolerance``); ``grid``: the NLP to solve (None: the
-        launch grid); ``replanning``: a warm start uses the replans' solver (its iteration cap). The
+        launch grid); ``replanning``: a warm start uses the replans' solver (its iteration cap);
+        ``first_on_grid``: a replan from a plan of another grid (a flight's first replan there). The
         trajectory carries its solution (``warm_start``)."""
         grid = self.grid if grid is None else grid
         if float(self.target.distance_m(launch.position_m)) <= 0.0:
@@ -504,7 +539,19 @@ class CollocationPlanner(Planner):
                 solver, source = grid.first_replan_solver, "warm (from the launch grid)"
         else:
             args["x0"], source = self.flatness_guess(launch, grid)
-        sol, status, iters, ok = self._solve(solver, args)
+        if grid.staged is not None:  # FATROP; IPOPT from the same point where it fails
+            fatrop = grid.fatrop_solver
+            if replanning and warm is not None:  # a flight's first replan on a replans' grid: its own cap
+                first = first_on_grid and grid.fatrop_first_replan_solver is not None
+                fatrop = (grid.fatrop_first_replan_solver if first else grid.fatrop_replan_solver) or fatrop
+            sol, status, iters, ok = self._solve_staged(grid, fatrop, args, x0)
+            if not ok and not (accept_feasible and status == "Maximum_Iterations_Exceeded"):
+                spent = self._solve_time_s
+                source = f"{source} (FATROP: {status} after {iters} iterations)"
+                sol, status, iters, ok = self._solve(solver, args)
+                self._solve_time_s += spent
+        else:
+            sol, status, iters, ok = self._solve(solver, args)
         if not ok and source == "warm" and fallback and self.config["warm_start_fallback"]:
             first = f"{status} after {iters} iterations"
             args = {k: a for k, a in args.items() if k not in ("lam_x0", "lam_g0")}
@@ -513,12 +560,12 @@ class CollocationPlanner(Planner):
             sol, status, iters, ok = self._solve(grid.solver, args)
         at_cap = accept_feasible and status == "Maximum_Iterations_Exceeded"
         if not ok and not at_cap:
-            raise PlanFailed(f"IPOPT {status} after {iters} iterations (guess: {source})")
+            raise PlanFailed(f"{self._solver_name} {status} after {iters} iterations (guess: {source})")
         if at_cap and not ok:
             dual = self._last_dual_infeasibility()
             limit = float(self.config["replan_dual_tolerance"])
             if limit > 0 and not dual <= limit:
-                raise PlanFailed(f"IPOPT {status} after {iters} iterations with dual infeasibility {dual:.3g} > {limit:g}")
+                raise PlanFailed(f"{self._solver_name} {status} after {iters} iterations with dual infeasibility {dual:.3g} > {limit:g}")
         w = np.asarray(sol["x"], float).ravel()
         g = np.asarray(grid.g_fun(w, params), float).ravel()
         viol = float(max(np.max(np.maximum(nlp.lbg - g, 0.0), initial=0.0),
@@ -527,7 +574,7 @@ class CollocationPlanner(Planner):
                          np.max(np.maximum(w - ubw, 0.0), initial=0.0)))
         tol = float(self.config["solution_tolerance"] if tolerance is None else tolerance)
         if not np.isfinite(viol) or viol > tol:
-            raise PlanFailed(f"IPOPT {status} after {iters} iterations but constraint violation {viol:.3g} > {tol:g}")
+            raise PlanFailed(f"{self._solver_name} {status} after {iters} iterations but constraint violation {viol:.3g} > {tol:g}")
         if not ok:  # stopped at the cap on a feasible iterate
             status = f"{status} (feasible iterate)"
         blocks = grid.unpack(w)
@@ -552,8 +599,9 @@ class CollocationPlanner(Planner):
         self.last_solution.states = x_pts[order]
         self.last_solution.controls = self.last_solution.control(self.last_solution.t_s)
         traj = self._trajectory(self.last_solution)
-        traj.warm_start = {"grid": grid.n, "x": w, "x0": x0, "lam_x": np.asarray(sol["lam_x"], float).ravel(),
-                           "lam_g": np.asarray(sol["lam_g"], float).ravel(), "solution": self.last_solution}
+        multipliers = [None if sol[k] is None else np.asarray(sol[k], float).ravel() for k in ("lam_x", "lam_g")]
+        traj.warm_start = {"grid": grid.n, "x": w, "x0": x0, "lam_x": multipliers[0], "lam_g": multipliers[1],
+                           "solution": self.last_solution}
         return traj
 
     def _time_shifted(self, own: dict, shift_s: float, x0: np.ndarray, grid: nlp_parts.Grid) -> np.ndarray:
@@ -602,15 +650,40 @@ class CollocationPlanner(Planner):
         return w
 
     def _last_dual_infeasibility(self) -> float:
-        """IPOPT's (scaled) dual infeasibility at the last iterate of the last solve (inf if unknown)."""
+        """The (scaled) dual infeasibility at the last iterate of the last solve (inf if unknown): IPOPT's,
+        or FATROP's as IPOPT measures it (:func:`~perchbench.planners.collocation_stages.dual_infeasibility`)."""
+        if self._dual_infeasibility is not None:
+            return self._dual_infeasibility()
         values = (self.last_stats.get("iterations") or {}).get("inf_du") or []
         return float(values[-1]) if len(values) else float("inf")
+
+    def _solve_staged(self, grid: nlp_parts.Grid, solver, args: dict, x0: np.ndarray):
+        """One FATROP call on the stage-ordered NLP of ``grid`` from the block-ordered arguments ``args``
+        (initial point, bounds, parameters): (solution in the block order, status, iterations, success).
+        The solution carries no multipliers (IPOPT's warm-start mode does not take FATROP's)."""
+        staged = grid.staged
+        lbx, ubx = staged.bounds_from_grid(args["lbx"], args["ubx"])
+        t0 = time.perf_counter()
+        out = solver(x0=staged.from_grid(args["x0"], x0), p=args["p"], lbx=lbx, ubx=ubx, lbg=staged.lbg, ubg=staged.ubg)
+        self._solve_time_s = time.perf_counter() - t0
+        self._solver_name = "FATROP"
+        stats = solver.stats()
+        self.last_stats = stats
+        iters = int(stats.get("iter_count", -1))
+        ok = bool(stats.get("success", False))
+        flag = int(stats.get("fatrop", {}).get("return_flag", -1))
+        status = {0: "Solve_Succeeded", 1: "Maximum_Iterations_Exceeded"}.get(flag, f"FATROP return flag {flag}")
+        w_staged = np.asarray(out["x"], float).ravel()
+        self._dual_infeasibility = lambda: stages.dual_infeasibility(solver, w_staged, args["p"], out["lam_x"], out["lam_g"])
+        return {"x": staged.to_grid(w_staged), "f": out["f"], "lam_x": None, "lam_g": None}, status, iters, ok
 
     def _solve(self, solver, args):
         """One IPOPT call: (solution, return_status, iterations, success)."""
         t0 = time.perf_counter()
         sol = solver(**args)
         self._solve_time_s = time.perf_counter() - t0
+        self._dual_infeasibility = None
+        self._solver_name = "IPOPT"
         stats = solver.stats()
         self.last_stats = stats
         status = str(stats.get("return_status", "unknown"))

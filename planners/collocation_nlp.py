@@ -106,6 +106,10 @@ class Grid:
         first_replan_solver: on a replans' grid, the normal mode with the cap of a flight's first
             replan there, which starts from a plan of the launch grid and so has no multipliers (else None).
         g_fun: ``g(w, p)``; mid_fun: the compressed midpoint states ``(w, p) -> (nx, N)``.
+        staged: with ``solver = "fatrop"``, the NLP in stage order
+            (:class:`~perchbench.planners.collocation_stages.StagedNlp`), else None; fatrop_solver: FATROP
+            on it; fatrop_replan_solver: FATROP from a previous solution with the replans' iteration cap (or
+            None); fatrop_first_replan_solver: on a replans' grid, with the cap of a flight's first replan there.
     """
 
     n: int
@@ -121,6 +125,10 @@ class Grid:
     first_replan_solver: Any
     g_fun: ca.Function
     mid_fun: ca.Function
+    staged: Any = None
+    fatrop_solver: Any = None
+    fatrop_replan_solver: Any = None
+    fatrop_first_replan_solver: Any = None
 
     @property
     def blocks(self) -> tuple[str, ...]:
@@ -394,6 +402,19 @@ def coordinate_axis(axis: np.ndarray) -> tuple[int, float] | None:
     return None
 
 
+def point_constraint_functions(model: PlanningModel, angular_acceleration_max_radps2: float) -> dict[str, ca.Function]:
+    """The path constraints' functions of one point, SX, to be mapped over points:
+    ``rate_sq(x) = |Omega|^2``, ``accel_sq(x, u) = |dOmega/dt|^2 / max(alpha, 1)^2`` (alpha =
+    ``angular_acceleration_max_radps2``) and ``heading(x, e_y) = b_x . e_y``."""
+    xs = ca.SX.sym("x", model.nx)
+    us = ca.SX.sym("u", 4)
+    eys = ca.SX.sym("ey", 2)
+    scale = max(angular_acceleration_max_radps2, 1.0)
+    return {"rate_sq": ca.Function("rate_sq", [xs], [ca.sumsqr(xs[10:13])]),
+            "accel_sq": ca.Function("accel_sq", [xs, us], [ca.sumsqr(model.angular_acceleration(xs, us) / scale)]),
+            "heading": ca.Function("heading", [xs, eys], [heading_error(model, xs, eys)])}
+
+
 def add_path_constraints(nlp: NlpBuilder, tr: Transcription, model: PlanningModel, *,
                          command_bounds_n: tuple[float, float], body_rate_max_radps: float,
                          angular_acceleration_max_radps2: float, heading_constraint: bool,
@@ -443,20 +464,15 @@ def add_path_constraints(nlp: NlpBuilder, tr: Transcription, model: PlanningMode
             nlp.con(along(offset, surface_normal), 0.0, np.inf)
         z_index += [start + col * rows + 2 for col in range(cols)]
 
-    xs = ca.SX.sym("x", nx)
-    us = ca.SX.sym("u", 4)
-    eys = ca.SX.sym("ey", 2)
-    rate_sq = ca.Function("rate_sq", [xs], [ca.sumsqr(xs[10:13])])
-    accel_sq = ca.Function("accel_sq", [xs, us], [ca.sumsqr(model.angular_acceleration(xs, us) / max(accel_max, 1.0))])
+    point = point_constraint_functions(model, accel_max)
     n_path = tr.path_states.shape[1]
-    nlp.con(rate_sq.map(n_path + 1)(ca.horzcat(tr.path_states, tr.end_state)), -np.inf, rate_max ** 2)
+    nlp.con(point["rate_sq"].map(n_path + 1)(ca.horzcat(tr.path_states, tr.end_state)), -np.inf, rate_max ** 2)
     if accel_max > 0:
         x_acc, u_acc = tr.accel_points
-        nlp.con(accel_sq.map(x_acc.shape[1])(x_acc, u_acc), -np.inf, 1.0)
+        nlp.con(point["accel_sq"].map(x_acc.shape[1])(x_acc, u_acc), -np.inf, 1.0)
     if heading_constraint:
-        heading = ca.Function("heading", [xs, eys], [heading_error(model, xs, eys)])
         pts_h = tr.heading_states
-        nlp.con(heading.map(pts_h.shape[1])(pts_h, ca.repmat(nlp.e_y, 1, pts_h.shape[1])), 0, 0)
+        nlp.con(point["heading"].map(pts_h.shape[1])(pts_h, ca.repmat(nlp.e_y, 1, pts_h.shape[1])), 0, 0)
     return np.array(x_index, int), np.array(z_index, int)
 
 
@@ -493,18 +509,9 @@ def add_terminal_constraints(nlp: NlpBuilder, tr: Transcription, model: Planning
     nlp.con(ca.sum1(thr_end), terminal_thrust_min_n, np.inf)
 
 
-def collocation_cost(nlp: NlpBuilder, tr: Transcription, model: PlanningModel, t_final: ca.MX, *, weight_effort: float,
-                     weight_body_rate: float, weight_heading: float, weight_time: float,
-                     heading_constraint: bool) -> ca.MX:
-    """The objective (1, 1)::
-
-        int_0^T [w_u sum_i ((T_i - T_h/4) / span)^2 + w_w |Omega|^2 / Omega_veh^2 + w_h (b_x . e_y)^2] dt + w_T T
-
-    T_i the motor thrusts (the motor states, else the commands), T_h the hover thrust, span = T_max -
-    T_min, Omega_veh the vehicle's body-rate limit; the heading term only without the heading constraint
-    (w_h = 0 with it). With motor states the commands add COMMAND_EFFORT_FACTOR w_u sum_i ((u_i -
-    T_h/4) / span)^2. The integral is the transcription's quadrature; the weights are per second.
-    """
+def integrand_function(model: PlanningModel, *, weight_effort: float, weight_body_rate: float, weight_heading: float,
+                       heading_constraint: bool) -> ca.Function:
+    """The cost's integrand ``l(x, u, e_y)`` of :func:`collocation_cost` at one point (SX)."""
     v = model.vehicle
     span = v.thrust_max_n - v.thrust_min_n
     u_hover = v.hover_thrust_n / 4
@@ -517,7 +524,23 @@ def collocation_cost(nlp: NlpBuilder, tr: Transcription, model: PlanningModel, t
                  + (0.0 if heading_constraint else weight_heading) * heading_error(model, xs, eys) ** 2)
     if model.motor_states:  # the commands too (they are the decision variables)
         integrand += COMMAND_EFFORT_FACTOR * weight_effort * ca.sumsqr((us - u_hover) / span)
-    ell = ca.Function("ell_1", [xs, us, eys], [integrand])
+    return ca.Function("ell_1", [xs, us, eys], [integrand])
+
+
+def collocation_cost(nlp: NlpBuilder, tr: Transcription, model: PlanningModel, t_final: ca.MX, *, weight_effort: float,
+                     weight_body_rate: float, weight_heading: float, weight_time: float,
+                     heading_constraint: bool) -> ca.MX:
+    """The objective (1, 1)::
+
+        int_0^T [w_u sum_i ((T_i - T_h/4) / span)^2 + w_w |Omega|^2 / Omega_veh^2 + w_h (b_x . e_y)^2] dt + w_T T
+
+    T_i the motor thrusts (the motor states, else the commands), T_h the hover thrust, span = T_max -
+    T_min, Omega_veh the vehicle's body-rate limit; the heading term only without the heading constraint
+    (w_h = 0 with it). With motor states the commands add COMMAND_EFFORT_FACTOR w_u sum_i ((u_i -
+    T_h/4) / span)^2. The integral is the transcription's quadrature; the weights are per second.
+    """
+    ell = integrand_function(model, weight_effort=weight_effort, weight_body_rate=weight_body_rate,
+                             weight_heading=weight_heading, heading_constraint=heading_constraint)
 
     def integrand_map(k):  # l(x, u) on k points, the heading parameter repeated
         ell_k = ell.map(k)
