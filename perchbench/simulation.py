@@ -35,6 +35,7 @@ import numpy as np
 
 from perchbench.problem.contact import interpolate_crossing
 from perchbench.model import Integrator, State, step
+from perchbench.model.numpy_backend import derivative
 from perchbench.errors import UserInputError
 from perchbench.problem.launches import Launch, Target
 from perchbench.reference import SharedReferences
@@ -42,7 +43,7 @@ from perchbench.replanning import Replanner, ReplanRecord
 from perchbench.rotations import expm_so3
 from perchbench.problem.scenario import Scenario
 from perchbench.problem.task import Outcome, crosses_surface
-from perchbench.tracking import Tracker
+from perchbench.tracking import SensorReadings, Tracker
 from perchbench.trajectory import Trajectory
 from perchbench.problem.vehicle import Vehicle
 
@@ -128,14 +129,19 @@ class FlightResult:
 
 
 class _Disturbances:
-    """Per-flight sensor noise (at control ticks) and gusts (at plant steps), drawn up front."""
+    """Per-flight sensor noise (at control ticks; the accelerometer's only for a tracker that reads one)
+    and gusts (at plant steps), drawn up front."""
 
     def __init__(self, scenario: Scenario, launches: list[Launch], seed: int, n_ticks: int, n_steps: int,
-                 dt: float):
+                 dt: float, accelerometer: bool = False):
         self.scenario = scenario
         n = len(launches)
         self.noise = None
         self.gust = None
+        self.accel_noise = None
+        if accelerometer and scenario.accelerometer_noise_mps2 > 0:
+            self.accel_noise = np.stack([scenario.accelerometer_rng(seed, la.index).standard_normal((n_ticks, 3))
+                                         for la in launches]) * scenario.accelerometer_noise_mps2
         if not (scenario.has_sensor_noise or (scenario.has_aerodynamics and scenario.gust_sd_mps > 0)):
             return
         from scipy.signal import lfilter  # ~1 s to import: only runs with gusts or noise pay it
@@ -168,6 +174,10 @@ class _Disturbances:
         out.array[:, 6:15] = (state.rotation @ expm_so3(nz[:, 6:9])).reshape(-1, 9)
         out.array[:, 15:18] += nz[:, 9:12]
         return out
+
+    def accelerometer(self, tick: int) -> np.ndarray | None:
+        """Accelerometer noise (N, 3) at control tick ``tick`` (None: none)."""
+        return None if self.accel_noise is None else self.accel_noise[:, tick]
 
     def force(self, state: State, k: int) -> np.ndarray | None:
         """World force (N, 3) on the vehicles over plant step ``k`` (None: no aerodynamics)."""
@@ -225,7 +235,8 @@ def fly(tracker: Tracker, plant_vehicle: Vehicle, scenario: Scenario, target: Ta
     lo, hi = plant_vehicle.thrust_min_n, plant_vehicle.thrust_max_n
 
     ticks = np.arange(0, n_steps + 1, ratio) * dt
-    disturbance = _Disturbances(scenario, launches, seed, len(ticks), n_steps, dt)
+    sensing = bool(getattr(tracker, "uses_sensors", False))
+    disturbance = _Disturbances(scenario, launches, seed, len(ticks), n_steps, dt, accelerometer=sensing)
     ref_tick = (shared.positions(trajectories, ticks) if shared is not None  # (N, ticks, 3)
                 else np.stack([tr.sample(ticks).position_m for tr in trajectories]))
     sq_err = np.zeros(n)
@@ -246,6 +257,7 @@ def fly(tracker: Tracker, plant_vehicle: Vehicle, scenario: Scenario, target: Ta
     active = np.ones(n, dtype=bool)
     results: list[FlightResult | None] = [None] * n
     command = hover.copy()
+    produced = hover * scenario.thrust_scale  # the thrusts applied over the last plant step (at launch: hover)
     for k in range(n_steps):
         t = k * dt
         if k % ratio == 0:
@@ -264,6 +276,9 @@ def fly(tracker: Tracker, plant_vehicle: Vehicle, scenario: Scenario, target: Ta
                         last_step = min(int(np.ceil(end_time[i] / dt)) + 1, n_steps)
                         ref_log[i][k:last_step + 1] = plan.sample(np.arange(k, last_step + 1) * dt).position_m
                     plan_index[i] += 1
+            if sensing:
+                tracker.observe(_readings(plant_vehicle, state, produced, disturbance.accelerometer(tick),
+                                          disturbance.force(state, k)))
             command = np.clip(tracker.command(t, measured), lo, hi)
             err = np.linalg.norm(state.position_m - ref_tick[:, tick], axis=-1)
             sq_err[active] += err[active] ** 2
@@ -280,6 +295,8 @@ def fly(tracker: Tracker, plant_vehicle: Vehicle, scenario: Scenario, target: Ta
             if active[i]:
                 _log_step(logs[i], t, state.array[i], applied[i], stage[i] if stage.size else 0, plan_index[i])
         new = step(plant_vehicle, state, applied, dt, config.integrator, disturbance.force(state, k))
+        if sensing:
+            produced = applied
         x_old, x_new = state.array, new.array
         finite = np.all(np.isfinite(x_new), axis=1)
         crossed = active & finite & crosses_surface(target.distance_m(x_old[:, 0:3]), target.distance_m(x_new[:, 0:3]))
@@ -323,6 +340,21 @@ def fly(tracker: Tracker, plant_vehicle: Vehicle, scenario: Scenario, target: Ta
         for i in range(n):
             results[i].replans = replanner.records[i]
     return results  # type: ignore[return-value]
+
+
+def _readings(vehicle: Vehicle, state: State, applied: np.ndarray, noise: np.ndarray | None,
+              force: np.ndarray | None) -> SensorReadings:
+    """The tick's :class:`~perchbench.tracking.SensorReadings`: the specific force ``R^T (a - g)`` with ``a``
+    the plant's acceleration at the tick (its model at the tick's state, under the thrusts the motors
+    produce and the tick's aerodynamic force), and those thrusts: the motor states with a motor lag, else
+    ``applied``, the commands applied over the plant step that ends at the tick."""
+    x = state.array
+    motors = x[:, 18:22].copy() if vehicle.motor_time_constant_s > 0 else np.array(applied, dtype=float)
+    accel = derivative(vehicle.model_parameters, x, motors, force)[:, 3:6]
+    specific = np.einsum("nji,nj->ni", state.rotation, accel - vehicle.gravity_vector)
+    if noise is not None:
+        specific = specific + noise
+    return SensorReadings(specific, motors)
 
 
 def _log_step(log: dict, t: float, x: np.ndarray, applied: np.ndarray, stage: int, plan: int) -> None:

@@ -45,6 +45,7 @@ SWEEP_PARAMS = {
     "velocity_noise_mps": "velocity noise SD (m/s)",
     "attitude_noise_rad": "attitude noise SD (rad)",
     "body_rate_noise_radps": "body-rate noise SD (rad/s)",
+    "accelerometer_noise_mps2": "accelerometer noise SD (m/s^2; the trackers that read one)",
     "gust_sd_mps": "gust SD (m/s)",
     "gust_time_constant_s": "gust correlation time (s)",
     "drag_coefficient_nspm": "linear drag coefficient (N s/m)",

@@ -8,7 +8,8 @@ hands flight i a new plan at a control tick, before that tick's ``command``.
 To add a tracker: subclass :class:`Tracker`, put its parameters in a TOML beside the module
 (``config_file``, which must have ``rate_hz``), declare them in a settings dataclass that extends
 :class:`TrackerSettings` (``config_schema``), and register it under the ``perchbench.trackers``
-entry-point group. ``trackers/template.py`` is a working example;
+entry-point group. A tracker that sets ``uses_sensors`` also gets the tick's accelerometer and rotor
+readings (:class:`SensorReadings`) through ``observe`` before each ``command``. ``trackers/template.py`` is a working example;
 :class:`perchbench.staged_tracking.StagedReferenceTracker` is the base of the built-in feedback trackers.
 """
 
@@ -42,6 +43,22 @@ class TrackerSettings:
     """
 
     rate_hz: float = setting(RATE_RANGE)
+
+
+@dataclass(frozen=True)
+class SensorReadings:
+    """What an inertial measurement unit and rotor-speed sensing read at a control tick (N flights).
+
+    Attributes:
+        specific_force_mps2: (N, 3) accelerometer, body axes: ``R^T (a - g)`` with ``a`` the plant's
+            acceleration at the tick, plus the scenario's accelerometer noise (a hovering vehicle reads
+            ``(0, 0, g)``).
+        motor_thrust_n: (N, 4) the thrusts the motors produced over that step (the motor states with a
+            motor lag, else the commands applied after the actuation delay), noise-free.
+    """
+
+    specific_force_mps2: np.ndarray
+    motor_thrust_n: np.ndarray
 
 
 class Tracker(ABC):
@@ -89,6 +106,13 @@ class Tracker(ABC):
     @abstractmethod
     def command(self, t_s: float, state: State) -> np.ndarray:
         """Motor-thrust commands (N, 4) in N for the measured states at time ``t_s``."""
+
+    uses_sensors: ClassVar[bool] = False
+    """Whether the simulator hands this tracker the vehicle's inertial and rotor readings each tick
+    (:meth:`observe`), beside the measured state."""
+
+    def observe(self, readings: "SensorReadings") -> None:
+        """The readings of the tick whose :meth:`command` follows (only with ``uses_sensors``)."""
 
     def stage(self) -> np.ndarray:
         """Current stage per flight (N,): 2 = path following, 3 = perch attitude. Optional."""

@@ -123,7 +123,7 @@ class SE3Tracker(StagedReferenceTracker):
 
         # translational part
         a_d = a_d + self.acceleration_offset(t_s, a_d)  # keeps the command continuous across plan switches
-        f_des = -self.k_x * (x - x_d) - self.k_v * (v - v_d) + veh.mass_kg * numpy_backend.specific_thrust(veh.gravity_vector, a_d)
+        f_des = -self.k_x * (x - x_d) - self.k_v * (v - v_d) + self.feedforward_force(state, a_d)
         thrust = np.sum(f_des * r[:, :, 2], axis=-1)
         r_d = thrust_attitude(veh, f_des, yaw_d, r_ref)
         if self.reexpress:
@@ -147,5 +147,16 @@ class SE3Tracker(StagedReferenceTracker):
         e_w = omega - w_d_body
         # feedback plus the inverse dynamics of the desired body acceleration R^T R_d dOmega_d - Omega x Omega_d
         accel_d = matvec(rel, domega_d) - np.cross(omega, w_d_body)
-        torque = -self.k_R * e_r - self.k_W * e_w + numpy_backend.body_torque(veh.inertia_kgm2, omega, accel_d)
+        torque = -self.k_R * e_r - self.k_W * e_w + self.feedforward_torque(state, accel_d)
         return self.motor_thrusts(torque, thrust)
+
+    def feedforward_force(self, state: State, acceleration_mps2: np.ndarray) -> np.ndarray:
+        """The force (N, 3) that gives the vehicle the acceleration (N, 3) with no error: the model's
+        inverse, ``m (a_d - g)``."""
+        veh = self.vehicle
+        return veh.mass_kg * numpy_backend.specific_thrust(veh.gravity_vector, acceleration_mps2)
+
+    def feedforward_torque(self, state: State, angular_acceleration_radps2: np.ndarray) -> np.ndarray:
+        """The body torque (N, 3) that gives the vehicle the angular acceleration (N, 3) with no error: the
+        model's inverse, ``J dOmega + Omega x J Omega``."""
+        return numpy_backend.body_torque(self.vehicle.inertia_kgm2, state.body_rate_radps, angular_acceleration_radps2)

@@ -12,6 +12,7 @@ a TOML file in ``presets/scenarios/`` (or any path); every field is optional::
     velocity_noise_mps = 0.0
     attitude_noise_rad = 0.0       # rotation vector noise, body frame
     body_rate_noise_radps = 0.0
+    accelerometer_noise_mps2 = 0.0 # on the specific force of the trackers that read an accelerometer (SD per tick, body axes)
     wind_mps = [0.0, 0.0, 0.0]     # constant wind velocity (world)
     gust_sd_mps = 0.0              # gusts: Ornstein-Uhlenbeck process per axis with this SD ...
     gust_time_constant_s = 0.5     # ... and this correlation time
@@ -40,7 +41,7 @@ PRESET_DIR = Path(__file__).parent.parent / "presets" / "scenarios"
 _NUMBER_FIELDS = {
     "mass_scale": 1.0, "inertia_scale": 1.0, "actuation_delay_s": 0.0, "thrust_scale": 1.0,
     "position_noise_m": 0.0, "velocity_noise_mps": 0.0, "attitude_noise_rad": 0.0,
-    "body_rate_noise_radps": 0.0, "gust_sd_mps": 0.0, "gust_time_constant_s": 0.5,
+    "body_rate_noise_radps": 0.0, "accelerometer_noise_mps2": 0.0, "gust_sd_mps": 0.0, "gust_time_constant_s": 0.5,
     "drag_coefficient_nspm": 0.0,
 }
 _POSITIVE = {"mass_scale", "inertia_scale", "thrust_scale", "gust_time_constant_s"}
@@ -48,8 +49,8 @@ _FIELDS = set(_NUMBER_FIELDS) | {"name", "description", "motor_time_constant_s",
 RANGES = {
     "mass_scale": 100.0, "inertia_scale": 100.0, "thrust_scale": 100.0, "motor_time_constant_s": 10.0,
     "actuation_delay_s": 1.0, "position_noise_m": 100.0, "velocity_noise_mps": 100.0, "attitude_noise_rad": 10.0,
-    "body_rate_noise_radps": 100.0, "gust_sd_mps": 100.0, "gust_time_constant_s": 1000.0,
-    "drag_coefficient_nspm": 1000.0,
+    "body_rate_noise_radps": 100.0, "accelerometer_noise_mps2": 1000.0, "gust_sd_mps": 100.0,
+    "gust_time_constant_s": 1000.0, "drag_coefficient_nspm": 1000.0,
 }
 """Upper bound of every number field (the lower bound is 0, exclusive for ``_POSITIVE``); wind components
 lie in [-WIND_RANGE_MPS, WIND_RANGE_MPS]. Guards against typos, not design limits."""
@@ -71,6 +72,7 @@ class Scenario:
     velocity_noise_mps: float = 0.0
     attitude_noise_rad: float = 0.0
     body_rate_noise_radps: float = 0.0
+    accelerometer_noise_mps2: float = 0.0
     wind_mps: tuple[float, float, float] = field(default=(0.0, 0.0, 0.0))
     gust_sd_mps: float = 0.0
     gust_time_constant_s: float = 0.5
@@ -119,6 +121,11 @@ class Scenario:
         """The generator of one flight's gusts: a stream of its own, so that the gusts do not depend on
         how many noise samples the flight draws (which grows with the batch's horizon)."""
         return np.random.Generator(np.random.PCG64([seed, launch_index, zlib.crc32(self.name.encode()), 1]))
+
+    def accelerometer_rng(self, seed: int, launch_index: int) -> np.random.Generator:
+        """The generator of one flight's accelerometer noise: a stream of its own, so that the other
+        sensors' noise is the same whether or not the tracker reads an accelerometer."""
+        return np.random.Generator(np.random.PCG64([seed, launch_index, zlib.crc32(self.name.encode()), 2]))
 
     def with_values(self, **values) -> "Scenario":
         """A copy with some fields changed (used by sweeps); names are checked."""
