@@ -47,12 +47,14 @@ def _positive_int(text: str) -> int:
 
 
 def _seed(text: str) -> int:
+    from perchbench.results_schema import SEED_MAX
+
     try:
         value = int(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"expected a non-negative whole number, got '{text}'") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"must be >= 0, got {value}")
+    if not 0 <= value <= SEED_MAX:
+        raise argparse.ArgumentTypeError(f"must be in [0, {SEED_MAX}] (18 digits at most), got {value}")
     return value
 
 

@@ -65,7 +65,7 @@ from perchbench.registry import planner_class, tracker_class
 from perchbench.replanning import ReplanSettings
 from perchbench.results import (ResultsWriter, check_output_folder, flight_filename, json_default, write_flight,
                                 write_json)
-from perchbench.results_schema import RowExpectations, read_config, read_results
+from perchbench.results_schema import SEED_MAX, RowExpectations, read_config, read_results
 from perchbench.retime import RetimeConfig, check_method
 from perchbench.run_spec import (FEASIBILITY_MARGIN, SPEC_DEFAULTS, SPEC_KEYS, SPEC_TYPES, RunSpec,
                                  default_out_dir, merge_overrides, resolved_settings, resume_spec,
@@ -125,6 +125,8 @@ class Harness:
         spec = self.spec
         if not 1 <= spec.n <= MAX_LAUNCHES:
             raise UserInputError(f"--n must be in [1, {MAX_LAUNCHES}], got {spec.n}")
+        if isinstance(spec.seed, bool) or not isinstance(spec.seed, int) or not 0 <= spec.seed <= SEED_MAX:
+            raise UserInputError(f"--seed must be a whole number in [0, {SEED_MAX}] (what results.csv holds), got {spec.seed!r:.40}")
         check_executor(spec)
         if not spec.planners:
             raise UserInputError("no planner given")

@@ -139,8 +139,13 @@ def _number(text: str) -> float | None:
     return value if math.isfinite(value) else None
 
 
+SEED_MAX = 10 ** 18 - 1
+"""The largest seed (and launch index) a results file holds: whole numbers of at most 18 digits, read as
+int64. Runs refuse larger seeds before any work."""
+
+
 def _whole(text: str) -> int | None:
-    return int(text) if text.isascii() and text.isdigit() and len(text) < 19 else None
+    return int(text) if text.isascii() and text.isdigit() and len(text) <= len(str(SEED_MAX)) else None
 
 
 def _check_row(path: Path, line: int, row: dict, expect: RowExpectations | None) -> None:

@@ -97,11 +97,14 @@ def default_out_dir(spec: RunSpec) -> Path:
 
 # ----------------------------------------------------------------------------------- resuming
 def check_stored_spec(stored: dict, where: str) -> None:
-    """Raise :class:`ResultsFileError` unless ``stored`` has every setting of :data:`SPEC_KEYS` with
-    its type (:data:`SPEC_TYPES`) and non-empty component lists."""
+    """Raise :class:`ResultsFileError` unless ``stored`` has every setting of :data:`SPEC_KEYS`, and no
+    other, with its type (:data:`SPEC_TYPES`) and non-empty component lists."""
     missing = [k for k in SPEC_KEYS if k not in stored]
     if missing:
         raise ResultsFileError(f"{where}: spec lacks {', '.join(missing)}")
+    unknown = sorted(str(k) for k in stored if k not in SPEC_KEYS)
+    if unknown:
+        raise ResultsFileError(f"{where}: spec has unknown key(s) {', '.join(unknown)}; allowed: {', '.join(SPEC_KEYS)}")
     for key, kind in SPEC_TYPES.items():
         value = stored[key]
         if not isinstance(value, kind) or (isinstance(value, bool) and kind is not bool):

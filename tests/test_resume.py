@@ -127,3 +127,39 @@ def test_resume_refuses_rows_flown_with_other_settings(reference, tmp_path, caps
     (out / "config.json").write_text(json.dumps(cfg))
     assert main(["compare", "--resume", str(out), "--quiet", "--workers", "1"]) == 0
     assert _rows(out / "results.csv") == _rows(reference / "results.csv")
+
+
+def test_resume_refuses_a_spec_with_an_unknown_key(reference, tmp_path, capsys):
+    """A config.json whose spec holds a key no run writes (edited, or from another program) is refused in
+    one line naming it; nothing changes."""
+    import shutil
+
+    out = tmp_path / "edited"
+    shutil.copytree(reference, out)
+    cfg = json.loads((out / "config.json").read_text())
+    cfg["spec"]["launch_count"] = 6
+    (out / "config.json").write_text(json.dumps(cfg))
+    before = (out / "results.csv").read_bytes()
+    assert main(["compare", "--resume", str(out), "--quiet", "--workers", "1"]) == 2
+    err = capsys.readouterr().err
+    assert "unknown key(s) launch_count" in err and err.count("\n") == 1, err
+    assert (out / "results.csv").read_bytes() == before
+
+
+def test_a_seed_the_results_file_cannot_hold_is_refused_before_any_work(tmp_path, capsys):
+    """The largest seed results.csv holds (18 digits) runs and reads back; one digit more is a one-line
+    error from the CLI and the API before any folder is written."""
+    import perchbench
+    from perchbench.errors import UserInputError
+    from perchbench.results_schema import SEED_MAX
+
+    ok = tmp_path / "ok"
+    assert main(["run", "--planner", "minsnap", "--n", "1", "--seed", str(SEED_MAX), "--quiet", "--out", str(ok)]) == 0
+    assert int(read_results(ok / "results.csv")[0]["seed"]) == SEED_MAX
+    bad = tmp_path / "bad"
+    with pytest.raises(SystemExit) as exit_:
+        main(["run", "--planner", "minsnap", "--n", "1", "--seed", str(SEED_MAX + 1), "--out", str(bad)])
+    assert exit_.value.code == 2 and "--seed" in capsys.readouterr().err and not bad.exists()
+    with pytest.raises(UserInputError, match=r"--seed must be a whole number in \[0, 999999999999999999\]"):
+        perchbench.run("minsnap", n=1, seed=10 ** 40, out=bad)
+    assert not bad.exists()
