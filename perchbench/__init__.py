@@ -10,9 +10,9 @@ Conventions (frames, signs, units) are in ``docs/conventions.md``; every module 
 __version__ = "0.1.0"
 
 
-_API = {"run": "perchbench.api", "fly": "perchbench.api", "load": "perchbench.results_schema"}
+_API = {"run": "perchbench.api", "fly": "perchbench.api", "suite": "perchbench.api", "load": "perchbench.results_schema"}
 """The Python API (``docs/api.md``), imported on first use so that ``import perchbench`` and the CLI stay light:
-``perchbench.run`` and ``perchbench.fly`` (:mod:`perchbench.api`), ``perchbench.load``
+``perchbench.run``, ``perchbench.fly`` and ``perchbench.suite`` (:mod:`perchbench.api`), ``perchbench.load``
 (:func:`perchbench.results_schema.load`)."""
 
 

@@ -88,6 +88,34 @@ class Flight:
     result: Any
 
 
+def suite(name: str, planners: str | Sequence[str] | None = None, trackers: str | Sequence[str] | None = None, *,
+          out: str | Path | None = None, n: int | None = None, workers: int = 1, progress: bool = False,
+          **settings):
+    """Fly the benchmark suite ``name`` (a preset of ``perchbench suite list`` or a suite TOML file) with
+    ``planners`` and ``trackers`` (default: all, and every tracker that needs no specific planner) into
+    ``out`` (default: a temporary folder; an existing suite folder is resumed) and return its leaderboard
+    (``reports.leaderboard.COLUMNS``, one row per planner x tracker). ``n`` other than the suite's marks the
+    run unofficial; ``settings`` as in :func:`run` (planner and tracker scopes only)."""
+    import os
+
+    from perchbench.registry import planner_names, tracker_class, tracker_names
+    from perchbench.reports.leaderboard import build_leaderboard
+    from perchbench.suites import SuiteRun, load_suite, run_suite
+
+    overrides = _settings(settings)
+    bad = sorted(set(overrides) & {"criteria", "simulation", "replan", "retime"})
+    if bad:
+        raise UserInputError(f"suite: {bad[0]} settings would change the suite's protocol; only planner and tracker "
+                             "settings may be given")
+    names = lambda v: [v] if isinstance(v, str) else list(v)  # noqa: E731
+    folder = Path(out) if out is not None else Path(tempfile.mkdtemp(prefix="perchbench-suite-"))
+    run = SuiteRun(suite=load_suite(name), out=folder, n=n, overrides=overrides, workers=workers, progress=progress,
+                   planners=names(planners) if planners else planner_names(),
+                   trackers=names(trackers) if trackers else [t for t in tracker_names()
+                                                              if getattr(tracker_class(t), "requires_planner", None) is None])
+    return build_leaderboard([run_suite(run)])[0]
+
+
 def fly(planner: str, tracker: str = "pd-geometric", launch: Launch | int | None = None, scenario: str = "nominal",
         vehicle: str = "default", seed: int = 0, *, launches: str = "paper", surface: str = "wall",
         n: int | None = None, **settings) -> Flight:

@@ -147,6 +147,9 @@ EXAMPLES = {
     "analyze": "perchbench analyze --tracker pd-geometric --scenario mismatch\n"
                "  perchbench analyze --tracker pd-geometric --design --vehicle crazyflie",
     "train": "perchbench train --seed 0 --out runs/train0\n  perchbench train --resume runs/train0",
+    "suite": "perchbench suite list\n"
+             "  perchbench suite run paper-v1 --planners minsnap,collocation,rl --trackers pd-geometric,se3 --out runs/paper-v1\n"
+             "  perchbench suite report runs/paper-v1 runs/my-planner-paper-v1",
     "animate": "perchbench animate runs/<folder> --launch 0\n"
                "  perchbench animate runs/<folder> --launch 2 --planner rl --tracker se3 --scenario mismatch",
 }
@@ -227,6 +230,33 @@ def build_parser() -> argparse.ArgumentParser:
     ana.add_argument("--set", action="append", default=[], metavar="NAME.KEY=VALUE", dest="assignments",
                      help="override a tracker parameter, or 'analysis.KEY' (pade_order, zoh) / 'design.KEY' "
                           "(design targets); repeatable")
+
+    ste = command("suite", help="benchmark suites: list them, run one, build the leaderboard")
+    ste_sub = ste.add_subparsers(dest="suite_command", parser_class=_Parser)
+    ste_sub.add_parser("list", help="the suites, their versions and hashes")
+    srun = ste_sub.add_parser("run", help="fly a suite (resumable: run it again to finish it)")
+    srun.add_argument("name", help="a suite preset (perchbench suite list) or a suite TOML file")
+    srun.add_argument("--planners", type=_csv_list, default=None, help="comma-separated (default: all)")
+    srun.add_argument("--trackers", type=_csv_list, default=None,
+                      help="comma-separated (default: every tracker that needs no specific planner)")
+    srun.add_argument("--out", type=Path, default=None, metavar="DIR", help="suite folder (default runs/suite-<name>)")
+    srun.add_argument("--n", type=_positive_int, default=None,
+                      help="launches per seed other than the suite's: the run is marked unofficial")
+    srun.add_argument("--set", action="append", default=[], metavar="SCOPE.KEY=VALUE", dest="assignments",
+                      help="a planner or tracker setting (the rows are marked with the settings' hash); repeatable")
+    srun.add_argument("--settings", action="append", default=[], type=Path, metavar="FILE", dest="settings_files",
+                      help="a TOML file of planner / tracker settings, as --set; repeatable")
+    srun.add_argument("--workers", type=_positive_int, default=None, help="worker processes (default: the cores)")
+    srun.add_argument("--executor", choices=("local", "ray"), default="local")
+    srun.add_argument("--ray-address", default=None, metavar="ADDR")
+    srun.add_argument("--batch-size", type=_positive_int, default=64, metavar="N")
+    srun.add_argument("--quiet", action="store_true", help="no progress bars")
+    srun.set_defaults(replan=None, replan_latency=None)  # a suite does not replan unless it says so
+    srep = ste_sub.add_parser("report", help="the leaderboard of one or more suite runs (merged)")
+    srep.add_argument("dirs", type=Path, nargs="+", metavar="DIR")
+    srep.add_argument("--out", type=Path, default=None, metavar="DIR",
+                      help="where leaderboard.md and leaderboard.csv go (default: the first DIR)")
+    srep.add_argument("--markdown", action="store_true", help="print the Markdown only, write nothing")
 
     tr = command("train", help="train the RL perching policy (needs the 'train' extra: torch)")
     tr.add_argument("--config", default=None, metavar="FILE",
@@ -327,6 +357,48 @@ def _run(args, planners, trackers, scenarios, extra_config=None, point_overrides
     rows = read_results(out / "results.csv")
     print(format_text_table(summary_table(summarize(rows))))
     print(f"\nresults: {out}")
+    return 0
+
+
+def _suite(args) -> int:
+    from perchbench.suites import SuiteRun, load_suite, run_suite, suite_presets
+
+    if args.suite_command is None:
+        raise UserInputError("suite needs a command: list, run or report")
+    if args.suite_command == "list":
+        for name in suite_presets():
+            s = load_suite(name)
+            print(f"{s.name}  (hash {s.hash}; n {s.n}, seeds {list(s.seeds)}; scenarios {', '.join(s.scenarios)}; "
+                  f"vehicles {', '.join(s.vehicles)}; surfaces {', '.join(s.surfaces)})\n    {s.description}")
+        return 0
+    if args.suite_command == "report":
+        from perchbench.reports.leaderboard import build_leaderboard, write_leaderboard
+
+        if args.markdown:
+            print(build_leaderboard(args.dirs)[1], end="")
+            return 0
+        out = args.out or args.dirs[0]
+        print(write_leaderboard(args.dirs, out), end="")
+        print(f"\nleaderboard: {out / 'leaderboard.md'}, {out / 'leaderboard.csv'}")
+        return 0
+    from perchbench.registry import planner_names, tracker_class, tracker_names
+    from perchbench.reports.leaderboard import write_leaderboard
+
+    suite = load_suite(args.name)
+    overrides = _run_overrides(args)
+    bad = sorted(set(overrides) & {"criteria", "simulation", "replan", "retime"})
+    if bad:
+        raise UserInputError(f"suite run: --set {bad[0]}.* would change the suite's protocol; only planner and tracker "
+                             "settings may be set (a changed protocol is a new suite)")
+    run = SuiteRun(suite=suite, planners=args.planners or planner_names(),
+                   trackers=args.trackers or [t for t in tracker_names()
+                                              if getattr(tracker_class(t), "requires_planner", None) is None],
+                   out=args.out or Path("runs") / f"suite-{suite.name}", n=args.n, overrides=overrides,
+                   workers=args.workers or os.cpu_count() or 1, executor=args.executor, ray_address=args.ray_address,
+                   batch_size=args.batch_size, progress=not args.quiet, command=" ".join(["perchbench"] + sys.argv[1:]))
+    out = run_suite(run)
+    print(write_leaderboard([out], out), end="")
+    print(f"\nsuite run: {out}")
     return 0
 
 
@@ -460,6 +532,8 @@ def _main(parser: argparse.ArgumentParser, args) -> int:
             return _animate(args)
         if args.command == "train":
             return _train(args)
+        if args.command == "suite":
+            return _suite(args)
         if args.command == "run":
             return _run(args, [args.planner] if args.planner else None, [args.tracker] if args.tracker else None,
                         [args.scenario] if args.scenario else None)

@@ -560,13 +560,34 @@ def _resolve_scenario(item) -> Scenario:
 
 
 def _versions() -> dict:
+    """Python, the platform, the versions of perchbench and the packages its results depend on (solvers
+    included; metadata only, nothing imported) and the git commit of perchbench's source, if a checkout."""
     out = {"python": platform.python_version(), "platform": platform.platform()}
-    for pkg in ("perchbench", "numpy", "scipy", "osqp", "toppra", "matplotlib"):
+    for pkg in ("perchbench", "numpy", "scipy", "osqp", "toppra", "matplotlib", "casadi", "daqp", "numba", "torch"):
         try:
             out[pkg] = version(pkg)
         except PackageNotFoundError:
             out[pkg] = None
+    out["perchbench_commit"] = _source_commit()
     return out
+
+
+def _source_commit() -> str | None:
+    """The git commit of perchbench's source tree (with ``+dirty`` if it has changes), or None when it is
+    not a git checkout."""
+    import subprocess
+
+    top = Path(__file__).resolve().parent.parent
+    try:
+        head = subprocess.run(["git", "-C", str(top), "rev-parse", "--short=12", "HEAD"], capture_output=True,
+                              text=True, timeout=5)
+        if head.returncode != 0:
+            return None
+        dirty = subprocess.run(["git", "-C", str(top), "status", "--porcelain", "--untracked-files=no"],
+                               capture_output=True, text=True, timeout=5)
+        return head.stdout.strip() + ("+dirty" if dirty.stdout.strip() else "")
+    except (OSError, subprocess.SubprocessError):
+        return None
 
 
 def _row_key(row: dict) -> tuple:

@@ -1,0 +1,174 @@
+"""The leaderboard: one score card per suite x planner x tracker x settings from suite runs
+(:mod:`perchbench.suites`), stamped with the suite, its hash and the machine and versions that flew it.
+
+Score card (over every flight of the suite: all its scenarios, vehicles, surfaces and seeds):
+
+* ``perched`` and its 95 % Wilson interval;
+* contact error (cm, distance of the contact from the perch point in the surface plane): median and
+  p95 over the flights that reached the surface;
+* attitude error (deg, thrust axis against the normal at contact): median over the same flights;
+* planning time (ms, CPU of one plan): median and p95 over the launches;
+* failures by reason.
+
+Rank within a suite (the headline): success first (the rate, a gate as in lsy_drone_racing), then the
+median contact error, then the median planning time. ``official`` is false for a run with another ``n``
+than the suite's; ``settings`` is ``defaults`` or a hash of the planner and tracker settings changed.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from perchbench.errors import UserInputError
+from perchbench.results_schema import load, read_config
+from perchbench.suites import SUITE_FILE
+from perchbench.reports.tables import wilson_interval
+
+COLUMNS = ("rank", "suite", "hash", "official", "planner", "tracker", "settings", "flights", "perched", "success_pct",
+           "success_low_pct", "success_high_pct", "contact_error_median_cm", "contact_error_p95_cm",
+           "attitude_error_median_deg", "plan_ms_median", "plan_ms_p95", "failures")
+"""The columns of ``leaderboard.csv`` (one row per suite x planner x tracker x settings)."""
+
+
+def suite_rows(folder: Path) -> tuple[dict, pd.DataFrame, list[dict]]:
+    """(suite.json, every result row of the suite run in ``folder``, the config.json of each of its runs)."""
+    folder = Path(folder)
+    path = folder / SUITE_FILE
+    if not path.is_file():
+        raise UserInputError(f"{folder} is not a suite run (no {SUITE_FILE}); make one with `perchbench suite run`")
+    record = json.loads(path.read_text())
+    frames, configs = [], []
+    for run in record["runs"]:
+        sub = folder / run
+        if not (sub / "results.csv").is_file():
+            raise UserInputError(f"suite run {folder}: {run} has no results.csv yet; finish it with `perchbench suite run`")
+        frames.append(load(sub).assign(run=run))
+        configs.append(read_config(sub / "config.json"))
+    rows = pd.concat(frames, ignore_index=True)
+    return record, rows.assign(suite=record["suite"], hash=record["hash"], official=record["official"],
+                               settings=record["settings"]), configs
+
+
+def score_cards(frames: list[pd.DataFrame]) -> pd.DataFrame:
+    """The score card (module docstring) of every suite x planner x tracker x settings of the rows, ranked."""
+    rows = pd.concat(frames, ignore_index=True)
+    out = []
+    keys = ["suite", "hash", "official", "planner", "tracker", "settings"]
+    for key, g in rows.groupby(keys, sort=False):
+        n = len(g)
+        ok = int(g["success"].sum())
+        low, high = wilson_interval(ok, n)
+        contact = g["contact_error_cm"].dropna()
+        attitude = g["attitude_error_deg"].dropna()
+        plan = g["plan_time_ms"].dropna()
+        reasons = g.loc[~g["success"], "reason"].value_counts()
+        out.append({**dict(zip(keys, key)), "flights": n, "perched": ok, "success_pct": 100.0 * ok / n,
+                    "success_low_pct": 100.0 * low, "success_high_pct": 100.0 * high,
+                    "contact_error_median_cm": _quantile(contact, 0.5), "contact_error_p95_cm": _quantile(contact, 0.95),
+                    "attitude_error_median_deg": _quantile(attitude, 0.5),
+                    "plan_ms_median": _quantile(plan, 0.5), "plan_ms_p95": _quantile(plan, 0.95),
+                    "failures": ", ".join(f"{r} {c}" for r, c in sorted(reasons.items())) or "-"})
+    table = pd.DataFrame(out)
+    table = table.sort_values(["suite", "success_pct", "contact_error_median_cm", "plan_ms_median"],
+                              ascending=[True, False, True, True], na_position="last", kind="stable")
+    table["rank"] = table.groupby("suite").cumcount() + 1
+    return table[list(COLUMNS)].reset_index(drop=True)
+
+
+def _quantile(values: pd.Series, q: float) -> float:
+    return float(np.quantile(values, q)) if len(values) else float("nan")
+
+
+def stamp(record: dict, configs: list[dict]) -> list[str]:
+    """The header lines of a suite's table: the suite, and the versions and machine its first run recorded."""
+    first = configs[0]
+    versions = first.get("versions", {})
+    timing = first.get("timing", {})
+    loads = sorted({c.get("timing", {}).get("load_average_1min") for c in configs} - {None})
+    solvers = ", ".join(f"{k} {versions[k]}" for k in ("casadi", "osqp", "daqp", "numba", "torch", "numpy", "scipy")
+                        if versions.get(k))
+    commit = versions.get("perchbench_commit") or "unknown"
+    return [f"**{record['suite']}** (version {record['version']}, hash `{record['hash']}`"
+            + ("" if record["official"] else f", **unofficial**: n = {record['n']}") + f"): {record['description']}",
+            "",
+            f"perchbench {versions.get('perchbench', '?')} (commit {commit}), Python {versions.get('python', '?')}; {solvers}.",
+            f"Machine: {timing.get('cpu_model', '?')}, {timing.get('cpu_count', '?')} cores, {timing.get('workers', '?')} "
+            f"workers, load average at the start {', '.join(f'{x:.2f}' for x in loads) or '?'}; "
+            f"created {first.get('created_utc', '?')}."]
+
+
+def breakdown(rows: pd.DataFrame) -> tuple[pd.DataFrame, bool]:
+    """Perched share (%) per planner x tracker x settings (rows) and vehicle x scenario (columns) of one
+    suite's result rows, and whether the columns name the vehicle (left out when the suite has one)."""
+    vehicles = rows["run"].str.rsplit("-", n=2).str[0]
+    by_vehicle = vehicles.nunique() > 1
+    cell = vehicles + " " + rows["scenario"] if by_vehicle else rows["scenario"]
+    table = (rows.assign(cell=cell).groupby(["planner", "tracker", "settings", "cell"], sort=False)["success"]
+             .mean().mul(100.0).unstack("cell"))
+    return table[list(dict.fromkeys(cell))], by_vehicle
+
+
+def markdown(table: pd.DataFrame, stamps: dict[str, list[str]], rows: pd.DataFrame | None = None) -> str:
+    """The leaderboard as Markdown: per suite its stamp, its ranked score cards and (with the result
+    ``rows``) the perched share per scenario and vehicle."""
+    lines = ["# Leaderboard", ""]
+    for suite, g in table.groupby("suite", sort=True):
+        lines += [*stamps[suite], "",
+                  "| rank | planner | tracker | settings | perched [95 % CI] | contact error median / p95 (cm) | "
+                  "attitude error median (deg) | plan median / p95 (ms) | failures |",
+                  "|---|---|---|---|---|---|---|---|---|"]
+        for r in g.itertuples():
+            lines.append(f"| {r.rank} | {r.planner} | {r.tracker} | {r.settings} | {r.perched}/{r.flights} = "
+                         f"{r.success_pct:.1f} % [{r.success_low_pct:.1f}, {r.success_high_pct:.1f}] | "
+                         f"{_fmt(r.contact_error_median_cm)} / {_fmt(r.contact_error_p95_cm)} | "
+                         f"{_fmt(r.attitude_error_median_deg)} | {_fmt(r.plan_ms_median)} / {_fmt(r.plan_ms_p95)} | "
+                         f"{r.failures} |")
+        lines.append("")
+        if rows is not None:
+            per, by_vehicle = breakdown(rows[rows["suite"] == suite])
+            lines += ["Perched (%) per " + ("vehicle and scenario:" if by_vehicle else "scenario:"), "",
+                      "| planner | tracker | settings | " + " | ".join(per.columns) + " |",
+                      "|---|---|---|" + "---|" * len(per.columns)]
+            for key, values in per.iterrows():
+                lines.append("| " + " | ".join(key) + " | " + " | ".join(_fmt1(v) for v in values) + " |")
+            lines.append("")
+    lines.append("Ranked by success, then median contact error, then median planning time (reports/leaderboard.py).")
+    return "\n".join(lines) + "\n"
+
+
+def _fmt(x: float) -> str:
+    return "-" if x != x else f"{x:.2f}"
+
+
+def _fmt1(x: float) -> str:
+    return "-" if x != x else f"{x:.1f}"
+
+
+def build_leaderboard(folders: list[Path]) -> tuple[pd.DataFrame, str]:
+    """(score cards, Markdown) of the suite runs in ``folders`` (one suite or several; runs of the same
+    suite, e.g. the built-ins' and a plug-in's, merge into one table). Two runs of one suite with
+    different hashes are refused."""
+    frames, stamps, hashes = [], {}, {}
+    for folder in folders:
+        record, rows, configs = suite_rows(folder)
+        if hashes.setdefault(record["suite"], record["hash"]) != record["hash"]:
+            raise UserInputError(f"{folder}: suite {record['suite']} with hash {record['hash']}, another run has "
+                                 f"{hashes[record['suite']]}: the suite changed between them")
+        frames.append(rows)
+        stamps.setdefault(record["suite"], stamp(record, configs))
+    table = score_cards(frames)
+    return table, markdown(table, stamps, pd.concat(frames, ignore_index=True))
+
+
+def write_leaderboard(folders: list[Path], out: Path) -> str:
+    """Write ``leaderboard.md`` and ``leaderboard.csv`` into ``out``; returns the Markdown."""
+    table, text = build_leaderboard(folders)
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "leaderboard.md").write_text(text)
+    table.to_csv(out / "leaderboard.csv", index=False, float_format="%.6g")
+    return text
