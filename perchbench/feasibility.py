@@ -55,7 +55,13 @@ class FeasibilityReport:
         return "feasible" if self.feasible else "infeasible: " + "; ".join(self.violations)
 
 
-def check_feasibility(trajectory: Trajectory, vehicle: Vehicle, margin: float = 0.1,
+FEASIBILITY_MARGIN = 0.05
+"""The margin of the ``feasible`` column of every run (``RunSpec.feasibility_margin``) and the default of
+:func:`check_feasibility`: a plan is feasible when it keeps 5 % of the thrust span and of the body-rate
+limit in reserve. (A planner may plan to a margin of its own, e.g. minsnap's ``feasibility_margin``.)"""
+
+
+def check_feasibility(trajectory: Trajectory, vehicle: Vehicle, margin: float = FEASIBILITY_MARGIN,
                       dt_s: float = 0.01) -> FeasibilityReport:
     """Check a plan against ``vehicle``'s limits with ``margin`` (see the module docstring)."""
     n = max(3, int(np.ceil(trajectory.duration / dt_s)) + 1)

@@ -13,14 +13,13 @@ from datetime import datetime, timezone
 from pathlib import Path
 
 from perchbench.errors import UserInputError
+from perchbench.feasibility import FEASIBILITY_MARGIN
 from perchbench.results_schema import ResultsFileError, read_config
 
 SPEC_KEYS = ("planners", "trackers", "scenarios", "n", "seed", "launches", "vehicle", "surface", "save_flights",
              "overrides", "feasibility_margin", "retime", "point_overrides")
 """The settings that define a run's results (stored in config.json, checked on resume)."""
 
-FEASIBILITY_MARGIN = 0.05
-"""Default margin of the feasibility check of every plan (``perchbench.feasibility``)."""
 
 SPEC_DEFAULTS = {"retime": "none", "point_overrides": {}, "surface": "wall"}
 """Values of settings that older config.json files do not store (their runs had them at this value)."""

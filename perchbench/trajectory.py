@@ -14,9 +14,9 @@ the plan keeps a consistent reference.
 Two implementations, and a wrapper:
 
 * :class:`PiecewisePolynomialTrajectory`: polynomial segments, derivatives exact.
-* :class:`SampledTrajectory`: knots (t_k, p_k, v_k, a_k[, j_k]) joined by Hermite polynomials of degree
-  5 (or 7 when jerk is given), so velocity, acceleration, jerk and snap are the derivatives of one
-  C2 (C3) curve, equal to the given samples at the knots and consistent with finite differences of the
+* :class:`SampledTrajectory`: knots (t_k, p_k, v_k, a_k[, j_k[, s_k]]) joined by Hermite polynomials of
+  degree 5 (7 when jerk is given, 9 with snap too), so velocity, acceleration, jerk and snap are the
+  derivatives of one C2 (C3, C4) curve, equal to the given samples at the knots and consistent with finite differences of the
   positions in between. Attitude, body rates and thrust, when given, are interpolated linearly (the
   attitude re-projected onto SO(3)).
 
@@ -283,13 +283,15 @@ class SampledTrajectory(KnotReferences, PiecewisePolynomialTrajectory):
         t_s: (K,) increasing knot times, ``t_s[0] == 0``.
         position_m, velocity_mps, acceleration_mps2: (K, 3).
         jerk_mps3: (K, 3) or None; given, the interpolant is degree 7 and C3.
+        snap_mps4: (K, 3) or None (needs the jerk); given, degree 9 and C4: the snap the trackers'
+            flatness feed-forward reads is the samples' own at the knots.
         yaw_rad: (K,) or None (yaw 0); interpolated linearly, yaw rate its slope.
         attitude: (K, 3, 3), body_rate_radps: (K, 3), thrust_n: (K,): optional references.
         aim_point_m: (3,) or None: :attr:`Trajectory.aim_point_m`.
     """
 
     def __init__(self, t_s, position_m, velocity_mps, acceleration_mps2, jerk_mps3=None, yaw_rad=None,
-                 attitude=None, body_rate_radps=None, thrust_n=None, aim_point_m=None):
+                 attitude=None, body_rate_radps=None, thrust_n=None, aim_point_m=None, snap_mps4=None):
         t = np.asarray(t_s, dtype=float)
         if t.ndim != 1 or len(t) < 2:
             raise ValueError("a sampled trajectory needs at least two knots")
@@ -301,6 +303,10 @@ class SampledTrajectory(KnotReferences, PiecewisePolynomialTrajectory):
                   np.asarray(acceleration_mps2, float)]
         if jerk_mps3 is not None:
             derivs.append(np.asarray(jerk_mps3, float))
+        if snap_mps4 is not None:
+            if jerk_mps3 is None:
+                raise ValueError("a sampled trajectory with snap needs its jerk too")
+            derivs.append(np.asarray(snap_mps4, float))
         n = len(derivs)
         m = hermite_matrix(n)
         # endpoint derivatives with respect to s = (t - t_k) / h: d^k/ds^k = h^k d^k/dt^k

@@ -267,3 +267,24 @@ def test_scenario_toml_file_and_errors(tmp_path):
     msg = one_line_error(load_scenario, "windy")
     assert "nominal" in msg and "mismatch" in msg
     one_line_error(load_scenario, str(tmp_path / "absent.toml"))
+
+
+def test_a_launch_knows_its_acceleration():
+    """Motors at hover thrust: a level launch does not accelerate, one tilted by theta about y accelerates
+    g (sin theta, 0, cos theta - 1), as the model's derivative at the launch state says."""
+    from perchbench.model import numpy_backend
+    from perchbench.problem.launches import Launch
+    from perchbench.problem.vehicle import load_vehicle
+    from perchbench.rotations import expm_so3
+
+    vehicle = load_vehicle("crazyflie")
+    level = Launch(0, np.zeros(3), np.zeros(3), np.eye(3), np.zeros(3))
+    np.testing.assert_allclose(level.acceleration_mps2(vehicle), 0.0, atol=1e-12)
+    theta = 0.3
+    tilted = Launch(1, np.zeros(3), np.ones(3), expm_so3(np.array([[0.0, theta, 0.0]]))[0], np.zeros(3))
+    g = vehicle.gravity_mps2
+    np.testing.assert_allclose(tilted.acceleration_mps2(vehicle), [g * np.sin(theta), 0.0, g * (np.cos(theta) - 1)],
+                               atol=1e-12)
+    x = tilted.state(vehicle)
+    model = numpy_backend.derivative(vehicle.model_parameters, x[None], x[None, 18:22])[0, 3:6]
+    np.testing.assert_allclose(tilted.acceleration_mps2(vehicle), model, atol=1e-12)

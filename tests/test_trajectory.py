@@ -419,3 +419,22 @@ def test_load_csv_minimal_columns(tmp_path):
     assert traj.duration == 1.0
     np.testing.assert_allclose(traj.sample(0.25).position_m, [0.25, 0.0, 0.0], atol=1e-14)
     assert traj.sample(0.25).yaw_rad == 0.0
+
+
+def test_a_sampled_trajectory_with_snap_reproduces_a_degree_9_polynomial():
+    """Knots carrying position to snap of a degree-9 polynomial: the degree-9 Hermite interpolant is that
+    polynomial, so its snap between the knots is the polynomial's (the samples' own snap, not a finite
+    difference); snap without jerk is refused."""
+    from perchbench.trajectory import SampledTrajectory
+
+    rng = np.random.default_rng(4)
+    polys = [np.polynomial.Polynomial(rng.normal(size=10)) for _ in range(3)]
+    t = np.array([0.0, 0.7, 1.5])
+    d = [np.stack([p.deriv(k)(t) if k else p(t) for p in polys], axis=1) for k in range(5)]
+    traj = SampledTrajectory(t, d[0], d[1], d[2], jerk_mps3=d[3], snap_mps4=d[4])
+    s = np.linspace(0.0, 1.5, 31)
+    out = traj.sample(s)
+    np.testing.assert_allclose(out.snap_mps4, np.stack([p.deriv(4)(s) for p in polys], axis=1), rtol=1e-9, atol=1e-8)
+    np.testing.assert_allclose(out.position_m, np.stack([p(s) for p in polys], axis=1), rtol=1e-12, atol=1e-12)
+    with pytest.raises(ValueError, match="needs its jerk"):
+        SampledTrajectory(t, d[0], d[1], d[2], snap_mps4=d[4])

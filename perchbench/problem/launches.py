@@ -114,6 +114,16 @@ class Launch:
         x[18:22] = vehicle.hover_thrust_n / 4
         return x
 
+    def acceleration_mps2(self, vehicle) -> np.ndarray:
+        """The world acceleration (3,) at launch, of a plant ``vehicle`` whose motors give its hover thrust
+        (:meth:`state`): ``R e3 m g / m + g = g (R e3 - e3)``, zero only for a level launch. A plan that
+        starts with another acceleration asks the tracker for a jump at t = 0."""
+        from perchbench.model import numpy_backend
+
+        thrust_axis = np.asarray(self.rotation, dtype=float)[:, 2]
+        return numpy_backend.translational_acceleration(vehicle.mass_kg, vehicle.gravity_vector, thrust_axis,
+                                                        vehicle.hover_thrust_n)
+
 
 @dataclass(frozen=True)
 class LaunchSet:
