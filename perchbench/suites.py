@@ -193,7 +193,9 @@ class SuiteRun:
         return {"suite": s.name, "version": s.version, "hash": s.hash, "official": self.official,
                 "n": self.n or s.n, "planners": self.planners, "trackers": self.trackers,
                 "settings": settings_hash(self.overrides), "overrides": self.overrides,
-                "runs": [s.run_folder(*r) for r in s.runs()], "description": s.description}
+                "runs": [{"folder": s.run_folder(v, surface, seed), "vehicle": Path(v).stem if v.endswith(".toml") else v,
+                          "surface": surface, "seed": seed} for v, surface, seed in s.runs()],
+                "description": s.description}
 
 
 def run_suite(run: SuiteRun) -> Path:

@@ -43,10 +43,11 @@ def suite_rows(folder: Path) -> tuple[dict, pd.DataFrame, list[dict]]:
     record = json.loads(path.read_text())
     frames, configs = [], []
     for run in record["runs"]:
-        sub = folder / run
+        sub = folder / run["folder"]
         if not (sub / "results.csv").is_file():
-            raise UserInputError(f"suite run {folder}: {run} has no results.csv yet; finish it with `perchbench suite run`")
-        frames.append(load(sub).assign(run=run))
+            raise UserInputError(f"suite run {folder}: {run['folder']} has no results.csv yet; finish it with "
+                                 "`perchbench suite run`")
+        frames.append(load(sub).assign(run_vehicle=run["vehicle"], run_surface=run["surface"]))
         configs.append(read_config(sub / "config.json"))
     rows = pd.concat(frames, ignore_index=True)
     return record, rows.assign(suite=record["suite"], hash=record["hash"], official=record["official"],
@@ -101,15 +102,17 @@ def stamp(record: dict, configs: list[dict]) -> list[str]:
             f"created {first.get('created_utc', '?')}."]
 
 
-def breakdown(rows: pd.DataFrame) -> tuple[pd.DataFrame, bool]:
-    """Perched share (%) per planner x tracker x settings (rows) and vehicle x scenario (columns) of one
-    suite's result rows, and whether the columns name the vehicle (left out when the suite has one)."""
-    vehicles = rows["run"].str.rsplit("-", n=2).str[0]
-    by_vehicle = vehicles.nunique() > 1
-    cell = vehicles + " " + rows["scenario"] if by_vehicle else rows["scenario"]
+def breakdown(rows: pd.DataFrame) -> tuple[pd.DataFrame, list[str]]:
+    """Perched share (%) per planner x tracker x settings (rows) and vehicle x surface x scenario (columns)
+    of one suite's result rows, and what the columns name (``vehicle`` and ``surface`` only where the
+    suite has several)."""
+    parts = [c for c, label in (("run_vehicle", "vehicle"), ("run_surface", "surface")) if rows[c].nunique() > 1]
+    cell = rows["scenario"]
+    for c in reversed(parts):
+        cell = rows[c] + " " + cell
     table = (rows.assign(cell=cell).groupby(["planner", "tracker", "settings", "cell"], sort=False)["success"]
              .mean().mul(100.0).unstack("cell"))
-    return table[list(dict.fromkeys(cell))], by_vehicle
+    return table[list(dict.fromkeys(cell))], [c.removeprefix("run_") for c in parts] + ["scenario"]
 
 
 def markdown(table: pd.DataFrame, stamps: dict[str, list[str]], rows: pd.DataFrame | None = None) -> str:
@@ -129,8 +132,8 @@ def markdown(table: pd.DataFrame, stamps: dict[str, list[str]], rows: pd.DataFra
                          f"{r.failures} |")
         lines.append("")
         if rows is not None:
-            per, by_vehicle = breakdown(rows[rows["suite"] == suite])
-            lines += ["Perched (%) per " + ("vehicle and scenario:" if by_vehicle else "scenario:"), "",
+            per, names = breakdown(rows[rows["suite"] == suite])
+            lines += ["Perched (%) per " + " and ".join(names) + ":", "",
                       "| planner | tracker | settings | " + " | ".join(per.columns) + " |",
                       "|---|---|---|" + "---|" * len(per.columns)]
             for key, values in per.iterrows():

@@ -25,7 +25,7 @@ def _leaderboard(folder: Path) -> list[dict]:
 
 
 def test_every_preset_loads_with_its_hash(capsys):
-    assert {"paper-v1", "robust-v1", "transfer-v1"} <= set(suite_presets())
+    assert {"paper-v1", "robust-v1", "transfer-v1", "surfaces-v1"} <= set(suite_presets())
     for name in suite_presets():
         s = load_suite(name)
         assert s.name == name and s.name.endswith(f"-v{s.version}") and re.fullmatch(r"[0-9a-f]{16}", s.hash)
