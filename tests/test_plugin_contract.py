@@ -48,3 +48,70 @@ def test_the_feasibility_margin_and_the_rates():
     assert f"less {_g(100 * FEASIBILITY_MARGIN)} % of the span" in TASK and f"under {_g(100 * (1 - FEASIBILITY_MARGIN))} %" in TASK
     rate = SE3Tracker(load_vehicle("default"), load_launch_set("paper").target).rate_hz
     assert f"({_g(rate)} Hz for the built-ins)" in TASK and issubclass(SE3Tracker, Tracker)
+
+
+OUTSIDE_PLANNER = '''
+"""A planner written from docs/plugins.md alone: the launch state to the perch in one Hermite segment."""
+import numpy as np
+
+from perchbench.planning import PlanFailed, Planner
+from perchbench.trajectory import SampledTrajectory
+
+
+class StraightIn(Planner):
+    name = "straight-in"
+
+    def plan(self, launch):
+        target = self.target
+        distance = float(target.distance_m(launch.position_m))
+        if distance <= 0:
+            raise PlanFailed("launch behind the surface")
+        speed = 1.0  # m/s into the surface at contact
+        duration = 1.0 + 1.5 * distance
+        g = np.array([0.0, 0.0, -self.vehicle.gravity_mps2])
+        t = np.array([0.0, duration])
+        position = np.stack([launch.position_m, target.point_m])
+        velocity = np.stack([launch.velocity_mps, -speed * target.normal])
+        acceleration = np.stack([launch.acceleration_mps2(self.vehicle), 2.0 * target.normal + g])
+        yaw = np.radians(target.surface.yaw_deg)
+        return SampledTrajectory(t, position, velocity, acceleration, jerk_mps3=np.zeros((2, 3)),
+                                 yaw_rad=np.full(2, yaw))
+'''
+
+
+def test_a_planner_from_outside_the_repository_needs_only_what_the_page_names(tmp_path, monkeypatch):
+    """The planner above imports nothing docs/plugins.md does not name (module and name both on the
+    page), registers through an entry point as the page says, and flies: a row per launch in results.csv,
+    some perched."""
+    import ast
+    import csv
+    import sys
+    import textwrap
+
+    from perchbench.cli import main
+
+    for node in ast.walk(ast.parse(OUTSIDE_PLANNER)):
+        if isinstance(node, ast.ImportFrom) and node.module.startswith("perchbench"):
+            assert node.module in PAGE, node.module
+            for alias in node.names:
+                assert f"`{alias.name}`" in PAGE or f" {alias.name}" in PAGE, alias.name
+    (tmp_path / "straight_in.py").write_text(OUTSIDE_PLANNER)
+    dist = tmp_path / "straight_in-0.1.dist-info"
+    dist.mkdir()
+    (dist / "METADATA").write_text("Metadata-Version: 2.1\nName: straight-in\nVersion: 0.1\n")
+    (dist / "entry_points.txt").write_text(textwrap.dedent("""\
+        [perchbench.planners]
+        straight-in = straight_in:StraightIn
+        """))
+    monkeypatch.syspath_prepend(str(tmp_path))
+    try:
+        out = tmp_path / "run"
+        assert main(["run", "--planner", "straight-in", "--tracker", "se3", "--n", "6", "--quiet", "--out", str(out)]) == 0
+        with (out / "results.csv").open(newline="") as fh:
+            rows = list(csv.DictReader(fh))
+        assert len(rows) == 6 and all(r["planner"] == "straight-in" for r in rows)
+        assert {r["reason"] for r in rows} <= {"perched", "missed", "bad_attitude", "too_fast", "floor", "diverged", "spin",
+                                              "timeout", "plan_failed"}
+        assert any(r["success"] == "True" for r in rows)
+    finally:
+        sys.modules.pop("straight_in", None)
