@@ -129,3 +129,19 @@ def test_indi_rows_do_not_depend_on_workers_or_batches(tmp_path):
     rows = _rows(a / "results.csv")
     assert rows == _rows(b / "results.csv")
     assert sum(r["success"] == "True" for r in rows) >= 6
+
+
+def test_indi_flies_replans_and_other_surfaces(tmp_path):
+    """With --replan the flight switches plans under INDI (its filters kept); on an incline INDI's stage III
+    is se3's: both perch."""
+    replan, incline = tmp_path / "replan", tmp_path / "incline"
+    assert main(["run", "--planner", "minsnap", "--tracker", "indi", "--replan", "10", "--scenario", "mismatch",
+                 "--n", "2", "--seed", "3", "--quiet", "--workers", "1", "--out", str(replan)]) == 0
+    assert main(["run", "--planner", "minsnap", "--tracker", "indi", "--surface", "incline-60", "--n", "2", "--seed", "3",
+                 "--quiet", "--workers", "1", "--out", str(incline)]) == 0
+    for folder in (replan, incline):
+        with open(folder / "results.csv", newline="") as fh:
+            rows = list(csv.DictReader(fh))
+        assert all(r["success"] == "True" for r in rows), [r["reason"] for r in rows]
+    with open(replan / "results.csv", newline="") as fh:
+        assert all(int(r["replans"]) > 0 for r in csv.DictReader(fh))
