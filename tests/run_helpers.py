@@ -22,3 +22,17 @@ def kill_after_lines(cmd: list[str], results: Path, lines: int, timeout_s: float
         time.sleep(0.05)
     os.kill(proc.pid, signal.SIGKILL)
     proc.wait()
+
+
+def install_plugin(folder: Path, monkeypatch, module: str, source: str, planners: dict[str, str]) -> None:
+    """A plug-in installed as a user would, outside the repository: ``module``.py with ``source`` in
+    ``folder``, a ``.dist-info`` whose entry points register ``planners`` (name -> ``module:Class``), and
+    ``folder`` on ``sys.path`` (undone by ``monkeypatch``; the caller drops ``module`` from
+    ``sys.modules`` when done)."""
+    (folder / f"{module}.py").write_text(source)
+    dist = folder / f"{module}-0.1.dist-info"
+    dist.mkdir()
+    (dist / "METADATA").write_text(f"Metadata-Version: 2.1\nName: {module.replace('_', '-')}\nVersion: 0.1\n")
+    lines = "".join(f"{name} = {target}\n" for name, target in planners.items())
+    (dist / "entry_points.txt").write_text("[perchbench.planners]\n" + lines)
+    monkeypatch.syspath_prepend(str(folder))

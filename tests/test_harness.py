@@ -5,13 +5,13 @@ from __future__ import annotations
 
 import csv
 import sys
-import textwrap
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 from perchbench.cli import main
+from run_helpers import install_plugin
 from perchbench.registry import planner_class, planner_names
 
 PLUGIN_MODULE = '''
@@ -52,18 +52,9 @@ class Dives(QuinticPlanner):
 @pytest.fixture()
 def third_party(tmp_path, monkeypatch):
     """A fake installed distribution that registers planners with one line each, as a user would."""
-    (tmp_path / "thirdparty_planners.py").write_text(PLUGIN_MODULE)
-    dist = tmp_path / "thirdparty_planners-0.1.dist-info"
-    dist.mkdir()
-    (dist / "METADATA").write_text("Metadata-Version: 2.1\nName: thirdparty-planners\nVersion: 0.1\n")
-    (dist / "entry_points.txt").write_text(textwrap.dedent("""\
-        [perchbench.planners]
-        quintic = perchbench.planners.template:QuinticPlanner
-        oddfails = thirdparty_planners:OddFails
-        crashes = thirdparty_planners:Crashes
-        dives = thirdparty_planners:Dives
-        """))
-    monkeypatch.syspath_prepend(str(tmp_path))
+    install_plugin(tmp_path, monkeypatch, "thirdparty_planners", PLUGIN_MODULE, {
+        "quintic": "perchbench.planners.template:QuinticPlanner", "oddfails": "thirdparty_planners:OddFails",
+        "crashes": "thirdparty_planners:Crashes", "dives": "thirdparty_planners:Dives"})
     yield tmp_path
     sys.modules.pop("thirdparty_planners", None)
 

@@ -86,24 +86,16 @@ def test_a_planner_from_outside_the_repository_needs_only_what_the_page_names(tm
     import ast
     import csv
     import sys
-    import textwrap
 
     from perchbench.cli import main
+    from run_helpers import install_plugin
 
     for node in ast.walk(ast.parse(OUTSIDE_PLANNER)):
         if isinstance(node, ast.ImportFrom) and node.module.startswith("perchbench"):
             assert node.module in PAGE, node.module
             for alias in node.names:
                 assert f"`{alias.name}`" in PAGE or f" {alias.name}" in PAGE, alias.name
-    (tmp_path / "straight_in.py").write_text(OUTSIDE_PLANNER)
-    dist = tmp_path / "straight_in-0.1.dist-info"
-    dist.mkdir()
-    (dist / "METADATA").write_text("Metadata-Version: 2.1\nName: straight-in\nVersion: 0.1\n")
-    (dist / "entry_points.txt").write_text(textwrap.dedent("""\
-        [perchbench.planners]
-        straight-in = straight_in:StraightIn
-        """))
-    monkeypatch.syspath_prepend(str(tmp_path))
+    install_plugin(tmp_path, monkeypatch, "straight_in", OUTSIDE_PLANNER, {"straight-in": "straight_in:StraightIn"})
     try:
         out = tmp_path / "run"
         assert main(["run", "--planner", "straight-in", "--tracker", "se3", "--n", "6", "--quiet", "--out", str(out)]) == 0

@@ -7,12 +7,12 @@ from __future__ import annotations
 import csv
 import re
 import sys
-import textwrap
 from pathlib import Path
 
 import pytest
 
 from perchbench.cli import main
+from run_helpers import install_plugin
 from perchbench.errors import UserInputError
 from perchbench.suites import PRESET_DIR, load_suite, suite_presets
 
@@ -108,15 +108,7 @@ class Slower(QuinticPlanner):
 
 
 def test_a_plugin_planner_joins_the_merged_leaderboard(tmp_path, monkeypatch, capsys):
-    (tmp_path / "outside_planner.py").write_text(PLUGIN)
-    dist = tmp_path / "outside_planner-0.1.dist-info"
-    dist.mkdir()
-    (dist / "METADATA").write_text("Metadata-Version: 2.1\nName: outside-planner\nVersion: 0.1\n")
-    (dist / "entry_points.txt").write_text(textwrap.dedent("""\
-        [perchbench.planners]
-        slower = outside_planner:Slower
-        """))
-    monkeypatch.syspath_prepend(str(tmp_path))
+    install_plugin(tmp_path, monkeypatch, "outside_planner", PLUGIN, {"slower": "outside_planner:Slower"})
     try:
         ours, theirs, merged = tmp_path / "ours", tmp_path / "theirs", tmp_path / "merged"
         assert main(ARGS + ["--planners", "minsnap", "--out", str(ours)]) == 0
