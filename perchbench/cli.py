@@ -1,5 +1,5 @@
-"""The ``perchbench`` command line: ``run``, ``compare``, ``sweep``, ``report``, ``list``, ``analyze``,
-``animate``, ``train``.
+"""The ``perchbench`` command line: ``run``, ``compare``, ``sweep``, ``report``, ``list``, ``suite``,
+``analyze``, ``animate``, ``train``.
 
 Bad input (unknown names, bad numbers, malformed or missing files, an existing output folder without
 ``--force``, a torn or edited results folder given to ``--resume`` or ``report``) prints one line
@@ -149,7 +149,8 @@ EXAMPLES = {
     "train": "perchbench train --seed 0 --out runs/train0\n  perchbench train --resume runs/train0",
     "suite": "perchbench suite list\n"
              "  perchbench suite run paper-v1 --planners minsnap,collocation,rl --trackers pd-geometric,se3 --out runs/paper-v1\n"
-             "  perchbench suite report runs/paper-v1 runs/my-planner-paper-v1",
+             "  perchbench suite report runs/paper-v1 runs/my-planner-paper-v1\n"
+             "  perchbench suite table docs/results/suites/paper-v1/leaderboard.csv",
     "animate": "perchbench animate runs/<folder> --launch 0\n"
                "  perchbench animate runs/<folder> --launch 2 --planner rl --tracker se3 --scenario mismatch",
 }
@@ -257,6 +258,10 @@ def build_parser() -> argparse.ArgumentParser:
     srep.add_argument("--out", type=Path, default=None, metavar="DIR",
                       help="where leaderboard.md and leaderboard.csv go (default: the first DIR)")
     srep.add_argument("--markdown", action="store_true", help="print the Markdown only, write nothing")
+    stab = ste_sub.add_parser("table", help="the ranked table of a leaderboard.csv as Markdown (the README's), "
+                                            "from that file alone")
+    stab.add_argument("file", type=Path, metavar="FILE",
+                      help="a leaderboard.csv that `suite report` wrote, or the folder holding one")
 
     tr = command("train", help="train the RL perching policy (needs the 'train' extra: torch)")
     tr.add_argument("--config", default=None, metavar="FILE",
@@ -364,12 +369,17 @@ def _suite(args) -> int:
     from perchbench.suites import SuiteRun, load_suite, run_suite, suite_presets
 
     if args.suite_command is None:
-        raise UserInputError("suite needs a command: list, run or report")
+        raise UserInputError("suite needs a command: list, run, report or table")
     if args.suite_command == "list":
         for name in suite_presets():
             s = load_suite(name)
             print(f"{s.name}  (hash {s.hash}; n {s.n}, seeds {list(s.seeds)}; scenarios {', '.join(s.scenarios)}; "
                   f"vehicles {', '.join(s.vehicles)}; surfaces {', '.join(s.surfaces)})\n    {s.description}")
+        return 0
+    if args.suite_command == "table":
+        from perchbench.reports.leaderboard import read_leaderboard, results_table
+
+        print(results_table(read_leaderboard(args.file)), end="")
         return 0
     if args.suite_command == "report":
         from perchbench.reports.leaderboard import build_leaderboard, write_leaderboard

@@ -13,6 +13,9 @@ Score card (over every flight of the suite: all its scenarios, vehicles, surface
 Rank within a suite (the headline): success first (the rate, a gate as in lsy_drone_racing), then the
 median contact error, then the median planning time. ``official`` is false for a run with another ``n``
 than the suite's; ``settings`` is ``defaults`` or a hash of the planner and tracker settings changed.
+
+:func:`results_table` renders the short ranked table (the README's) from a ``leaderboard.csv`` alone
+(:func:`read_leaderboard`); ``perchbench suite table FILE`` prints it.
 """
 
 from __future__ import annotations
@@ -90,6 +93,7 @@ def stamp(record: dict, configs: list[dict]) -> list[str]:
     versions = first.get("versions", {})
     timing = first.get("timing", {})
     loads = sorted({c.get("timing", {}).get("load_average_1min") for c in configs} - {None})
+    ends = sorted({c.get("timing", {}).get("load_average_1min_end") for c in configs} - {None})
     solvers = ", ".join(f"{k} {versions[k]}" for k in ("casadi", "osqp", "daqp", "numba", "torch", "numpy", "scipy")
                         if versions.get(k))
     commit = versions.get("perchbench_commit") or "unknown"
@@ -98,8 +102,9 @@ def stamp(record: dict, configs: list[dict]) -> list[str]:
             "",
             f"perchbench {versions.get('perchbench', '?')} (commit {commit}), Python {versions.get('python', '?')}; {solvers}.",
             f"Machine: {timing.get('cpu_model', '?')}, {timing.get('cpu_count', '?')} cores, {timing.get('workers', '?')} "
-            f"workers, load average at the start {', '.join(f'{x:.2f}' for x in loads) or '?'}; "
-            f"created {first.get('created_utc', '?')}."]
+            f"workers, load average at the start {', '.join(f'{x:.2f}' for x in loads) or '?'}"
+            + (f", at the end {', '.join(f'{x:.2f}' for x in ends)}" if ends else "")
+            + f"; created {first.get('created_utc', '?')}."]
 
 
 def breakdown(rows: pd.DataFrame) -> tuple[pd.DataFrame, list[str]]:
@@ -175,3 +180,60 @@ def write_leaderboard(folders: list[Path], out: Path) -> str:
     (out / "leaderboard.md").write_text(text)
     table.to_csv(out / "leaderboard.csv", index=False, float_format="%.6g")
     return text
+
+
+RESULTS_COLUMNS = ("rank", "suite", "official", "planner", "tracker", "settings", "flights", "perched",
+                   "success_pct", "success_low_pct", "success_high_pct", "contact_error_median_cm", "plan_ms_median")
+"""The columns of ``leaderboard.csv`` that :func:`results_table` reads."""
+
+
+def read_leaderboard(path: Path) -> pd.DataFrame:
+    """A ``leaderboard.csv`` (or the folder holding one) as written by :func:`write_leaderboard`; a missing
+    file, a file that is not CSV or one without the columns :func:`results_table` reads is a one-line
+    :class:`~perchbench.errors.UserInputError`."""
+    path = Path(path)
+    if path.is_dir():
+        path = path / "leaderboard.csv"
+    if not path.is_file():
+        raise UserInputError(f"leaderboard not found: {path} (write one with `perchbench suite report DIR --out FOLDER`)")
+    try:
+        table = pd.read_csv(path, dtype={"suite": str, "hash": str, "planner": str, "tracker": str, "settings": str})
+    except (ValueError, pd.errors.EmptyDataError) as err:  # ParserError and UnicodeDecodeError among them
+        raise UserInputError(f"{path} is not a leaderboard.csv ({' '.join(str(err).split())[:80]})") from None
+    missing = [c for c in RESULTS_COLUMNS if c not in table.columns]
+    if missing:
+        raise UserInputError(f"{path} is not a leaderboard.csv: no column(s) {', '.join(missing)}")
+    if table.empty:
+        raise UserInputError(f"{path} has no rows")
+    numeric = ["rank", "flights", "perched", "success_pct", "success_low_pct", "success_high_pct",
+               "contact_error_median_cm", "plan_ms_median"]
+    for column in numeric:
+        values = pd.to_numeric(table[column], errors="coerce")
+        if values[table[column].notna()].isna().any():
+            raise UserInputError(f"{path}: column '{column}' holds a value that is not a number")
+        table[column] = values
+    if table[["rank", "flights", "perched"]].isna().any().any():
+        raise UserInputError(f"{path}: rank, flights and perched must be given in every row")
+    official = table["official"].astype(str)
+    if not official.isin(["True", "False"]).all():
+        raise UserInputError(f"{path}: column 'official' must be True or False")
+    return table.assign(official=official == "True")
+
+
+def results_table(table: pd.DataFrame) -> str:
+    """The ranked table of a leaderboard (:func:`read_leaderboard`) in the README's short form: rank,
+    planner, tracker, perched with its 95 % Wilson interval, median contact error (cm, over the flights
+    that reached the surface), median planning time (ms). A ``suite`` column is added where the table
+    holds several suites, ``settings`` where a row's are not the defaults; an unofficial row's rank says so."""
+    several = table["suite"].nunique() > 1
+    settings = bool((table["settings"] != "defaults").any())
+    head = (["suite"] if several else []) + ["rank", "planner", "tracker"] + (["settings"] if settings else []) + [
+        "perched [95 % CI]", "contact error median (cm)", "plan median (ms)"]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for r in table.sort_values(["suite", "rank"], kind="stable").itertuples():
+        cells = ([r.suite] if several else []) + [f"{int(r.rank)}" + ("" if r.official else " (unofficial)"),
+                                                  r.planner, r.tracker] + ([r.settings] if settings else [])
+        cells += [f"{int(r.perched)}/{int(r.flights)} = {r.success_pct:.1f} % [{r.success_low_pct:.1f}, "
+                  f"{r.success_high_pct:.1f}]", _fmt(r.contact_error_median_cm), _fmt(r.plan_ms_median)]
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"

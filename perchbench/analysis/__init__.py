@@ -7,7 +7,8 @@
 * :mod:`perchbench.analysis.gain_cache`: designed gains kept on disk, keyed by everything they depend on;
 * :mod:`perchbench.analysis.report`: Bode plots (PNG) and the Markdown summary ``analysis.md``.
 
-The method and the numbers for the shipped gains are in ``docs/analysis.md``.
+The method and the design are in ``docs/analysis.md``; ``perchbench analyze`` prints the margins of the
+gains you have (the tables measured for the shipped gains: ``docs/notes/2026-12-25-analysis-history.md``).
 """
 
 import importlib
