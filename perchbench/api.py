@@ -160,7 +160,7 @@ def fly(planner: str, tracker: str = "pd-geometric", launch: Launch | int | None
     criteria = SuccessCriteria.from_overrides(overrides.get("criteria"))
     sim = SimulationConfig(**merge_config(asdict(SimulationConfig()), overrides.get("simulation"), "simulation"))
     plan_obj.setup()
-    record = plan_launches(plan_obj, [launch], veh, FEASIBILITY_MARGIN)[0]  # timed and checked as in a run
+    record = plan_launches(plan_obj, [launch], veh, FEASIBILITY_MARGIN, target=target, seed=seed)[0]  # as in a run
     base = base_row(planner, tracker, sc.name, seed, record, target)
     if record.trajectory is None:
         return Flight(launch, None, {**base, "success": False, "reason": "plan_failed"}, None, None)

@@ -140,6 +140,9 @@ class Harness:
         self.base_launch_set = load_launch_set(spec.launches)
         self.launch_set = self.base_launch_set.on_surface(self.surface)
         self.target = self.launch_set.target
+        if self.surface.moves and spec.retime != "none":
+            raise UserInputError(f"--retime {spec.retime} re-times a plan in the world, where a moving surface's perch "
+                                 f"point moves with time; allowed on surface '{self.surface.name}': --retime none")
         self.scenarios = [_resolve_scenario(s) for s in spec.scenarios]
         names = self._scenario_names()
         if len(set(names)) != len(names):

@@ -16,6 +16,13 @@ u and v the in-plane axes, ``b`` the thrust axis at contact):
   ``atan2(-b_x, b_z)`` on the wall; ``attitude_error_deg``: the angle between b and n;
 * ``normal_speed_mps = -n . v_c`` (towards the surface), ``tangential_speed_mps = |(u, v) . v_c|``;
 * ``contact_y_cm, contact_z_cm``: the world y and z of ``p_c - p*`` (on the wall: u and v).
+
+On a moving surface every quantity is relative to the surface at the contact time ``t_c``: ``p*`` is the
+perch point ``s(t_c)``, ``(n, u, v)`` its frame then, and the speeds the criteria judge are those of the
+velocity relative to the surface, ``v_c - s'(t_c)``: ``rel_normal_speed_mps``, ``rel_tangential_speed_mps``
+(``normal_speed_mps`` and ``tangential_speed_mps`` stay the world velocity's, along the same axes);
+``surface_speed_mps = |s'(t_c)|``. On a static surface the relative speeds are the world ones and the
+surface speed is 0.
 """
 
 from __future__ import annotations
@@ -75,7 +82,8 @@ class SuccessCriteria:
 
 CONTACT_COLUMNS = ("time_to_contact_s", "contact_y_cm", "contact_z_cm", "contact_error_cm", "pitch_deg",
                    "attitude_error_deg", "normal_speed_mps", "tangential_speed_mps", "body_rate_radps",
-                   "contact_u_cm", "contact_v_cm")
+                   "contact_u_cm", "contact_v_cm", "rel_normal_speed_mps", "rel_tangential_speed_mps",
+                   "surface_speed_mps")
 
 
 def flight_metrics(result: FlightResult, target: Target, criteria: SuccessCriteria) -> dict:
@@ -88,8 +96,13 @@ def flight_metrics(result: FlightResult, target: Target, criteria: SuccessCriter
         row.update(success=False, reason=result.outcome)
         return row
     surface = target.surface
-    n, u, v = surface.normal, surface.tangent_u, surface.tangent_v
-    offset = result.position_m - target.point_m
+    pose = result.surface
+    if pose is None:
+        n, u, v, point, surface_velocity = surface.normal, surface.tangent_u, surface.tangent_v, target.point_m, None
+    else:
+        frame = pose.frame[0]
+        n, u, v, point, surface_velocity = 0.0 - frame[:, 0], frame[:, 1], frame[:, 2], pose.point_m[0], pose.velocity_mps[0]
+    offset = result.position_m - point
     du, dv = _dot(u, offset), _dot(v, offset)
     error_cm = 100.0 * float(np.hypot(du, dv))
     b = np.asarray(result.rotation)[:, 2]
@@ -97,6 +110,12 @@ def flight_metrics(result: FlightResult, target: Target, criteria: SuccessCriter
     b = b / np.linalg.norm(b, axis=-1, keepdims=True)
     normal = -_dot(n, result.velocity_mps)
     tangential = float(np.hypot(_dot(u, result.velocity_mps), _dot(v, result.velocity_mps)))
+    if surface_velocity is None:
+        rel_normal, rel_tangential, surface_speed = normal, tangential, 0.0
+    else:
+        rel = np.asarray(result.velocity_mps, dtype=float) - surface_velocity
+        rel_normal, rel_tangential = -_dot(n, rel), float(np.hypot(_dot(u, rel), _dot(v, rel)))
+        surface_speed = float(np.linalg.norm(surface_velocity))
     rate = float(np.linalg.norm(result.body_rate_radps))
     attitude = float(np.degrees(np.arccos(np.clip(np.float64(_dot(n, b)), -1.0, 1.0))))
     row.update(
@@ -111,15 +130,18 @@ def flight_metrics(result: FlightResult, target: Target, criteria: SuccessCriter
         body_rate_radps=rate,
         contact_u_cm=100.0 * du,
         contact_v_cm=100.0 * dv,
+        rel_normal_speed_mps=rel_normal,
+        rel_tangential_speed_mps=rel_tangential,
+        surface_speed_mps=surface_speed,
     )
     on_plate = surface.plate_size_m is None or (2 * abs(du) <= surface.plate_size_m[0]
                                                 and 2 * abs(dv) <= surface.plate_size_m[1])
     error_judged = error_cm if on_plate else math.inf
-    reason = Verdict(judge_contact(error_judged, pitch, normal, criteria.contact_error_max_cm,
+    reason = Verdict(judge_contact(error_judged, pitch, rel_normal, criteria.contact_error_max_cm,
                                    criteria.pitch_error_max_deg, criteria.normal_speed_max_mps)).label
     if reason == "perched" and attitude > criteria.attitude_error_max_deg:
         reason = Verdict.BAD_ATTITUDE.label
-    if reason == "perched" and (normal < criteria.normal_speed_min_mps or tangential > criteria.tangential_speed_max_mps
+    if reason == "perched" and (rel_normal < criteria.normal_speed_min_mps or rel_tangential > criteria.tangential_speed_max_mps
                                 or rate > criteria.body_rate_max_radps):
         reason = Verdict.TOO_FAST.label
     row.update(success=reason == "perched", reason=reason)

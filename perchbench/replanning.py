@@ -51,6 +51,7 @@ from perchbench.problem.vehicle import Vehicle
 
 if TYPE_CHECKING:
     from perchbench.problem.launches import Target
+    from perchbench.problem.surface_track import SurfacePoses
 
 CONFIG_FILE = Path(__file__).with_name("replanning.toml")
 LATENCY_MODES = ("period", "measured")
@@ -240,24 +241,30 @@ class Replanner:
         """The first control tick at or after ``t_s``."""
         return int(math.ceil(t_s / self.dt - 1e-9))
 
-    def update(self, tick: int, measured: np.ndarray, active: np.ndarray) -> list[tuple[int, Trajectory]]:
+    def update(self, tick: int, measured: np.ndarray, active: np.ndarray,
+               surface: "SurfacePoses | None" = None) -> list[tuple[int, Trajectory]]:
         """At control tick ``tick``: the plans that take over now, as (flight, plan in flight time), after
         starting the replans due from the measured states (N, 22; motor entries: the thrusts last
-        commanded). A plan due at this tick takes over
+        commanded). On a moving surface ``surface`` is its measured poses at the tick: the stop distance
+        is to the moving plane, and each replan is made in the frame of the surface's prediction from
+        that measurement (:mod:`perchbench.moving_frame`). A plan due at this tick takes over
         before the next replan starts, so with ``latency = "period"`` each replan tick switches to the
         plan started one period before and starts the next."""
         switched = self._take_over(tick, active)
         if tick > 0 and tick % self.every == 0:
             t = tick * self.dt
             for i in np.flatnonzero(active):
-                if self.pending[i] is None and self._may_start(int(i), t, measured[i]):
-                    self._start(int(i), t, measured[i])
+                pose = None if surface is None else surface.row(int(i))
+                if self.pending[i] is None and self._may_start(int(i), t, measured[i], pose):
+                    self._start(int(i), t, measured[i], pose)
             switched.update(self._take_over(tick, active))  # latencies under one control tick
         return sorted(switched.items())
 
-    def _may_start(self, i: int, t: float, measured: np.ndarray) -> bool:
+    def _may_start(self, i: int, t: float, measured: np.ndarray, pose: "SurfacePoses | None" = None) -> bool:
         """Whether flight ``i`` is still far enough from the surface, in distance and in time, to replan."""
-        far = float(self.target.distance_m(measured[0:3])) >= self.settings.stop_distance_m
+        distance = (self.target.distance_m(measured[0:3]) if pose is None
+                    else pose.distance_m(measured[None, 0:3])[0])
+        far = float(distance) >= self.settings.stop_distance_m
         return far and self.newest[i].duration - t >= self.stop_time_s
 
     def _take_over(self, tick: int, active: np.ndarray) -> dict[int, Trajectory]:
@@ -270,7 +277,7 @@ class Replanner:
                 out[int(i)] = p.plan
         return out
 
-    def _start(self, i: int, t: float, measured: np.ndarray) -> None:
+    def _start(self, i: int, t: float, measured: np.ndarray, pose: "SurfacePoses | None" = None) -> None:
         settings = self.settings
         previous = self.newest[i]
         t0 = self._tick_of(t + settings.nominal_latency_s()) * self.dt  # on the tick grid, where it takes over
@@ -279,9 +286,17 @@ class Replanner:
         else:
             state = predicted_state(self.vehicle, previous, measured, t, t0)
         record = self.records[i]
+        frame = None
+        if pose is not None:
+            from perchbench.moving_frame import MovingFrameTrajectory, PlanningFrame
+
+            frame = PlanningFrame.of_measurement(pose.displacement_m[0], pose.velocity_mps[0], t)
+            state, previous = frame.state_in_frame(state, t0), frame.from_world(previous)
         c0 = self.clock()
         try:
             plan = self.plan_function(state, t0, previous)
+            if frame is not None and isinstance(plan, Trajectory):  # the plan's t = 0 is flight time t0
+                plan = MovingFrameTrajectory(plan, frame.displacement_m(t0), frame.velocity_mps)
             ok = isinstance(plan, Trajectory) and np.isfinite(plan.duration) and plan.duration > 0
             why = "" if ok else f"replan returned {type(plan).__name__} without a positive duration"
         except Exception as err:  # noqa: BLE001 - a failed replan keeps the plan in effect

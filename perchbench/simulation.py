@@ -21,6 +21,13 @@ Each flight ends at the first of:
 
 A finished flight is frozen while the rest of the batch flies on.
 
+On a moving surface (:mod:`perchbench.problem.surface_motion`) the plane is the surface's at each step's
+time: the contact is the first step whose signed distance to the moving plane goes from > 0 to <= 0, at
+the time where the distance interpolated linearly over the step reaches 0 (the surface's pose there
+recorded with the result); the trackers and the replanner are handed the surface's poses at each
+control tick (:meth:`perchbench.tracking.Tracker.observe_surface`), and ``diverged`` counts from the
+moving perch point.
+
 With the ``se3`` tracker and no replanning the same loop runs compiled, flight by flight
 (:mod:`perchbench.compiled_flight`: the loop ~9x faster, the same flights to 1e-9);
 ``SimulationConfig.compiled_loop = False`` keeps every batch on the loop written out here.
@@ -42,6 +49,7 @@ from perchbench.reference import SharedReferences
 from perchbench.replanning import Replanner, ReplanRecord
 from perchbench.rotations import expm_so3
 from perchbench.problem.scenario import Scenario
+from perchbench.problem.surface_track import SurfacePoses, SurfaceTrack
 from perchbench.problem.task import Outcome, crosses_surface
 from perchbench.tracking import SensorReadings, Tracker
 from perchbench.trajectory import Trajectory
@@ -115,6 +123,8 @@ class FlightResult:
         tracking_rms_m: RMS position error against the plan in effect over the control ticks flown.
         log: the plant trace when recorded, else None.
         replans: the flight's :class:`~perchbench.replanning.ReplanRecord` when it replanned, else None.
+        surface: on a moving surface, its pose at the event (:class:`~perchbench.problem.surface_track.SurfacePoses`,
+            N = 1), else None.
     """
 
     outcome: str
@@ -126,6 +136,7 @@ class FlightResult:
     tracking_rms_m: float
     log: FlightLog | None = field(default=None, repr=False)
     replans: ReplanRecord | None = None
+    surface: SurfacePoses | None = None
 
 
 class _Disturbances:
@@ -247,7 +258,9 @@ def fly(tracker: Tracker, plant_vehicle: Vehicle, scenario: Scenario, target: Ta
     logs = {i: {"t": [], "x": [], "u": [], "stage": [], "plan": []} for i in record}
     ref_log = {i: trajectories[i].sample(np.arange(n_steps + 1) * dt).position_m for i in record}
 
-    if config.compiled_loop:
+    track = (SurfaceTrack.of_launches(target.surface, target.point_m, [la.index for la in launches], seed)
+             if target.surface.moves else None)
+    if config.compiled_loop and track is None:
         from perchbench import compiled_flight
 
         if compiled_flight.supports(tracker, replanner, len(record), n_steps):
@@ -258,16 +271,19 @@ def fly(tracker: Tracker, plant_vehicle: Vehicle, scenario: Scenario, target: Ta
     results: list[FlightResult | None] = [None] * n
     command = hover.copy()
     produced = hover * scenario.thrust_scale  # the thrusts applied over the last plant step (at launch: hover)
+    poses = None if track is None else track.at(0.0)
     for k in range(n_steps):
         t = k * dt
         if k % ratio == 0:
             tick = k // ratio
             measured = disturbance.measure(state, tick)
+            if poses is not None:
+                tracker.observe_surface(poses)
             if replanner is not None:
                 # what the vehicle knows: the measured kinematics and the thrusts it last commanded
                 known = measured.array.copy()
                 known[:, 18:22] = command
-                for i, plan in replanner.update(tick, known, active):
+                for i, plan in replanner.update(tick, known, active, surface=poses):
                     end_time[i] = min(plan.duration + config.timeout_after_plan_s, config.max_time_s)
                     tracker.switch_plan(i, plan, t, float(end_time[i]))
                     last_tick = min(int(np.ceil(end_time[i] / (ratio * dt))) + 1, len(ticks) - 1)
@@ -299,24 +315,36 @@ def fly(tracker: Tracker, plant_vehicle: Vehicle, scenario: Scenario, target: Ta
             produced = applied
         x_old, x_new = state.array, new.array
         finite = np.all(np.isfinite(x_new), axis=1)
-        crossed = active & finite & crosses_surface(target.distance_m(x_old[:, 0:3]), target.distance_m(x_new[:, 0:3]))
+        if poses is None:
+            d_old, d_new, point = target.distance_m(x_old[:, 0:3]), target.distance_m(x_new[:, 0:3]), target.point_m
+        else:
+            after = track.at(t + dt)
+            d_old, d_new, point = poses.distance_m(x_old[:, 0:3]), after.distance_m(x_new[:, 0:3]), after.point_m
+        crossed = active & finite & crosses_surface(d_old, d_new)
         floor = active & finite & ~crossed & (x_new[:, 2] <= target.floor_z_m)
-        far = np.linalg.norm(x_new[:, 0:3] - target.point_m, axis=1) > config.diverge_distance_m
+        far = np.linalg.norm(x_new[:, 0:3] - point, axis=1) > config.diverge_distance_m
         diverged = active & ~crossed & ~floor & (~finite | far)
         spin = (active & ~crossed & ~floor & ~diverged
                 & (np.linalg.norm(x_new[:, 15:18], axis=1) > config.diverge_body_rate_radps))
         timeout = active & ~crossed & ~floor & ~diverged & ~spin & (t + dt >= end_time - 1e-12)
         rms = np.sqrt(sq_err / np.maximum(n_err, 1))
         for i in np.flatnonzero(crossed):
-            c = interpolate_crossing(x_old[i], x_new[i], t, dt, target)
-            results[i] = FlightResult(Outcome.CONTACT.label, c.time_s, c.position_m, c.velocity_mps, c.rotation,
-                                      c.body_rate_radps, float(rms[i]))
+            if track is None:
+                c = interpolate_crossing(x_old[i], x_new[i], t, dt, target)
+                results[i] = FlightResult(Outcome.CONTACT.label, c.time_s, c.position_m, c.velocity_mps, c.rotation,
+                                          c.body_rate_radps, float(rms[i]))
+            else:
+                c, at_contact = interpolate_moving_crossing(x_old[i], x_new[i], t, dt, float(d_old[i]),
+                                                            float(d_new[i]), track, int(i))
+                results[i] = FlightResult(Outcome.CONTACT.label, c.time_s, c.position_m, c.velocity_mps, c.rotation,
+                                          c.body_rate_radps, float(rms[i]), surface=at_contact)
         for outcome, mask in ((Outcome.FLOOR, floor), (Outcome.DIVERGED, diverged), (Outcome.SPIN, spin),
                               (Outcome.TIMEOUT, timeout)):
             for i in np.flatnonzero(mask):
                 xs = x_new[i] if np.all(np.isfinite(x_new[i])) else x_old[i]
                 results[i] = FlightResult(outcome.label, t + dt, xs[0:3].copy(), xs[3:6].copy(),
-                                          xs[6:15].reshape(3, 3).copy(), xs[15:18].copy(), float(rms[i]))
+                                          xs[6:15].reshape(3, 3).copy(), xs[15:18].copy(), float(rms[i]),
+                                          surface=None if track is None else after.row(int(i)))
         ended = crossed | floor | diverged | spin | timeout
         if np.any(ended):
             for i in np.flatnonzero(ended):
@@ -328,6 +356,8 @@ def fly(tracker: Tracker, plant_vehicle: Vehicle, scenario: Scenario, target: Ta
             break
         x_new[~active] = x_old[~active]  # freeze finished flights
         state = new
+        if track is not None:
+            poses = after
 
     for i in record:
         lg = logs[i]
@@ -340,6 +370,27 @@ def fly(tracker: Tracker, plant_vehicle: Vehicle, scenario: Scenario, target: Ta
         for i in range(n):
             results[i].replans = replanner.records[i]
     return results  # type: ignore[return-value]
+
+
+def interpolate_moving_crossing(x_before: np.ndarray, x_after: np.ndarray, t_before_s: float, dt_s: float,
+                                d_before: float, d_after: float, track: SurfaceTrack, index: int):
+    """The contact of flight ``index`` with its moving plane: ``(ContactState, SurfacePoses)`` at the time
+    where the signed distance, interpolated linearly from ``d_before`` (at ``t_before_s``, > 0) to
+    ``d_after`` (a step later, <= 0), reaches 0; the state is interpolated there and its position
+    projected onto the plane of the surface's pose at that time."""
+    from perchbench.problem.contact import ContactState
+    from perchbench.problem.task import interpolate_state, surface_crossing_fraction
+    from perchbench.rotations import project_to_so3
+
+    alpha = surface_crossing_fraction(d_before, d_after)
+    x = np.empty_like(x_before)
+    interpolate_state(x_before, x_after, alpha, x)
+    t_c = float(t_before_s + alpha * dt_s)
+    pose = track.one(index, t_c)
+    n = pose.normal[0]
+    pos = x[0:3] - float(n @ (x[0:3] - pose.point_m[0])) * n
+    state = ContactState(t_c, pos, x[3:6].copy(), project_to_so3(x[6:15].reshape(3, 3)), x[15:18].copy())
+    return state, pose
 
 
 def _readings(vehicle: Vehicle, state: State, applied: np.ndarray, noise: np.ndarray | None,

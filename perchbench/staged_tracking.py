@@ -275,7 +275,7 @@ class StagedReferenceTracker(Tracker):
     def _update_stage(self, position_m: np.ndarray, t_s: float) -> np.ndarray:
         """Apply eq. switching_condition at flight time ``t_s`` (within ``switch_window_s`` of each plan's
         end where that is > 0); returns the (N,) mask of flights in stage III."""
-        close = self.target.distance_m(position_m) < self.epsilon_m
+        close = self.surface_distance_m(position_m) < self.epsilon_m
         window = float(self.config["switch_window_s"])
         if window > 0:
             close &= t_s >= self.table.duration_s - window

@@ -114,6 +114,25 @@ class Tracker(ABC):
     def observe(self, readings: "SensorReadings") -> None:
         """The readings of the tick whose :meth:`command` follows (only with ``uses_sensors``)."""
 
+    surface_poses = None
+    """On a moving surface, its poses at the tick (a :class:`~perchbench.problem.surface_track.SurfacePoses`
+    of N flights, set by :meth:`observe_surface`); None on a static one."""
+
+    def observe_surface(self, poses) -> None:
+        """The surface of the tick whose :meth:`command` follows, on a moving surface (the simulator calls
+        it at every tick there; never on a static surface). Kept in :attr:`surface_poses`, which
+        :meth:`surface_normal` and :meth:`surface_distance_m` read."""
+        self.surface_poses = poses
+
+    def surface_normal(self) -> np.ndarray:
+        """The outward normal: (3,) on a static surface, (N, 3) on a moving one (its poses of the tick)."""
+        return self.target.normal if self.surface_poses is None else self.surface_poses.normal
+
+    def surface_distance_m(self, position_m: np.ndarray) -> np.ndarray:
+        """Signed distances (N,) of positions (N, 3) to the surface (the tick's on a moving one)."""
+        poses = self.surface_poses
+        return self.target.distance_m(position_m) if poses is None else poses.distance_m(position_m)
+
     def stage(self) -> np.ndarray:
         """Current stage per flight (N,): 2 = path following, 3 = perch attitude. Optional."""
         return np.full(0, 2)

@@ -24,6 +24,7 @@ from perchbench.errors import PlanFailed
 from perchbench.feasibility import check_feasibility
 from perchbench.problem.launches import Launch, Target
 from perchbench.metrics import SuccessCriteria, flight_metrics
+from perchbench.moving_frame import PlanningFrame
 from perchbench.reference import SharedReferences
 from perchbench.registry import planner_class, tracker_class
 from perchbench.replanning import Replanner, ReplanSettings
@@ -114,18 +115,31 @@ _PROCESS_CACHE = PlannerCache()  # one per process: what lets a worker set a pla
 
 # ----------------------------------------------------------------------------------- planning
 def plan_launches(planner, launches, vehicle: Vehicle, margin: float,
-                  retime: RetimeConfig | None = None) -> list[PlanRecord]:
+                  retime: RetimeConfig | None = None, target: Target | None = None, seed: int = 0) -> list[PlanRecord]:
     """Plan each launch, timing the planner call alone (wall and process CPU time); failures become
     records without a plan. With
     ``retime``, each plan is then re-parameterised for ``vehicle`` (:func:`perchbench.retime.retime_toppra`,
-    timed apart as ``retime_ms``) and the feasibility check is of the retimed plan."""
-    return [_plan_one(planner, launch, vehicle, margin, retime) for launch in launches]
+    timed apart as ``retime_ms``) and the feasibility check is of the retimed plan. On a moving surface
+    (``target``'s, with the run's ``seed``) each launch is planned in the frame of the surface's prediction
+    from its state at launch (:func:`planning_frame`)."""
+    moving = target is not None and target.surface.moves
+    return [_plan_one(planner, launch, vehicle, margin, retime,
+                      planning_frame(target, launch.index, seed) if moving else None) for launch in launches]
 
 
-def _plan_one(planner, launch: Launch, vehicle: Vehicle, margin: float, retime: RetimeConfig | None) -> PlanRecord:
+def planning_frame(target: Target, launch_index: int, seed: int) -> PlanningFrame:
+    """The frame launch ``launch_index`` of a run of ``seed`` is planned in: the prediction of ``target``'s
+    moving surface from its state at t = 0, exactly as measured (:mod:`perchbench.moving_frame`)."""
+    surface = target.surface
+    d, w, _ = surface.motion.resolve(seed, launch_index).state([0.0], surface.tangent_u, surface.normal)
+    return PlanningFrame.of_measurement(d[0], w[0], 0.0)
+
+
+def _plan_one(planner, launch: Launch, vehicle: Vehicle, margin: float, retime: RetimeConfig | None,
+              frame: PlanningFrame | None = None) -> PlanRecord:
     t0, c0 = time.perf_counter(), time.process_time()
     try:
-        traj = planner.plan(launch)
+        traj = planner.plan(launch) if frame is None else frame.to_world(planner.plan(frame.launch_in_frame(launch)))
         plan_ms = 1e3 * (time.perf_counter() - t0)
         cpu_ms = 1e3 * (time.process_time() - c0)
         _check_is_a_plan(traj)
@@ -211,7 +225,8 @@ def _run_task(task: Task, cache: PlannerCache | None) -> TaskResult:
     planner, build_ms = (cache or _PROCESS_CACHE).get(task)
     if task.retime is not None:
         prepare_retime()  # toppra's import is set-up, not retime time
-    plans = plan_launches(planner, task.launches, task.vehicle, task.feasibility_margin, task.retime)
+    plans = plan_launches(planner, task.launches, task.vehicle, task.feasibility_margin, task.retime, task.target,
+                          task.seed)
     result = TaskResult([], build_ms)
     shared = SharedReferences()  # the plans' references, tabulated once for every (tracker, scenario)
     for tracker_name, scenario_index in task.combos:

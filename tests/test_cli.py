@@ -185,6 +185,10 @@ def test_the_shipped_settings_files_load_and_name_only_known_settings():
     assert files
     for path in files:
         for scope, table in load_settings_file(path).items():
+            if scope == "replan":
+                from perchbench.replanning import ReplanSettings
+                ReplanSettings.from_overrides(table)
+                continue
             cls = planner_class(scope) if scope in planner_names() else tracker_class(scope)
             merge_config(load_defaults(cls.config_file), table, scope)
 

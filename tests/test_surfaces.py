@@ -43,9 +43,11 @@ def test_every_preset_frame_is_a_right_handed_rotation_with_the_normal_at_its_in
 
 def test_the_wall_frame_is_exactly_the_identity_and_the_presets_span_floor_to_ceiling():
     assert np.array_equal(WALL.frame, np.eye(3)) and np.array_equal(WALL.normal, [-1.0, 0.0, 0.0])
-    inclines = {n: load_surface(n).incline_deg for n in surface_presets()}
+    inclines = {n: load_surface(n).incline_deg for n in surface_presets() if not load_surface(n).moves}
     assert inclines == {"wall": 90, "floor": 0, "incline-30": 30, "incline-60": 60, "overhang-120": 120,
                         "overhang-150": 150, "ceiling": 180}
+    moving = {n: load_surface(n).incline_deg for n in surface_presets() if load_surface(n).moves}
+    assert moving == {"moving-1mps": 90, "moving-3mps": 90, "heave-deck": 0, "truck-lid": 60}
     assert np.array_equal(load_surface("floor").normal, [0.0, 0.0, 1.0])
     assert np.array_equal(load_surface("ceiling").normal, [0.0, 0.0, -1.0])
 

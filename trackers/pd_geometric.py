@@ -214,8 +214,8 @@ class PDGeometricTracker(StagedReferenceTracker):
         # stage II -> III
         perch = self._update_stage(x, t_s)
         if np.any(perch):
-            r_p = (tilt_to_thrust_axis(r_ref, np.broadcast_to(self.target.normal, f.shape)) if self.attitude_from_plan
-                   else perch_attitudes(yaw_ref, self.target.normal))
+            r_p = (tilt_to_thrust_axis(r_ref, np.broadcast_to(self.surface_normal(), f.shape)) if self.attitude_from_plan
+                   else perch_attitudes(yaw_ref, self.surface_normal()))
             r_p, keep, perch_omega, perch_dw = self.perch_reference(t_s, r_p, plan_omega)
             keep = keep[:, None]
             r_c = np.where(perch[:, None, None], r_p, r_c)

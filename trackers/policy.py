@@ -70,6 +70,9 @@ class PolicyTracker(Tracker):
 
     def __init__(self, vehicle, target, config=None):
         super().__init__(vehicle, target, config)
+        if target.surface.moves:
+            raise UserInputError(f"tracker 'policy' flies static surfaces only (its policy observes no surface "
+                                 f"motion); surface '{target.surface.name}' moves: use pd-geometric, se3 or indi")
         self._preflight = None
         try:  # a bad file, or a policy not trained for the surface, fails before any work
             self._new_preflight_planner()

@@ -133,7 +133,7 @@ class SE3Tracker(StagedReferenceTracker):
         # stage II -> III
         perch = self._update_stage(x, t_s)
         if np.any(perch):
-            r_p, keep, perch_omega, perch_domega = self.perch_reference(t_s, perch_attitudes(yaw_d, self.target.normal), plan_omega)
+            r_p, keep, perch_omega, perch_domega = self.perch_reference(t_s, perch_attitudes(yaw_d, self.surface_normal()), plan_omega)
             keep = keep[:, None]
             r_d = np.where(perch[:, None, None], r_p, r_d)
             omega_d = np.where(perch[:, None], perch_omega, omega_d)

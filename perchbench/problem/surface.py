@@ -35,17 +35,21 @@ A TOML file defines a surface (presets in ``perchbench/presets/surfaces/``)::
     heading_deg = 180.0         # direction of the normal about world z (180: along -x)
     plate_size = [0.4, 0.4]     # optional: full widths along u and v (m); a contact outside is missed
     floor_below_perch_m = 2.5   # optional: the ground's depth below the perch point (default: the launch set's)
+    [motion]                    # optional: how the surface moves (perchbench.problem.surface_motion)
+    kind = "constant_velocity"
+    velocity_mps = [0.0, 1.0, 0.0]
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
 
 from perchbench.errors import UserInputError
+from perchbench.problem.surface_motion import STATIC, SurfaceMotion, motion_from_table
 from perchbench.tomlio import get_float, get_name, get_table, get_vector, load_toml, reject_unknown
 
 PRESET_DIR = Path(__file__).parent.parent / "presets" / "surfaces"
@@ -85,6 +89,7 @@ class Surface:
         heading_deg: direction of the normal about world z (deg).
         plate_size_m: (u, v) full widths of the plate (m), or None for an unbounded plane.
         floor_below_perch_m: the ground's depth below the perch point (m), or None for the launch set's.
+        motion: how the surface moves (:mod:`perchbench.problem.surface_motion`; static by default).
     """
 
     name: str = "wall"
@@ -92,6 +97,7 @@ class Surface:
     heading_deg: float = 180.0
     plate_size_m: tuple[float, float] | None = None
     floor_below_perch_m: float | None = None
+    motion: SurfaceMotion = STATIC
 
     def __post_init__(self) -> None:
         where = f"surface '{self.name}'"
@@ -156,6 +162,11 @@ class Surface:
         return rotation_z(self.yaw_deg)
 
     @property
+    def moves(self) -> bool:
+        """True where the surface moves during a flight (its motion is not static)."""
+        return not self.motion.is_static
+
+    @property
     def is_wall_orientation(self) -> bool:
         """True for a vertical surface (incline 90 deg), of any heading."""
         return float(self.incline_deg) == 90.0
@@ -165,9 +176,12 @@ class Surface:
         return np.stack([self.tangent_v, self.tangent_u, self.normal], axis=-1)
 
     def to_dict(self) -> dict:
-        return {"name": self.name, "incline_deg": float(self.incline_deg), "heading_deg": float(self.heading_deg),
-                "plate_size": None if self.plate_size_m is None else [float(w) for w in self.plate_size_m],
-                "floor_below_perch_m": self.floor_below_perch_m}
+        out = {"name": self.name, "incline_deg": float(self.incline_deg), "heading_deg": float(self.heading_deg),
+               "plate_size": None if self.plate_size_m is None else [float(w) for w in self.plate_size_m],
+               "floor_below_perch_m": self.floor_below_perch_m}
+        if self.motion.kind != "static":  # a static surface records what it always did
+            out["motion"] = self.motion.to_dict()
+        return out
 
 
 def _turn_states(states: np.ndarray, turn: np.ndarray, point_m) -> np.ndarray:
@@ -203,7 +217,7 @@ def load_surface(name_or_path: "str | Surface" = "wall") -> Surface:
                              "or a .toml file")
     data = load_toml(path)
     where = f"surface file {path}"
-    reject_unknown(data, {"name", "surface"}, where)
+    reject_unknown(data, {"name", "surface", "motion"}, where)
     table = get_table(data, "surface", where)
     w = f"{where} [surface]"
     reject_unknown(table, {"incline_deg", "heading_deg", "plate_size", "floor_below_perch_m", "normal"}, w)
@@ -222,9 +236,13 @@ def load_surface(name_or_path: "str | Surface" = "wall") -> Surface:
     if floor is not None:
         floor = get_float(table, "floor_below_perch_m", w)
     try:
-        return Surface(get_name(data, "name", where, path.stem), incline, heading, plate, floor)
+        surface = Surface(get_name(data, "name", where, path.stem), incline, heading, plate, floor)
     except UserInputError as err:
         raise UserInputError(f"{where}: {err}") from None
+    if "motion" in data:
+        motion = motion_from_table(get_table(data, "motion", where), f"{where} [motion]", path.parent, surface.normal)
+        surface = replace(surface, motion=motion)
+    return surface
 
 
 def _angles_of_normal(normal, where: str) -> tuple[float, float]:

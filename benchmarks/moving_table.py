@@ -1,0 +1,90 @@
+"""Success against surface motion, one-shot and replanned, from the results folders of moving-surface runs.
+
+    for s in benchmarks/surfaces/drift-*.toml moving-1mps moving-3mps heave-deck truck-lid; do
+        name=$(basename $s .toml)
+        perchbench compare --planners minsnap,collocation,rl --trackers se3,pd-geometric --surface $s \\
+            --n 200 --seed 11 --workers 2 --out runs/moving/once/$name
+        perchbench compare --planners minsnap,collocation,rl --trackers se3,pd-geometric --surface $s \\
+            --n 200 --seed 11 --workers 2 --replan 10 --settings benchmarks/settings/replan_moving.toml \\
+            --out runs/moving/replan10/$name
+    done
+    python benchmarks/moving_table.py runs/moving/*/* --save docs/results/moving/results.csv
+    python benchmarks/moving_table.py docs/results/moving/results.csv
+
+prints two Markdown tables, one column per surface (in the order first seen): perched per planner x
+tracker x replanning (``once``: the launch plan flown to the end; ``replan HZ``: replanned at HZ), then
+the perched flights' median contact error (cm) and median relative normal speed (m/s).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import perchbench
+
+COLUMNS = ["replanning", "surface", "planner", "tracker", "scenario", "launch", "success", "reason",
+           "surface_speed_mps", "contact_error_cm", "rel_normal_speed_mps", "plan_time_ms"]
+"""The columns the tables read (what ``--save`` keeps)."""
+
+
+def _replanning(folder: Path) -> str:
+    config = json.loads((folder / "config.json").read_text(encoding="utf-8"))
+    hz = float(((config.get("replanning") or {}).get("hz")) or 0.0)
+    return "once" if hz == 0 else f"replan {hz:g}"
+
+
+def rows(paths: list[Path]):
+    """The results of results folders (tagged with their replanning rate), or of a CSV that ``--save`` wrote."""
+    import pandas as pd
+
+    if len(paths) == 1 and paths[0].suffix == ".csv":
+        return pd.read_csv(paths[0])
+    frames = []
+    for folder in paths:
+        df = perchbench.load(folder)
+        df.insert(0, "replanning", _replanning(folder))
+        frames.append(df[COLUMNS])
+    return pd.concat(frames, ignore_index=True)
+
+
+def table(df) -> str:
+    """The two Markdown tables of the module docstring."""
+    surfaces = list(dict.fromkeys(df["surface"]))
+    head = " | ".join(surfaces)
+    keys = ["planner", "tracker", "replanning"]
+    out = [f"| planner | tracker | replanning | {head} |", "|---|---|---|" + "---|" * len(surfaces)]
+    for key, g in df.groupby(keys):
+        cells = []
+        for s in surfaces:
+            c = g[g["surface"] == s]
+            cells.append(f"{int(c['success'].sum())}/{len(c)}" if len(c) else "")
+        out.append(f"| {' | '.join(key)} | {' | '.join(cells)} |")
+    out += ["", f"| planner | tracker | replanning | {head} |", "|---|---|---|" + "---|" * len(surfaces)]
+    for key, g in df[df["success"]].groupby(keys):
+        cells = []
+        for s in surfaces:
+            c = g[g["surface"] == s]
+            cells.append("-" if not len(c) else
+                         f"{c['contact_error_cm'].median():.2f} cm, {c['rel_normal_speed_mps'].median():.2f} m/s")
+        out.append(f"| {' | '.join(key)} | {' | '.join(cells)} |")
+    return "\n".join(out) + "\n"
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("paths", nargs="+", type=Path, help="results folders, or one CSV written by --save")
+    parser.add_argument("--save", type=Path, default=None, help="write the rows the tables read to this CSV")
+    args = parser.parse_args(argv)
+    df = rows(args.paths)
+    if args.save is not None:
+        args.save.parent.mkdir(parents=True, exist_ok=True)
+        df.to_csv(args.save, index=False)
+    sys.stdout.write(table(df))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
