@@ -457,14 +457,18 @@ def _animate(args) -> int:
     from perchbench.problem.surface import Surface, load_surface
     config = read_config(args.dir / "config.json", required=False)
     point = config.get("launch_set", {}).get("target", {}).get("point", [0.0, 0.0, 0.0])
+    stored = config.get("surface") or {}
+    given = (config.get("spec") or {}).get("surface")
     if args.surface is not None:
         surface = load_surface(args.surface)
+    elif "motion" in stored and isinstance(given, str):  # a moving surface: its file, for the motion
+        surface = load_surface(given)
     else:
-        stored = config.get("surface") or {}
         plate = stored.get("plate_size")
         surface = Surface(str(stored.get("name", "wall")), float(stored.get("incline_deg", 90.0)),
                           float(stored.get("heading_deg", 180.0)), None if plate is None else tuple(plate))
-    print(f"animation: {animate(flight, out, point=tuple(point), surface=surface)}")
+    seed = int(config.get("seed", 0) or 0)
+    print(f"animation: {animate(flight, out, point=tuple(point), surface=surface, seed=seed, launch=args.launch)}")
     return 0
 
 

@@ -73,6 +73,11 @@ class MinSnapSettings:
     normal_speed_mps: float = setting(POSITIVE)
     horizontal_decel_mps2: float = setting(NON_NEGATIVE)
     overhang_doubling_deg: float = setting(POSITIVE)
+    thrust_turn: bool = setting()
+    thrust_turn_min_weight: float = setting(Range(0.0, 1.0))
+    thrust_turn_start: float = setting(Range(0.0, 1.0, high_open=True))
+    overhang_segments: int = setting(Range(0, None))
+    overhang_body_rate_max_radps: float = setting(POSITIVE)
     terminal_jerk_zero: bool = setting()
     segments: int = setting(Range(1, None))
     segment_fractions: list[float] = setting()
@@ -148,6 +153,8 @@ class MinSnapPlanner(Planner):
     def __init__(self, vehicle: Vehicle, target: Target, config: dict | None = None):
         super().__init__(vehicle, target, config)
         cap = float(self.config["body_rate_max_radps"])
+        if self._thrust_turn:
+            cap = float(self.config["overhang_body_rate_max_radps"])
         if cap < vehicle.body_rate_max_radps:
             # plans are checked against the tighter of the vehicle's limit and this cap
             self.vehicle = dataclasses.replace(vehicle, body_rate_max_radps=cap)
@@ -168,6 +175,8 @@ class MinSnapPlanner(Planner):
             bad("duration_max_s", f"> duration_min_s = {c['duration_min_s']}")
         segments = int(c["segments"])
         fractions = c["segment_fractions"]
+        if self._thrust_turn and int(c["overhang_segments"]) > 0:  # the layout past the vertical
+            segments, fractions = int(c["overhang_segments"]), []
         if len(fractions) == 0:
             w = np.full(segments, 1.0 / segments)
         else:
@@ -194,6 +203,9 @@ class MinSnapPlanner(Planner):
             eps_abs=float(c["osqp_eps_abs"]), eps_rel=float(c["osqp_eps_rel"]), max_iter=int(c["osqp_max_iter"]),
             polish=bool(c["osqp_polish"]), check_termination=int(c["osqp_check_termination"]),
             solver=str(c["qp_solver"]),
+            thrust_turn=self._thrust_turn, incline_rad=math.radians(float(self.target.surface.incline_deg)),
+            heading_axis=self._heading_axis(), thrust_turn_min_mps2=float(c["thrust_turn_min_weight"]) * self.vehicle.gravity_mps2,
+            gravity_mps2=self.vehicle.gravity_mps2, thrust_turn_start=float(c["thrust_turn_start"]),
         ))
         v = self.vehicle
         self._limits = FeasibilityLimits.from_vehicle(v, float(c["feasibility_margin"]), float(c["feasibility_dt_s"]))
@@ -211,6 +223,32 @@ class MinSnapPlanner(Planner):
         ))
         self._ready = True
 
+    @property
+    def _past_vertical(self) -> bool:
+        """Whether the surface's normal points below the horizontal (incline > 90 deg)."""
+        return float(self.target.surface.incline_deg) > 90.0
+
+    @property
+    def _thrust_turn(self) -> bool:
+        """Whether the thrust-turn rows are in the QP: with ``thrust_turn``, past a vertical surface where
+        the grown end thrust is beyond the motors (:attr:`perch_thrust_mps2`)."""
+        return bool(self.config["thrust_turn"]) and self._past_vertical and self._grown_thrust_mps2() is None
+
+    def _grown_thrust_mps2(self) -> float | None:
+        """The end thrust grown past a vertical surface, or None where the motors (less the feasibility
+        margin) cannot give it."""
+        a_h = float(self.config["horizontal_decel_mps2"])
+        grown = a_h * (1.0 + (float(self.target.surface.incline_deg) - 90.0) / float(self.config["overhang_doubling_deg"]))
+        margin = float(self.config["feasibility_margin"])
+        v = self.vehicle
+        most = 4 * (v.thrust_max_n - margin * (v.thrust_max_n - v.thrust_min_n)) / v.mass_kg  # the motors' with margin
+        return grown if grown <= most else None
+
+    def _heading_axis(self) -> np.ndarray:
+        """h (3,): the horizontal direction the thrust turns through, the normal's heading."""
+        h = math.radians(float(self.target.surface.heading_deg))
+        return np.array([math.cos(h), math.sin(h), 0.0])
+
     # ---------------------------------------------------------------- boundary conditions
     def boundary_conditions(self, launch: Launch) -> tuple[np.ndarray, np.ndarray]:
         """Start (4, 3): p, v, a, j at launch; end (3, 3): p, v, a at the perch (SI units).
@@ -222,8 +260,11 @@ class MinSnapPlanner(Planner):
         the thrust must turn past the horizontal on the way, and with the wall's a_h the min-snap path
         turns it close to zero thrust (0 of 100 held-out launches plan at 120 deg): there a_h grows to
         ``a_h (1 + (i - 90) / overhang_doubling_deg)`` where the motors (less the feasibility margin) can
-        give that thrust, and stays a_h where they cannot (no plan is then found: the default vehicle at
-        150 and 180 deg).
+        give that thrust, and stays a_h where they cannot (the default vehicle at 150 and 180 deg). There,
+        with ``thrust_turn``, the QP's thrust-turn rows (:mod:`~perchbench.planners.minsnap_qp`) keep the
+        thrust within 90 deg of a direction turning from up onto the normal over the last
+        ``1 - thrust_turn_start`` of the plan, on ``overhang_segments`` segments, under the body-rate cap
+        ``overhang_body_rate_max_radps``: the turn past the horizontal is faster than a wall's pitch-up.
         """
         g = self.vehicle.gravity_mps2
         r = np.asarray(launch.rotation, float)
@@ -247,14 +288,10 @@ class MinSnapPlanner(Planner):
         """The specific thrust a_h at the perch (m/s^2): ``horizontal_decel_mps2``, grown past a vertical
         surface (:meth:`boundary_conditions`)."""
         a_h = float(self.config["horizontal_decel_mps2"])
-        past = float(self.target.surface.incline_deg) - 90.0
-        if past <= 0.0:
+        if not self._past_vertical:
             return a_h
-        grown = a_h * (1.0 + past / float(self.config["overhang_doubling_deg"]))
-        margin = float(self.config["feasibility_margin"])
-        v = self.vehicle
-        most = 4 * (v.thrust_max_n - margin * (v.thrust_max_n - v.thrust_min_n)) / v.mass_kg  # the motors' with margin
-        return grown if grown <= most else a_h
+        grown = self._grown_thrust_mps2()
+        return a_h if grown is None else grown
 
     # ---------------------------------------------------------------- pieces, by launch
     def _problem(self, start: np.ndarray, end: np.ndarray) -> _Problem:

@@ -8,7 +8,11 @@ Segment ``s`` lasts ``h_s = w_s T`` (fractions ``w_s`` summing to 1) and is writ
 * boundary rows: ``w^-k d^k p/dv^k = T^k d^k p/dt^k`` (the right-hand side is the only place T enters);
 * continuity rows (C^6): ``w_s^-k p_s^(k)(1) - w_(s+1)^-k p_(s+1)^(k)(0) = 0``, k = 0..6;
 * inequality rows: the surface ``-n . p(v_i) <= -n . p*`` (on the wall ``x(v_i) <= x_wall``) and
-  ``z(v_i) >= floor_z + clearance`` at sample times.
+  ``z(v_i) >= floor_z + clearance`` at sample times; past a vertical surface, optionally the thrust turn
+  ``w(u_i) . (a(u_i) + g e_z) >= f_min`` with ``w(u) = cos(i u) e_z + sin(i u) h`` turning from up onto
+  the normal over the plan (``h`` the normal's horizontal heading, ``i`` the incline): the thrust never
+  passes near zero on its way past the horizontal. In normalised time the row is
+  ``w . w_s^-2 d^2p/dv^2 >= T^2 (f_min - g w_z)``: its bound is the only one that depends on T.
 
 So P and A do not depend on T: :class:`MinSnapQP` builds the OSQP problem once and every solve only
 updates ``l`` and ``u`` (and warm-starts). The equality-constrained optimum is linear in the right-hand
@@ -199,6 +203,12 @@ class QPSettings:
     polish: bool
     check_termination: int
     solver: str = "daqp"
+    thrust_turn: bool = False
+    incline_rad: float = 0.0
+    heading_axis: np.ndarray | None = None
+    thrust_turn_min_mps2: float = 0.0
+    thrust_turn_start: float = 0.0
+    gravity_mps2: float = 9.81
 
 
 @dataclass
@@ -267,7 +277,7 @@ class MinSnapQP:
         a_eq /= row_scale[:, None]
         # inequality rows at interior sample times (normalised), end excluded
         ns = settings.samples_per_segment
-        g_rows, g_lo, g_hi = [], [], []
+        g_rows, g_lo, g_hi, g_lo_t2 = [], [], [], []
         for u in np.arange(1, ns * S) / (ns * S):
             s = min(int(np.searchsorted(layout.knots, u, side="right")) - 1, S - 1)
             v = (u - layout.knots[s]) / w[s]
@@ -279,14 +289,25 @@ class MinSnapQP:
                     r[col(s, axis):col(s, axis) + n1] = derivative_row(v, 0) * into[axis]
                     term = into[axis] * float(settings.surface_point_m[axis])
                     bound = term if bound is None else bound + term
-                g_rows.append(r), g_lo.append(-_OSQP_INF), g_hi.append(bound)
+                g_rows.append(r), g_lo.append(-_OSQP_INF), g_hi.append(bound), g_lo_t2.append(0.0)
             if settings.floor:
                 r = np.zeros(n)
                 r[col(s, 2):col(s, 2) + n1] = derivative_row(v, 0)
-                g_rows.append(r), g_lo.append(settings.floor_min_z_m), g_hi.append(_OSQP_INF)
+                g_rows.append(r), g_lo.append(settings.floor_min_z_m), g_hi.append(_OSQP_INF), g_lo_t2.append(0.0)
+            if settings.thrust_turn:  # w . (a + g e_z) >= f_min, times T^2 (module docstring)
+                u0 = settings.thrust_turn_start
+                angle = settings.incline_rad * min(max((u - u0) / (1.0 - u0), 0.0), 1.0)
+                turn = math.cos(angle) * np.array([0.0, 0.0, 1.0]) + math.sin(angle) * np.asarray(settings.heading_axis, float)
+                r = np.zeros(n)
+                for axis in np.flatnonzero(np.abs(turn) > 1e-15):
+                    r[col(s, axis):col(s, axis) + n1] = derivative_row(v, 2) * w[s] ** -2 * turn[axis]
+                g_rows.append(r), g_lo.append(0.0), g_hi.append(_OSQP_INF)
+                g_lo_t2.append(settings.thrust_turn_min_mps2 - settings.gravity_mps2 * turn[2])
         g = np.array(g_rows).reshape(-1, n)
         self.P, self.A_eq, self.G = p, a_eq, g
         self.g_lo, self.g_hi = np.array(g_lo, float), np.array(g_hi, float)
+        self.g_lo_t2 = np.array(g_lo_t2, float)
+        """Per inequality row, the part of its lower bound that grows as T^2 (the thrust-turn rows')."""
         self.m_eq, self.n = m_eq, n
         self._z_map, self._sizes = self._kkt_map(p, a_eq, g, orders, src, row_scale)
         # the reduced problem of DAQP (module docstring): a basis of null(A_eq), H = N^T P N, G N
@@ -358,7 +379,7 @@ class MinSnapQP:
         coef = pw @ prob.coef_pow
         if prob.ineq_pow.shape[1]:
             gc = pw @ prob.ineq_pow
-            inactive = np.all((gc >= self.g_lo) & (gc <= self.g_hi), axis=1)
+            inactive = np.all((gc >= self.g_lo + pw[:, 2:3] * self.g_lo_t2) & (gc <= self.g_hi), axis=1)
         else:
             inactive = np.ones(len(pw), bool)
         return coef, inactive
@@ -380,7 +401,7 @@ class MinSnapQP:
         """DAQP on the null space of the equality rows (module docstring), from the closed form
         ``closed`` (n,) at ``duration``: (coefficients or None where infeasible, status, iterations)."""
         gc = self.G @ closed
-        lower = np.where(self.g_lo <= -_OSQP_INF, -_OSQP_INF, self.g_lo - gc)
+        lower = np.where(self.g_lo <= -_OSQP_INF, -_OSQP_INF, self.g_lo + duration * duration * self.g_lo_t2 - gc)
         upper = np.where(self.g_hi >= _OSQP_INF, _OSQP_INF, self.g_hi - gc)
         xi, _, flag, info = daqp.solve(self._h_null, np.zeros(len(self._h_null)), self._g_null, upper, lower,
                                        None, primal_tol=1e-12)
@@ -405,6 +426,7 @@ class MinSnapQP:
         l, u = self._l.copy(), self._u.copy()
         l[:m_eq] = b
         u[:m_eq] = b
+        l[m_eq:] = np.where(self.g_lo <= -_OSQP_INF, -_OSQP_INF, self.g_lo + duration * duration * self.g_lo_t2)
         self._osqp.update(l=l, u=u)
         self._osqp.update_settings(rho=self._rho0)
         if warm is not None:

@@ -37,15 +37,23 @@ def find_flight(out_dir: Path, launch: int, planner: str | None = None, tracker:
 
 
 def animate(flight_csv: Path, out_gif: Path, fps: int = 20, max_frames: int = 90, point=(0.0, 0.0, 0.0),
-            surface: Surface = WALL) -> Path:
+            surface: Surface = WALL, seed: int = 0, launch: int = 0) -> Path:
     """Write ``out_gif``: the flight of ``flight_csv`` in real time where it has at most ``max_frames``
     frames at ``fps``, faster otherwise, with the perch ``surface`` through ``point`` (its plate, or a
-    square of the view's size); returns the path."""
+    square of the view's size); a moving surface is drawn where it is at each frame (its motion that
+    ``launch`` of a run of ``seed`` flew); returns the path."""
     f = read_flight(flight_csv)
     t = f["t"]
     frames = np.unique(np.linspace(0, len(t) - 1, min(max_frames, max(2, int(t[-1] * fps) + 1))).astype(int))
     pos = np.stack([f["x"], f["y"], f["z"]], axis=1)
     ref = np.stack([f["ref_x"], f["ref_y"], f["ref_z"]], axis=1)
+    point = np.asarray(point, dtype=float)
+    track = None
+    if surface.moves:
+        from perchbench.problem.surface_track import SurfaceTrack
+
+        track = SurfaceTrack.of_launches(surface, point, [launch], seed)
+        travelled = np.concatenate([track.one(0, float(tk)).point_m for tk in (t[0], t[-1])])
     rot = from_quaternion(np.stack([f["qw"], f["qx"], f["qy"], f["qz"]], axis=1))
     d = ARM_M / np.sqrt(2.0)
     rotors = np.array([[-d, -d, 0], [d, d, 0], [-d, d, 0], [d, -d, 0]])
@@ -56,8 +64,8 @@ def animate(flight_csv: Path, out_gif: Path, fps: int = 20, max_frames: int = 90
     ax = fig.add_subplot(projection="3d")
     lo = np.minimum(pos.min(0), ref.min(0)) - 0.25
     hi = np.maximum(pos.max(0), ref.max(0)) + 0.25
-    point = np.asarray(point, dtype=float)
-    lo, hi = np.minimum(lo, point - 0.1), np.maximum(hi, point + 0.1)
+    for q in ([point] if track is None else travelled):
+        lo, hi = np.minimum(lo, q - 0.1), np.maximum(hi, q + 0.1)
     span = (hi - lo).max()
     centre = (hi + lo) / 2
     ax.set_xlim(centre[0] - span / 2, centre[0] + span / 2)
@@ -65,10 +73,14 @@ def animate(flight_csv: Path, out_gif: Path, fps: int = 20, max_frames: int = 90
     ax.set_zlim(centre[2] - span / 2, centre[2] + span / 2)
     half = np.array(surface.plate_size_m) / 2 if surface.plate_size_m is not None else np.full(2, span / 2)
     su, sv = np.meshgrid(np.linspace(-half[0], half[0], 2), np.linspace(-half[1], half[1], 2))
-    plane = point + su[..., None] * surface.tangent_u + sv[..., None] * surface.tangent_v
-    ax.plot_surface(plane[..., 0], plane[..., 1], plane[..., 2], alpha=0.2, color="gray")
+
+    def draw_surface(at: np.ndarray, frame: np.ndarray) -> list:
+        plane = at + su[..., None] * frame[:, 1] + sv[..., None] * frame[:, 2]
+        return [ax.plot_surface(plane[..., 0], plane[..., 1], plane[..., 2], alpha=0.2, color="gray"),
+                ax.scatter([at[0]], [at[1]], [at[2]], marker="*", s=80, color="red")]
+
+    drawn = draw_surface(point, surface.frame)
     ax.plot(ref[:, 0], ref[:, 1], ref[:, 2], "--", lw=0.8, color="tab:gray", label="plan")
-    ax.scatter([point[0]], [point[1]], [point[2]], marker="*", s=80, color="red")
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
     ax.set_zlabel("z (m)")
@@ -81,6 +93,11 @@ def animate(flight_csv: Path, out_gif: Path, fps: int = 20, max_frames: int = 90
 
     def draw(k: int):
         p, r = pos[k], rot[k]
+        if track is not None:  # the surface where it is now
+            pose = track.one(0, float(t[k]))
+            for artist in drawn:
+                artist.remove()
+            drawn[:] = draw_surface(pose.point_m[0], pose.frame[0])
         flown.set_data_3d(pos[:k + 1, 0], pos[:k + 1, 1], pos[:k + 1, 2])
         for i, line in enumerate(axes_lines):  # body x, y, z (thrust) axes
             tip = p + 0.25 * r[:, i]

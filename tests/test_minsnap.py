@@ -542,3 +542,52 @@ def test_daqp_solves_what_osqp_calls_infeasible_and_detects_infeasibility(vehicl
     p._qp.g_lo[floor_row], p._qp.g_hi[floor_row] = 5.0, 4.0
     x, status, _ = p._qp.solve(prob, 2.0)
     assert x is None and status is SolveStatus.INFEASIBLE
+
+
+def _overhang(incline: float):
+    from perchbench.problem.surface import Surface
+    return load_launch_set("paper").on_surface(Surface(f"overhang-{incline:g}", incline, 180.0, floor_below_perch_m=2.5))
+
+
+def test_past_the_vertical_the_thrust_turn_rows_hold_on_every_plan_and_its_end_is_the_perch():
+    """On an overhang of 150 deg the grown end thrust is beyond the default vehicle's motors, so the QP
+    carries the thrust-turn rows: at every constraint sample the thrust lies f_min or more along the
+    turning direction w(u), on two segments, and the plan ends at the perch with its thrust on the normal."""
+    v = load_vehicle("default")
+    ls = _overhang(150.0)
+    planner = MinSnapPlanner(v, ls.target)
+    assert planner._thrust_turn and planner.layout.segments == 2 and planner.vehicle.body_rate_max_radps == 12.0
+    assert not MinSnapPlanner(v, _overhang(120.0).target)._thrust_turn  # 120 deg: the grown end thrust
+    c = planner.config
+    n, h = ls.target.normal, np.array([-1.0, 0.0, 0.0])
+    for launch in ls.generate(4, 13):
+        plan = planner.plan(launch)
+        samples = c["constraint_samples_per_segment"] * planner.layout.segments
+        u = np.arange(1, samples) / samples
+        angle = math.radians(150.0) * np.clip((u - c["thrust_turn_start"]) / (1 - c["thrust_turn_start"]), 0, 1)
+        w = np.cos(angle)[:, None] * [0.0, 0.0, 1.0] + np.sin(angle)[:, None] * h
+        f = plan.sample(u * plan.duration).acceleration_mps2 + [0.0, 0.0, v.gravity_mps2]
+        assert np.all(np.einsum("ki,ki->k", f, w) >= c["thrust_turn_min_weight"] * v.gravity_mps2 - 1e-6)
+        end = plan.sample(np.array([plan.duration]))
+        assert np.allclose(end.position_m[0], ls.target.point_m, atol=1e-6)
+        thrust = end.acceleration_mps2[0] + [0.0, 0.0, v.gravity_mps2]
+        assert np.allclose(thrust / np.linalg.norm(thrust), n, atol=1e-6)
+        assert check_feasibility(plan, planner.vehicle, c["feasibility_margin"]).feasible
+
+
+def test_the_thrust_turn_qp_has_one_optimum_with_daqp_and_osqp():
+    """The rows' bounds grow as T^2: both solvers take them at the solve's duration and agree."""
+    v = load_vehicle("default")
+    ls = _overhang(150.0)
+    daqp_p = MinSnapPlanner(v, ls.target, {"qp_solver": "daqp"})
+    osqp_p = MinSnapPlanner(v, ls.target, {"qp_solver": "osqp", "osqp_eps_abs": 1e-7, "osqp_eps_rel": 1e-7,
+                                           "osqp_max_iter": 400000})
+    daqp_p.setup(), osqp_p.setup()
+    for launch in ls.generate(3, 13):
+        plan = daqp_p.plan(launch)
+        prob = daqp_p._problem(*daqp_p.boundary_conditions(launch))
+        x_d, status, _ = daqp_p._qp.solve(prob, plan.duration)
+        x_o, _ = osqp_p._qp.osqp_solve(osqp_p._problem(*osqp_p.boundary_conditions(launch)), plan.duration, None)
+        cost = lambda x: float(x @ daqp_p._qp.P @ x)  # noqa: E731
+        assert status.value == "solved" and cost(x_o) == pytest.approx(cost(x_d), rel=1e-4)
+        assert cost(x_d) <= cost(x_o) * (1 + 1e-9)  # DAQP's exact optimum is the lower

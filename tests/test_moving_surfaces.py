@@ -175,3 +175,25 @@ def test_what_cannot_fly_a_moving_surface_is_refused_in_one_line(extra, needle, 
     err = capsys.readouterr().err.strip()
     assert needle in err and len(err.splitlines()) == 1
     assert not (tmp_path / "o").exists()
+
+
+def test_animate_draws_a_moving_surface_where_it_is_at_each_frame(tmp_path, monkeypatch):
+    from perchbench.problem import surface_track
+
+    out = tmp_path / "run"
+    assert main(["compare", "--planners", "minsnap", "--trackers", "se3", "--n", "1", "--surface", "moving-3mps",
+                 "--out", str(out)]) == 0
+    points = []
+
+    original = surface_track.SurfaceTrack.one
+
+    def spy(self, i, t_s):
+        pose = original(self, i, t_s)
+        points.append(pose.point_m[0].copy())
+        return pose
+
+    monkeypatch.setattr(surface_track.SurfaceTrack, "one", spy)
+    assert main(["animate", str(out), "--launch", "0"]) == 0
+    assert (out / "animation-minsnap-se3-nominal-0.gif").exists()
+    ys = np.array(points)[:, 1]
+    assert ys.max() - ys.min() > 3.0 and np.allclose(np.array(points)[:, [0, 2]], 0.0)  # 3 m/s along +y

@@ -46,7 +46,8 @@ def _turned(launch: Launch, r: np.ndarray) -> Launch:
                   launch.body_rate_radps.copy())
 
 
-TURNED_CASES = [(planner, surface, tracker) for planner, surface in (("minsnap", "incline-60"), ("collocation", "incline-60"),
+TURNED_CASES = [(planner, surface, tracker) for planner, surface in (("minsnap", "incline-60"), ("minsnap", "overhang-150"),
+                                                                    ("collocation", "incline-60"),
                                                                     ("rl", "incline-60"), ("rl", "wall"))
                 for tracker in ("pd-geometric", "se3") + (("policy",) if planner == "rl" else ())]
 """Every planner with pd-geometric and se3, and rl with the policy tracker (which flies with rl only)."""
@@ -70,7 +71,8 @@ def test_a_surface_and_its_launches_turned_about_z_fly_the_same_flights_turned(p
 
     base_surface = load_surface(surface)
     base = load_launch_set("paper").on_surface(base_surface)
-    turned = load_launch_set("paper").on_surface(Surface(f"{surface}-turned", base_surface.incline_deg, 217.0))
+    turned = load_launch_set("paper").on_surface(Surface(f"{surface}-turned", base_surface.incline_deg, 217.0,
+                                                         floor_below_perch_m=base_surface.floor_below_perch_m))
     r = rotation_z(37.0)
     launches = base.generate(3, 4)
     flights = []
