@@ -1,17 +1,17 @@
 """Success against surface motion, one-shot and replanned, from the results folders of moving-surface runs.
 
-    for s in benchmarks/surfaces/drift-*.toml moving-1mps moving-3mps heave-deck truck-lid; do
+    for s in wall benchmarks/surfaces/drift-*.toml moving-1mps moving-3mps heave-deck truck-lid; do
         name=$(basename $s .toml)
-        perchbench compare --planners minsnap,collocation,rl --trackers se3,pd-geometric --surface $s \\
+        perchbench compare --planners minsnap,collocation,rl --trackers se3,pd-geometric --surface $s \
             --n 200 --seed 11 --workers 2 --out runs/moving/once/$name
-        perchbench compare --planners minsnap,collocation,rl --trackers se3,pd-geometric --surface $s \\
-            --n 200 --seed 11 --workers 2 --replan 10 --settings benchmarks/settings/replan_moving.toml \\
+        perchbench compare --planners minsnap,collocation,rl --trackers se3 --surface $s \
+            --n 100 --seed 11 --workers 2 --replan 10 --settings benchmarks/settings/replan_moving.toml \
             --out runs/moving/replan10/$name
     done
     python benchmarks/moving_table.py runs/moving/*/* --save docs/results/moving/results.csv
     python benchmarks/moving_table.py docs/results/moving/results.csv
 
-prints two Markdown tables, one column per surface (in the order first seen): perched per planner x
+prints two Markdown tables, one column per surface (by median surface speed at contact): perched per planner x
 tracker x replanning (``once``: the launch plan flown to the end; ``replan HZ``: replanned at HZ), then
 the perched flights' median contact error (cm) and median relative normal speed (m/s).
 """
@@ -52,7 +52,8 @@ def rows(paths: list[Path]):
 
 def table(df) -> str:
     """The two Markdown tables of the module docstring."""
-    surfaces = list(dict.fromkeys(df["surface"]))
+    speed = df.groupby("surface")["surface_speed_mps"].median().fillna(0.0)
+    surfaces = sorted(dict.fromkeys(df["surface"]), key=lambda s: (round(float(speed.get(s, 0.0)), 3), s))
     head = " | ".join(surfaces)
     keys = ["planner", "tracker", "replanning"]
     out = [f"| planner | tracker | replanning | {head} |", "|---|---|---|" + "---|" * len(surfaces)]

@@ -521,14 +521,15 @@ def _main(parser: argparse.ArgumentParser, args) -> int:
             from perchbench.problem.launches import launch_set_presets
             from perchbench.registry import planner_names, tracker_names
             from perchbench.problem.scenario import scenario_presets
-            from perchbench.problem.surface import surface_presets
+            from perchbench.problem.surface import load_surface, surface_presets
             from perchbench.problem.vehicle import vehicle_presets
             print("planners:   " + ", ".join(planner_names()))
             print("trackers:   " + ", ".join(tracker_names()))
             print("scenarios:  " + ", ".join(scenario_presets()))
             print("vehicles:   " + ", ".join(vehicle_presets()))
             print("launch sets: " + ", ".join(launch_set_presets()))
-            print("surfaces:   " + ", ".join(surface_presets()))
+            moving = {name for name in surface_presets() if load_surface(name).moves}
+            print("surfaces:   " + ", ".join(f"{name} (moving)" if name in moving else name for name in surface_presets()))
             from perchbench.sweep import SWEEP_PARAMS
             print("sweep --param (plant): " + ", ".join(SWEEP_PARAMS))
             print("sweep --param (settings): SCOPE.KEY, any numeric setting of a planner or tracker of the run "

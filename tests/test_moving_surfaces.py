@@ -68,6 +68,9 @@ def test_a_random_direction_is_drawn_per_launch_at_the_speed_and_never_moves_wit
     m = SurfaceMotion("constant_velocity", speed_mps=2.0, direction="random")
     a, b = m.resolve(7, 3), m.resolve(7, 4)
     assert math.isclose(np.linalg.norm(a.velocity_mps), 2.0) and a.velocity_mps != b.velocity_mps
+    assert a.velocity_mps[2] == 0.0  # horizontal
+    angles = [math.atan2(*m.resolve(7, i).velocity_mps[1::-1]) for i in range(400)]
+    assert np.histogram(angles, bins=4, range=(-math.pi, math.pi))[0].min() > 70  # round the circle
     assert a == m.resolve(7, 3) and a != m.resolve(8, 3)
     track = SurfaceTrack.of_launches(dataclasses.replace(load_surface("wall"), motion=m), np.zeros(3), [4, 3], 7)
     assert np.allclose(track.at(1.0).velocity_mps, [b.velocity_mps, a.velocity_mps])
@@ -142,7 +145,7 @@ def test_moving_runs_with_replanning_are_identical_across_workers_and_batches(tm
                                                                     "replan_ms_max", "replan_overruns"])
             .sort_values("launch").reset_index(drop=True) for f in ("a", "b"))
     pd.testing.assert_frame_equal(a, b)
-    assert a.replans.sum() > 0 and a.success.sum() >= 4  # a wall moving down can take the vehicle to the floor
+    assert a.replans.sum() > 0 and a.success.all()
     assert (a.surface_speed_mps - 1.0).abs().max() < 1e-12
 
 
@@ -197,3 +200,25 @@ def test_animate_draws_a_moving_surface_where_it_is_at_each_frame(tmp_path, monk
     assert (out / "animation-minsnap-se3-nominal-0.gif").exists()
     ys = np.array(points)[:, 1]
     assert ys.max() - ys.min() > 3.0 and np.allclose(np.array(points)[:, [0, 2]], 0.0)  # 3 m/s along +y
+
+
+def test_a_moving_run_killed_half_way_resumes_to_the_rows_of_one_uninterrupted_run(tmp_path):
+    import sys
+
+    from run_helpers import kill_after_lines
+
+    mover = _surface_file(tmp_path, 'kind = "oscillating"\nheave_m = 0.1\nheave_hz = 0.5\nrock_deg = 3.0\nrock_hz = 0.5',
+                          incline=60.0)
+    args = ["compare", "--planners", "minsnap", "--trackers", "se3", "--n", "8", "--seed", "6", "--surface", str(mover),
+            "--replan", "10", "--settings", str(Path(__file__).parents[1] / "benchmarks" / "settings" / "replan_moving.toml"),
+            "--quiet", "--batch-size", "2"]
+    assert main(args + ["--workers", "1", "--out", str(tmp_path / "whole")]) == 0
+    out = tmp_path / "cut"
+    kill_after_lines([sys.executable, "-m", "perchbench.cli", *args, "--workers", "1", "--out", str(out)],
+                     out / "results.csv", 3, timeout_s=120)
+    assert 0 < len(pd.read_csv(out / "results.csv")) < 8, "the run must have been killed half way"
+    assert main(["compare", "--resume", str(out), "--quiet", "--workers", "2"]) == 0
+    timing = ["plan_time_ms", "plan_cpu_ms", "replan_ms_median", "replan_ms_max", "replan_overruns"]
+    a, b = (pd.read_csv(f / "results.csv").drop(columns=timing).sort_values("launch").reset_index(drop=True)
+            for f in (tmp_path / "whole", out))
+    pd.testing.assert_frame_equal(a, b)

@@ -17,7 +17,7 @@ therefore
 * evaluated on numpy arrays, one array per component, for a batch (:mod:`perchbench.model.numpy_backend`);
 * evaluated on CasADi symbols, giving the optimiser's model (:mod:`perchbench.model.casadi_backend`).
 
-A new model term (drag, a motor model, a moving surface) goes here, in :func:`state_derivative` and the
+A new model term (drag, a motor model) goes here, in :func:`state_derivative` and the
 function it needs; the backends pick it up without edits.
 
 Conventions: ``x`` is the flat state of :data:`perchbench.model.state.STATE_LAYOUT` (22 components: p,

@@ -11,9 +11,10 @@ Models (the ``[motion]`` table of a surface file, ``perchbench/presets/surfaces/
 
 * ``static`` (the default): ``d = 0, Q = I``; every static surface flies the code path of a fixed plane.
 * ``constant_velocity``: ``d(t) = w t`` with ``velocity_mps = [wx, wy, wz]`` (world), or with
-  ``speed_mps = S`` and ``direction = "random"``: a direction drawn per launch, uniform on the unit
-  sphere, from a stream of its own keyed by the run seed and the launch index (so a flight's surface
-  does not depend on its batch or on the scenario).
+  ``speed_mps = S`` and ``direction = "random"``: a horizontal direction drawn per launch, uniform on the
+  circle (on a wall: along its horizontal in-plane axis and along its normal alike; a vertical drift
+  would take the perch point to the ground within a plan), from a stream of its own keyed by the run
+  seed and the launch index (so a flight's surface does not depend on its batch or on the scenario).
 * ``oscillating``: ``d(t) = A_h sin(2 pi f_h t) e_z + A_s sin(2 pi f_s t) u`` (heave along world up,
   sway along the surface's horizontal in-plane axis u) and ``Q(t)`` the rotation by
   ``A_r sin(2 pi f_r t)`` about u (rocking: the normal tips in its vertical plane); keys ``heave_m,
@@ -60,7 +61,7 @@ class SurfaceMotion:
         kind: one of :data:`MOTION_KINDS`.
         velocity_mps: ``constant_velocity``: the world velocity (3,) (m/s), when ``direction`` is ``fixed``.
         speed_mps: ``constant_velocity`` with ``direction = "random"``: the speed (m/s).
-        direction: ``"fixed"`` (``velocity_mps``) or ``"random"`` (drawn per launch, :meth:`resolve`).
+        direction: ``"fixed"`` (``velocity_mps``) or ``"random"`` (horizontal, drawn per launch, :meth:`resolve`).
         heave_m, heave_hz, sway_m, sway_hz, rock_deg, rock_hz: ``oscillating``'s amplitudes and frequencies.
         samples: ``trajectory``: rows ``(t, x, y, z, nx, ny, nz)`` with unit normals; file: its name.
     """
@@ -95,9 +96,9 @@ class SurfaceMotion:
         if self.kind != "constant_velocity" or self.direction != "random":
             return self
         rng = np.random.Generator(np.random.PCG64([int(seed), int(launch_index), zlib.crc32(b"surface-motion")]))
-        w = rng.standard_normal(3)
-        w = self.speed_mps * w / np.linalg.norm(w)
-        return replace(self, velocity_mps=(float(w[0]), float(w[1]), float(w[2])), direction="fixed")
+        angle = rng.uniform(0.0, 2.0 * math.pi)
+        return replace(self, velocity_mps=(self.speed_mps * math.cos(angle), self.speed_mps * math.sin(angle), 0.0),
+                       direction="fixed")
 
     def to_dict(self) -> dict:
         """What ``config.json`` records (and ``--resume`` checks)."""
