@@ -1,6 +1,6 @@
 """Success against surface motion, one-shot and replanned, from the results folders of moving-surface runs.
 
-    for s in wall benchmarks/surfaces/drift-*.toml moving-1mps moving-3mps heave-deck truck-lid; do
+    for s in wall benchmarks/surfaces/drift-*.toml benchmarks/surfaces/sway-wall.toml moving-1mps moving-3mps heave-deck truck-lid; do
         name=$(basename $s .toml)
         perchbench compare --planners minsnap,collocation,rl --trackers se3,pd-geometric --surface $s \
             --n 200 --seed 11 --workers 2 --out runs/moving/once/$name
@@ -8,8 +8,8 @@
             --n 100 --seed 11 --workers 2 --replan 10 --settings benchmarks/settings/replan_moving.toml \
             --out runs/moving/replan10/$name
     done
-    python benchmarks/moving_table.py runs/moving/*/* --save docs/results/moving/results.csv
-    python benchmarks/moving_table.py docs/results/moving/results.csv
+    python benchmarks/moving_table.py runs/moving/once/* runs/moving/replan10/* --save docs/results/moving/results.csv.gz
+    python benchmarks/moving_table.py docs/results/moving/results.csv.gz
 
 prints two Markdown tables, one column per surface (by median surface speed at contact): perched per planner x
 tracker x replanning (``once``: the launch plan flown to the end; ``replan HZ``: replanned at HZ), then
@@ -26,8 +26,8 @@ from pathlib import Path
 import perchbench
 
 COLUMNS = ["replanning", "surface", "planner", "tracker", "scenario", "launch", "success", "reason",
-           "surface_speed_mps", "contact_error_cm", "rel_normal_speed_mps", "plan_time_ms"]
-"""The columns the tables read (what ``--save`` keeps)."""
+           "surface_speed_mps", "contact_error_cm", "rel_normal_speed_mps"]
+"""The columns the tables read, and each flight's reason (what ``--save`` keeps, numbers to 5 digits)."""
 
 
 def _replanning(folder: Path) -> str:
@@ -37,10 +37,11 @@ def _replanning(folder: Path) -> str:
 
 
 def rows(paths: list[Path]):
-    """The results of results folders (tagged with their replanning rate), or of a CSV that ``--save`` wrote."""
+    """The results of results folders (tagged with their replanning rate), or of a CSV (``.csv`` or
+    ``.csv.gz``) that ``--save`` wrote."""
     import pandas as pd
 
-    if len(paths) == 1 and paths[0].suffix == ".csv":
+    if len(paths) == 1 and paths[0].name.endswith((".csv", ".csv.gz")):
         return pd.read_csv(paths[0])
     frames = []
     for folder in paths:
@@ -82,7 +83,7 @@ def main(argv=None) -> int:
     df = rows(args.paths)
     if args.save is not None:
         args.save.parent.mkdir(parents=True, exist_ok=True)
-        df.to_csv(args.save, index=False)
+        df.to_csv(args.save, index=False, float_format="%.5g")
     sys.stdout.write(table(df))
     return 0
 

@@ -27,7 +27,10 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from perchbench.problem.launches import Launch
-from perchbench.trajectory import FlatOutput, Trajectory
+from perchbench.trajectory import FlatOutput, ShiftedTrajectory, Trajectory
+
+SAME_FRAME_M = 1e-12
+"""Frames whose offsets differ by less than this (m, round-off of ``d_m - w t_m``) are the same frame."""
 
 
 @dataclass(frozen=True)
@@ -70,10 +73,15 @@ class PlanningFrame:
         return MovingFrameTrajectory(plan, self.offset_m, self.velocity_mps)
 
     def from_world(self, plan: Trajectory) -> Trajectory:
-        """A world plan in the frame (a replan's previous plan, as its planner sees it)."""
-        if isinstance(plan, MovingFrameTrajectory) and np.array_equal(plan.offset_m, self.offset_m) \
-                and np.array_equal(plan.velocity_mps, self.velocity_mps):
-            return plan.plan
+        """A world plan in the frame (a replan's previous plan, as its planner sees it). A plan made in
+        this same frame (the prediction unchanged, as on a constant-velocity surface) is handed back as
+        the planner made it, so that a planner finds its own plan there (collocation's warm start);
+        any other is carried over."""
+        inner, start = (plan.plan, plan.start_s) if isinstance(plan, ShiftedTrajectory) else (plan, None)
+        if isinstance(inner, MovingFrameTrajectory) and np.array_equal(inner.velocity_mps, self.velocity_mps):
+            own_offset = inner.offset_m - self.velocity_mps * (start or 0.0)  # the plan's frame, at flight time 0
+            if np.allclose(own_offset, self.offset_m, rtol=0.0, atol=SAME_FRAME_M):
+                return inner.plan if start is None else ShiftedTrajectory(inner.plan, start)
         return MovingFrameTrajectory(plan, 0.0 - self.offset_m, 0.0 - self.velocity_mps)
 
 

@@ -1,8 +1,10 @@
 """The docs are a guide: README.md and each page of docs/ fit a newcomer's reading (dated records live
-in docs/notes/, without a limit), every page the README lists exists, and each notes page is dated."""
+in docs/notes/, without a limit), every page the README lists exists, each notes page is dated, and the moving-surface tables of
+docs/moving.md are generated from their committed results."""
 
 from __future__ import annotations
 
+import importlib.util
 import re
 from pathlib import Path
 
@@ -31,3 +33,13 @@ def test_a_notes_page_says_it_is_a_dated_record(page):
     head = (ROOT / "docs" / "notes" / page).read_text(encoding="utf-8")[:600]
     assert re.match(r"\d{4}-\d{2}-\d{2}-", page) and page[:10] in head  # named and dated
 
+
+
+def test_the_moving_surface_tables_are_generated_from_their_committed_results():
+    spec = importlib.util.spec_from_file_location("moving_table", ROOT / "benchmarks" / "moving_table.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    made = module.table(module.rows([ROOT / "docs" / "results" / "moving" / "results.csv.gz"]))
+    text = (ROOT / "docs" / "moving.md").read_text(encoding="utf-8")
+    inside = text.split("<!-- moving-table -->\n", 1)[1].split("<!-- /moving-table -->", 1)[0]
+    assert inside == made

@@ -222,3 +222,27 @@ def test_a_moving_run_killed_half_way_resumes_to_the_rows_of_one_uninterrupted_r
     a, b = (pd.read_csv(f / "results.csv").drop(columns=timing).sort_values("launch").reset_index(drop=True)
             for f in (tmp_path / "whole", out))
     pd.testing.assert_frame_equal(a, b)
+
+
+def test_a_plan_made_in_the_same_frame_comes_back_as_the_planner_made_it():
+    """On a constant-velocity surface every replan's frame is the launch's: the planner is handed its own
+    plan (collocation finds its warm start there); in another frame the plan is carried over, exactly."""
+    from perchbench.moving_frame import MovingFrameTrajectory, PlanningFrame
+    from perchbench.trajectory import ShiftedTrajectory, SampledTrajectory
+
+    t = np.linspace(0.0, 1.0, 11)
+    own = SampledTrajectory(t, np.c_[t, t ** 2, 0 * t], np.c_[1 + 0 * t, 2 * t, 0 * t], np.c_[0 * t, 2 + 0 * t, 0 * t],
+                            np.zeros((11, 3)))
+    w = np.array([0.5, -1.0, 0.0])
+    launch_frame = PlanningFrame.of_measurement(np.zeros(3), w, 0.0)
+    t0 = 0.3
+    flown = ShiftedTrajectory(MovingFrameTrajectory(own, launch_frame.displacement_m(t0), w), t0)
+    same = PlanningFrame.of_measurement(w * 0.7, w, 0.7)  # measured later, on the same line
+    back = same.from_world(flown)
+    assert isinstance(back, ShiftedTrajectory) and back.plan is own and back.start_s == t0
+    other = PlanningFrame.of_measurement(w * 0.7 + [0.0, 0.0, 0.1], w, 0.7)
+    carried = other.from_world(flown)
+    times = np.array([0.4, 0.9, 1.2])
+    assert np.allclose(carried.sample(times).position_m,
+                       flown.sample(times).position_m - other.offset_m - times[:, None] * w, atol=1e-15)
+    assert np.allclose(back.sample(times).position_m, carried.sample(times).position_m + [0.0, 0.0, 0.1], atol=1e-12)
