@@ -144,6 +144,11 @@ class Harness:
             raise UserInputError(f"--retime {spec.retime} re-times a plan in the world, where a moving surface's perch "
                                  f"point moves with time; allowed on surface '{self.surface.name}': --retime none")
         self.scenarios = [_resolve_scenario(s) for s in spec.scenarios]
+        sensed = [s.name for s in self.scenarios if s.senses_surface_with_error]
+        if sensed and spec.retime != "none":
+            raise UserInputError(f"--retime {spec.retime} re-times a plan in the world, while scenario '{sensed[0]}' "
+                                 f"measures the surface with error (its plans aim at the estimate); allowed there: "
+                                 f"--retime none")
         names = self._scenario_names()
         if len(set(names)) != len(names):
             raise UserInputError(f"scenario names must be distinct, got {', '.join(names)}")
@@ -154,6 +159,12 @@ class Harness:
         spec = self.spec
         self.planner_classes = {p: planner_class(p) for p in spec.planners}
         self.tracker_classes = {t: tracker_class(t) for t in spec.trackers}
+        sensed = [s.name for s in self.scenarios if s.senses_surface_with_error]
+        for name, cls in self.tracker_classes.items():
+            if sensed and not getattr(cls, "follows_surface", True):
+                raise UserInputError(f"tracker '{name}' flies the fixed surface of its target only, while scenario "
+                                     f"'{sensed[0]}' measures the surface with error; use a tracker that follows "
+                                     f"the surface (pd-geometric, se3, indi) or a scenario without surface_* noise")
         known = set(spec.planners) | set(spec.trackers) | {"criteria", "simulation", "replan"}
         if spec.retime != "none":
             known.add("retime")

@@ -116,3 +116,60 @@ class MovingFrameTrajectory(Trajectory):
         out = replace(out, position_m=out.position_m + self.offset_m + t[:, None] * self.velocity_mps,
                       velocity_mps=out.velocity_mps + self.velocity_mps)
         return out.at(0) if scalar else out
+
+
+def surface_relative(plan: Trajectory) -> Trajectory:
+    """A plan as it is flown relative to the surface: a plan made in a frame (or a replan of one, in
+    flight time) is the planner's own plan, whose coordinates are the surface's at its nominal pose
+    (the frame only says where that pose was predicted to be); any other plan is returned as it is."""
+    inner, start = (plan.plan, plan.start_s) if isinstance(plan, ShiftedTrajectory) else (plan, None)
+    if isinstance(inner, MovingFrameTrajectory):
+        return inner.plan if start is None else ShiftedTrajectory(inner.plan, start)
+    return plan
+
+
+class PlanFrames:
+    """The frames a batch of flights is tracked in, and the measured state carried into them by the
+    surface as seen, so that a tracker flies each plan relative to the surface.
+
+    Flight ``i`` is tracked in the frame of its launch plan (:class:`MovingFrameTrajectory`), which
+    places the surface at ``D(t) = D_0 + w t``. Where the surface seen at ``t`` (displacement ``d_s``,
+    velocity ``w_s``) departs from that prediction by ``delta = d_s - D(t)``, ``delta' = w_s - w``, the
+    tracker is handed the vehicle at ``p - delta``, ``v - delta'`` and the surface at ``D(t)`` with the
+    seen orientation: the vehicle's position relative to the surface (and so its distance to the plane)
+    is the same, and the plan's reference ``p_F(t) + D(t)`` is flown as ``p_F(t) + d_s(t)``, relative to
+    the surface as it is seen. A replan, made in the frame of its own measurement, is handed to the
+    tracker in the launch frame (:meth:`in_frame`): its plan relative to the surface continues the one
+    before it, so the switch is no jump of the reference. On a surface that moves as predicted (a
+    constant velocity, exactly seen) ``delta`` is 0 and the plans are the planners' own.
+    """
+
+    def __init__(self, trajectories):
+        n = len(trajectories)
+        self.offset_m = np.zeros((n, 3))
+        self.velocity_mps = np.zeros((n, 3))
+        for i, plan in enumerate(trajectories):
+            inner = plan.plan if isinstance(plan, ShiftedTrajectory) else plan
+            if isinstance(inner, MovingFrameTrajectory):
+                self.offset_m[i] = inner.offset_m
+                self.velocity_mps[i] = inner.velocity_mps
+
+    def in_frame(self, i: int, plan: Trajectory) -> Trajectory:
+        """Flight ``i``'s plan ``plan`` (a replan in flight time) in the flight's tracking frame."""
+        return MovingFrameTrajectory(surface_relative(plan), self.offset_m[i], self.velocity_mps[i])
+
+    def carry(self, measured, seen, t_s: float):
+        """The measured states (a :class:`~perchbench.model.state.State` of N flights) and the seen
+        surface (:class:`~perchbench.problem.surface_track.SurfacePoses`) carried into the flights'
+        tracking frames at flight time ``t_s``: (states, poses)."""
+        from perchbench.problem.surface_track import SurfacePoses
+
+        predicted = self.offset_m + self.velocity_mps * float(t_s)
+        delta = seen.displacement_m - predicted
+        delta_v = seen.velocity_mps - self.velocity_mps
+        if not (np.any(delta) or np.any(delta_v)):
+            return measured, seen
+        out = measured.copy()
+        out.array[:, 0:3] -= delta
+        out.array[:, 3:6] -= delta_v
+        return out, SurfacePoses(seen.point_m - delta, seen.frame, predicted, self.velocity_mps.copy())

@@ -227,9 +227,13 @@ class Replanner:
         self.target = target
         self.clock = clock
 
-    def reset(self, trajectories: list[Trajectory], control_dt_s: float) -> None:
-        """Start N flights on ``trajectories`` (their launch plans, flight time = plan time)."""
+    def reset(self, trajectories: list[Trajectory], control_dt_s: float, relative_to_surface: bool = False) -> None:
+        """Start N flights on ``trajectories`` (their launch plans, flight time = plan time). With
+        ``relative_to_surface`` the trackers fly each plan relative to the surface as seen
+        (:class:`perchbench.moving_frame.PlanFrames`), so a replan on a moving or measured surface
+        starts from the state relative to the surface and continues the plan in effect as flown there."""
         n = len(trajectories)
+        self.relative_to_surface = bool(relative_to_surface)
         self.dt = float(control_dt_s)
         self.every = max(1, int(round(self.settings.period_s / self.dt)))
         """Control ticks between replan ticks."""
@@ -281,17 +285,22 @@ class Replanner:
         settings = self.settings
         previous = self.newest[i]
         t0 = self._tick_of(t + settings.nominal_latency_s()) * self.dt  # on the tick grid, where it takes over
+        record = self.records[i]
+        frame = None
+        if pose is not None:
+            from perchbench.moving_frame import MovingFrameTrajectory, PlanningFrame, surface_relative
+
+            frame = PlanningFrame.of_measurement(pose.displacement_m[0], pose.velocity_mps[0], t)
+            if self.relative_to_surface:  # the plan in effect as it is flown: relative to the surface seen
+                previous = surface_relative(previous)
+                measured = frame.state_in_frame(measured, t)
+            else:
+                previous = frame.from_world(previous)
+                measured = frame.state_in_frame(measured, t)
         if settings.start == "reference":
             state = reference_state(self.vehicle, previous, t0)
         else:
             state = predicted_state(self.vehicle, previous, measured, t, t0)
-        record = self.records[i]
-        frame = None
-        if pose is not None:
-            from perchbench.moving_frame import MovingFrameTrajectory, PlanningFrame
-
-            frame = PlanningFrame.of_measurement(pose.displacement_m[0], pose.velocity_mps[0], t)
-            state, previous = frame.state_in_frame(state, t0), frame.from_world(previous)
         c0 = self.clock()
         try:
             plan = self.plan_function(state, t0, previous)

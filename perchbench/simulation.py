@@ -26,7 +26,9 @@ time: the contact is the first step whose signed distance to the moving plane go
 the time where the distance interpolated linearly over the step reaches 0 (the surface's pose there
 recorded with the result); the trackers and the replanner are handed the surface's poses at each
 control tick (:meth:`perchbench.tracking.Tracker.observe_surface`), and ``diverged`` counts from the
-moving perch point.
+moving perch point. A scenario that measures the surface with error (its ``surface_*`` fields) flies this
+loop on any surface, static too: the trackers and the replanner see its estimate
+(:mod:`perchbench.problem.surface_sensing`), the contact is with the surface itself.
 
 With the ``se3`` tracker and no replanning the same loop runs compiled, flight by flight
 (:mod:`perchbench.compiled_flight`: the loop ~9x faster, the same flights to 1e-9);
@@ -49,6 +51,8 @@ from perchbench.reference import SharedReferences
 from perchbench.replanning import Replanner, ReplanRecord
 from perchbench.rotations import expm_so3
 from perchbench.problem.scenario import Scenario
+from perchbench.moving_frame import PlanFrames
+from perchbench.problem.surface_sensing import SurfaceSensor
 from perchbench.problem.surface_track import SurfacePoses, SurfaceTrack
 from perchbench.problem.task import Outcome, crosses_surface
 from perchbench.tracking import SensorReadings, Tracker
@@ -72,10 +76,12 @@ class SimulationConfig:
     diverge_distance_m: float = 10.0
     diverge_body_rate_radps: float = 100.0
     compiled_loop: bool = True
+    relative_to_surface: bool = True
 
     def __post_init__(self) -> None:
-        if not isinstance(self.compiled_loop, bool):
-            raise UserInputError(f"simulation: 'compiled_loop' must be true or false, got {self.compiled_loop!r:.40}")
+        for key in ("compiled_loop", "relative_to_surface"):
+            if not isinstance(getattr(self, key), bool):
+                raise UserInputError(f"simulation: '{key}' must be true or false, got {getattr(self, key)!r:.40}")
         if self.integrator not in INTEGRATORS:
             raise UserInputError(f"simulation: 'integrator' must be one of {', '.join(INTEGRATORS)}, got {self.integrator!r:.40}")
         ranges = {"plant_dt_s": (1e-6, 0.1), "timeout_after_plan_s": (0.0, 1e3), "max_time_s": (1e-3, 1e3),
@@ -237,8 +243,6 @@ def fly(tracker: Tracker, plant_vehicle: Vehicle, scenario: Scenario, target: Ta
     ratio = max(1, int(round(1.0 / (tracker.rate_hz * dt))))
     n_steps = int(np.ceil(horizon / dt))
     delay_steps = int(round(scenario.actuation_delay_s / dt))
-    if replanner is not None:
-        replanner.reset(trajectories, ratio * dt)
 
     state = initial_state(plant_vehicle, launches)
     hover = np.full((n, 4), plant_vehicle.hover_thrust_n / 4)
@@ -258,8 +262,11 @@ def fly(tracker: Tracker, plant_vehicle: Vehicle, scenario: Scenario, target: Ta
     logs = {i: {"t": [], "x": [], "u": [], "stage": [], "plan": []} for i in record}
     ref_log = {i: trajectories[i].sample(np.arange(n_steps + 1) * dt).position_m for i in record}
 
+    estimated = target.surface.moves or scenario.senses_surface_with_error
     track = (SurfaceTrack.of_launches(target.surface, target.point_m, [la.index for la in launches], seed)
-             if target.surface.moves else None)
+             if estimated else None)
+    sensor = (SurfaceSensor(track, scenario, [la.index for la in launches], seed, len(ticks), ratio * dt)
+              if scenario.senses_surface_with_error else None)
     if config.compiled_loop and track is None:
         from perchbench import compiled_flight
 
@@ -272,26 +279,33 @@ def fly(tracker: Tracker, plant_vehicle: Vehicle, scenario: Scenario, target: Ta
     command = hover.copy()
     produced = hover * scenario.thrust_scale  # the thrusts applied over the last plant step (at launch: hover)
     poses = None if track is None else track.at(0.0)
+    frames = PlanFrames(trajectories) if track is not None and config.relative_to_surface else None
+    if replanner is not None:
+        replanner.reset(trajectories, ratio * dt, relative_to_surface=frames is not None)
     for k in range(n_steps):
         t = k * dt
         if k % ratio == 0:
             tick = k // ratio
             measured = disturbance.measure(state, tick)
-            if poses is not None:
-                tracker.observe_surface(poses)
+            seen = poses if sensor is None else sensor.at(tick)  # what the vehicle sees of the surface
+            if seen is not None and not config.relative_to_surface:
+                tracker.observe_surface(seen)
             if replanner is not None:
                 # what the vehicle knows: the measured kinematics and the thrusts it last commanded
                 known = measured.array.copy()
                 known[:, 18:22] = command
-                for i, plan in replanner.update(tick, known, active, surface=poses):
+                for i, plan in replanner.update(tick, known, active, surface=seen):
                     end_time[i] = min(plan.duration + config.timeout_after_plan_s, config.max_time_s)
-                    tracker.switch_plan(i, plan, t, float(end_time[i]))
+                    tracker.switch_plan(i, plan if frames is None else frames.in_frame(i, plan), t, float(end_time[i]))
                     last_tick = min(int(np.ceil(end_time[i] / (ratio * dt))) + 1, len(ticks) - 1)
                     ref_tick[i, tick:last_tick + 1] = plan.sample(ticks[tick:last_tick + 1]).position_m
                     if i in ref_log:
                         last_step = min(int(np.ceil(end_time[i] / dt)) + 1, n_steps)
                         ref_log[i][k:last_step + 1] = plan.sample(np.arange(k, last_step + 1) * dt).position_m
                     plan_index[i] += 1
+            if frames is not None:  # the plan flown relative to the surface as seen (module docstring)
+                measured, seen_in_plan = frames.carry(measured, seen, t)
+                tracker.observe_surface(seen_in_plan)
             if sensing:
                 tracker.observe(_readings(plant_vehicle, state, produced, disturbance.accelerometer(tick),
                                           disturbance.force(state, k)))

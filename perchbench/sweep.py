@@ -52,6 +52,10 @@ SWEEP_PARAMS = {
     "wind_x_mps": "constant wind along x (m/s)",
     "wind_y_mps": "constant wind along y (m/s)",
     "wind_z_mps": "constant wind along z (m/s)",
+    "surface_position_noise_m": "surface perch-point measurement noise SD (m)",
+    "surface_velocity_noise_mps": "surface velocity measurement noise SD (m/s)",
+    "surface_attitude_noise_rad": "surface orientation measurement noise SD (rad)",
+    "surface_delay_s": "surface measurement delay (s)",
 }
 _WIND_AXIS = {"wind_x_mps": 0, "wind_y_mps": 1, "wind_z_mps": 2}
 RUN_SETTING_PARAMS = {"replan_hz": ("replan", "hz", "replans per second")}

@@ -115,13 +115,19 @@ class Tracker(ABC):
         """The readings of the tick whose :meth:`command` follows (only with ``uses_sensors``)."""
 
     surface_poses = None
-    """On a moving surface, its poses at the tick (a :class:`~perchbench.problem.surface_track.SurfacePoses`
-    of N flights, set by :meth:`observe_surface`); None on a static one."""
+    """On a moving surface, or one the scenario measures with error, its poses at the tick as the vehicle
+    estimates them (a :class:`~perchbench.problem.surface_track.SurfacePoses` of N flights, set by
+    :meth:`observe_surface`); None on a static surface seen exactly."""
+
+    follows_surface: ClassVar[bool] = True
+    """Whether the tracker flies to the surface it is handed each tick (:meth:`observe_surface`). A tracker
+    that flies the fixed plane of its target only (False) is refused on a moving surface and on a
+    scenario that measures the surface with error."""
 
     def observe_surface(self, poses) -> None:
-        """The surface of the tick whose :meth:`command` follows, on a moving surface (the simulator calls
-        it at every tick there; never on a static surface). Kept in :attr:`surface_poses`, which
-        :meth:`surface_normal` and :meth:`surface_distance_m` read."""
+        """The surface of the tick whose :meth:`command` follows, on a moving surface or one measured with
+        error (the simulator calls it at every tick there; never on a static surface seen exactly). Kept
+        in :attr:`surface_poses`, which :meth:`surface_normal` and :meth:`surface_distance_m` read."""
         self.surface_poses = poses
 
     def surface_normal(self) -> np.ndarray:

@@ -32,6 +32,8 @@ from perchbench.results import flight_filename
 from perchbench.retime import RetimeConfig, retime_toppra
 from perchbench.retime import prepare as prepare_retime
 from perchbench.problem.scenario import Scenario
+from perchbench.problem.surface_sensing import launch_estimate
+from perchbench.problem.surface_track import SurfaceTrack
 from perchbench.simulation import FlightLog, SimulationConfig, fly
 from perchbench.trajectory import Trajectory
 from perchbench.problem.vehicle import Vehicle
@@ -115,24 +117,39 @@ _PROCESS_CACHE = PlannerCache()  # one per process: what lets a worker set a pla
 
 # ----------------------------------------------------------------------------------- planning
 def plan_launches(planner, launches, vehicle: Vehicle, margin: float,
-                  retime: RetimeConfig | None = None, target: Target | None = None, seed: int = 0) -> list[PlanRecord]:
+                  retime: RetimeConfig | None = None, target: Target | None = None, seed: int = 0,
+                  scenario: Scenario | None = None) -> list[PlanRecord]:
     """Plan each launch, timing the planner call alone (wall and process CPU time); failures become
     records without a plan. With
     ``retime``, each plan is then re-parameterised for ``vehicle`` (:func:`perchbench.retime.retime_toppra`,
     timed apart as ``retime_ms``) and the feasibility check is of the retimed plan. On a moving surface
-    (``target``'s, with the run's ``seed``) each launch is planned in the frame of the surface's prediction
-    from its state at launch (:func:`planning_frame`)."""
-    moving = target is not None and target.surface.moves
-    return [_plan_one(planner, launch, vehicle, margin, retime,
-                      planning_frame(target, launch.index, seed) if moving else None) for launch in launches]
+    (``target``'s, with the run's ``seed``), or one that ``scenario`` measures with error, each launch is
+    planned in the frame of the surface's prediction from its state at launch as measured
+    (:func:`planning_frames`)."""
+    frames = (planning_frames(target, [la.index for la in launches], seed, scenario)
+              if target is not None and surface_is_estimated(target, scenario) else [None] * len(launches))
+    return [_plan_one(planner, launch, vehicle, margin, retime, frame) for launch, frame in zip(launches, frames)]
 
 
-def planning_frame(target: Target, launch_index: int, seed: int) -> PlanningFrame:
-    """The frame launch ``launch_index`` of a run of ``seed`` is planned in: the prediction of ``target``'s
-    moving surface from its state at t = 0, exactly as measured (:mod:`perchbench.moving_frame`)."""
-    surface = target.surface
-    d, w, _ = surface.motion.resolve(seed, launch_index).state([0.0], surface.tangent_u, surface.normal)
-    return PlanningFrame.of_measurement(d[0], w[0], 0.0)
+def surface_is_estimated(target: Target, scenario: Scenario | None) -> bool:
+    """Whether the planners and trackers of ``scenario`` see ``target``'s surface through a prediction
+    (it moves, or the scenario measures it with error) rather than as the fixed plane it is."""
+    return target.surface.moves or (scenario is not None and scenario.senses_surface_with_error)
+
+
+def planning_frames(target: Target, launch_indices, seed: int,
+                    scenario: Scenario | None = None) -> list[PlanningFrame]:
+    """The frames the launches of ``launch_indices`` of a run of ``seed`` are planned in: the prediction
+    of ``target``'s surface from its state at t = 0, exactly as it is or, where ``scenario`` measures the
+    surface with error, as measured (:mod:`perchbench.moving_frame`,
+    :mod:`perchbench.problem.surface_sensing`)."""
+    track = SurfaceTrack.of_launches(target.surface, target.point_m, launch_indices, seed)
+    if scenario is not None and scenario.senses_surface_with_error:
+        poses = launch_estimate(track, scenario, launch_indices, seed)
+    else:
+        poses = track.at(0.0)
+    return [PlanningFrame.of_measurement(poses.displacement_m[i], poses.velocity_mps[i], 0.0)
+            for i in range(len(launch_indices))]
 
 
 def _plan_one(planner, launch: Launch, vehicle: Vehicle, margin: float, retime: RetimeConfig | None,
@@ -225,13 +242,17 @@ def _run_task(task: Task, cache: PlannerCache | None) -> TaskResult:
     planner, build_ms = (cache or _PROCESS_CACHE).get(task)
     if task.retime is not None:
         prepare_retime()  # toppra's import is set-up, not retime time
-    plans = plan_launches(planner, task.launches, task.vehicle, task.feasibility_margin, task.retime, task.target,
-                          task.seed)
+    plans: dict[int | None, list[PlanRecord]] = {}  # None: the plans of the scenarios that see the surface exactly
     result = TaskResult([], build_ms)
     shared = SharedReferences()  # the plans' references, tabulated once for every (tracker, scenario)
     for tracker_name, scenario_index in task.combos:
-        rows, flights = _fly_plans(task, tracker_name, task.scenarios[scenario_index], scenario_index, plans,
-                                   planner, shared)
+        scenario = task.scenarios[scenario_index]
+        key = scenario_index if scenario.senses_surface_with_error else None  # its own measurement: its own plans
+        if key not in plans:
+            plans[key] = plan_launches(planner, task.launches, task.vehicle, task.feasibility_margin, task.retime,
+                                       task.target, task.seed, scenario if key is not None else None)
+        rows, flights = _fly_plans(task, tracker_name, scenario, scenario_index, plans[key], planner,
+                                   shared if key is None else None)
         result.rows += rows
         result.flights += flights
     return result

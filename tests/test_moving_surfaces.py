@@ -246,3 +246,54 @@ def test_a_plan_made_in_the_same_frame_comes_back_as_the_planner_made_it():
     assert np.allclose(carried.sample(times).position_m,
                        flown.sample(times).position_m - other.offset_m - times[:, None] * w, atol=1e-15)
     assert np.allclose(back.sample(times).position_m, carried.sample(times).position_m + [0.0, 0.0, 0.1], atol=1e-12)
+
+
+# ------------------------------------------------------------------------------ tracked relative to the surface
+def test_the_carried_state_keeps_the_vehicle_s_place_relative_to_the_surface_seen():
+    """The tracker is handed the vehicle and the surface both moved by delta = d_s - D(t): the vehicle's
+    offset from the perch point and its distance to the plane are those of the world; a replan handed
+    to the tracker in the launch frame is the planner's plan relative to the surface."""
+    from perchbench.model.state import State
+    from perchbench.moving_frame import MovingFrameTrajectory, PlanFrames, surface_relative
+    from perchbench.problem.surface_track import SurfacePoses
+    from perchbench.trajectory import SampledTrajectory, ShiftedTrajectory
+
+    t = np.linspace(0.0, 1.0, 11)
+    own = SampledTrajectory(t, np.c_[t, t ** 2, 0 * t], np.c_[1 + 0 * t, 2 * t, 0 * t], np.c_[0 * t, 2 + 0 * t, 0 * t],
+                            np.zeros((11, 3)))
+    w = np.array([0.0, 0.6, 0.0])
+    frames = PlanFrames([MovingFrameTrajectory(own, [0.0, 0.1, 0.0], w)])
+    wall = load_surface("wall")
+    tilt = np.array([[[1.0, 0.0, 0.0], [0.0, math.cos(0.05), -math.sin(0.05)], [0.0, math.sin(0.05), math.cos(0.05)]]])
+    point = np.array([0.0, 0.0, 1.0])
+    d_s, w_s = np.array([[0.02, -0.13, 0.04]]), np.array([[0.1, -0.4, 0.2]])
+    seen = SurfacePoses(point + d_s, tilt @ wall.frame, d_s, w_s)
+    x = np.zeros((1, 22))
+    x[0, 0:3], x[0, 3:6], x[0, 6:15] = [-0.7, 0.3, 1.2], [0.9, 0.1, -0.2], np.eye(3).ravel()
+    carried, poses = frames.carry(State(x), seen, 0.8)
+    assert np.allclose(carried.position_m - poses.point_m, x[:, 0:3] - seen.point_m, atol=1e-15)
+    assert np.allclose(carried.velocity_mps - poses.velocity_mps, x[:, 3:6] - w_s, atol=1e-15)
+    assert np.allclose(poses.distance_m(carried.position_m), seen.distance_m(x[:, 0:3]), atol=1e-15)
+    assert np.allclose(poses.displacement_m, [0.0, 0.1 + 0.6 * 0.8, 0.0]) and np.array_equal(poses.frame, seen.frame)
+    replan = ShiftedTrajectory(MovingFrameTrajectory(own, [0.3, -0.2, 0.05], [0.0, -0.5, 0.0]), 0.4)
+    tracked = frames.in_frame(0, replan)
+    times = np.array([0.5, 0.9, 1.3])
+    assert np.allclose(tracked.sample(times).position_m - [0.0, 0.1, 0.0] - times[:, None] * w,
+                       surface_relative(replan).sample(times).position_m, atol=1e-15)
+
+
+def test_an_oscillating_surface_is_perched_by_tracking_relative_to_it_planned_once_and_replanned(tmp_path):
+    """heave-deck and a swaying wall depart from the constant-velocity prediction of a launch by tens of
+    centimetres: tracked in the prediction (``relative_to_surface = false``) no launch perches; tracked
+    relative to the surface every one does, planned once and replanned at 10 Hz (a replan continues the
+    plan in effect relative to the surface, with no jump of the reference)."""
+    import perchbench
+
+    sway = _surface_file(tmp_path, 'kind = "oscillating"\nsway_m = 0.2\nsway_hz = 0.5\nrock_deg = 5.0\nrock_hz = 0.5',
+                         name="sway")
+    kw = dict(planners=["minsnap"], trackers=["se3"], n=5, seed=2)
+    for surface in ("heave-deck", str(sway)):
+        assert not perchbench.run(surface=surface, simulation={"relative_to_surface": False}, **kw).success.any()
+        assert perchbench.run(surface=surface, **kw).success.all()
+        replanned = perchbench.run(surface=surface, replan={"hz": 10, "stop_distance_m": 0.2, "stop_time_s": 0.2}, **kw)
+        assert replanned.success.all() and replanned.replans.sum() >= 5

@@ -67,6 +67,7 @@ class PolicyTracker(Tracker):
     config_file = Path(__file__).with_name("policy.toml")
     config_schema = PolicySettings
     requires_planner = "rl"
+    follows_surface = False  # its policy observes the fixed surface it was trained on
 
     def __init__(self, vehicle, target, config=None):
         super().__init__(vehicle, target, config)

@@ -17,8 +17,14 @@ a TOML file in ``presets/scenarios/`` (or any path); every field is optional::
     gust_sd_mps = 0.0              # gusts: Ornstein-Uhlenbeck process per axis with this SD ...
     gust_time_constant_s = 0.5     # ... and this correlation time
     drag_coefficient_nspm = 0.0    # aerodynamic force c (wind + gust - v); 0 = no aerodynamics
+    surface_position_noise_m = 0.0     # what the vehicle estimates of the surface (default: exactly): an error
+    surface_velocity_noise_mps = 0.0   # ... (SD per axis) on its perch point, its velocity and its
+    surface_attitude_noise_rad = 0.0   # ... orientation (rotation vector, world), ...
+    surface_noise_time_constant_s = 0.5  # ... each a Gauss-Markov error of this correlation time ...
+    surface_delay_s = 0.0              # ... measured this long ago (perchbench/problem/surface_sensing.py)
 
-Planners and trackers always keep the nominal vehicle. Noise and gusts are drawn per flight from a
+Planners and trackers always keep the nominal vehicle. The ``surface_*`` fields make them see the
+surface as a sensor would (:mod:`perchbench.problem.surface_sensing`); the contact is with the surface itself. Noise and gusts are drawn per flight from a
 generator seeded by (run seed, launch index, scenario name), so a flight's disturbances do not depend
 on which other flights share its batch or worker.
 """
@@ -43,7 +49,13 @@ _NUMBER_FIELDS = {
     "position_noise_m": 0.0, "velocity_noise_mps": 0.0, "attitude_noise_rad": 0.0,
     "body_rate_noise_radps": 0.0, "accelerometer_noise_mps2": 0.0, "gust_sd_mps": 0.0, "gust_time_constant_s": 0.5,
     "drag_coefficient_nspm": 0.0,
+    "surface_position_noise_m": 0.0, "surface_velocity_noise_mps": 0.0, "surface_attitude_noise_rad": 0.0,
+    "surface_noise_time_constant_s": 0.5, "surface_delay_s": 0.0,
 }
+SURFACE_SENSING_FIELDS = ("surface_position_noise_m", "surface_velocity_noise_mps", "surface_attitude_noise_rad",
+                          "surface_noise_time_constant_s", "surface_delay_s")
+"""Fields :meth:`Scenario.to_dict` records only where they differ from their defaults, so that a scenario
+which measures the surface exactly has the record (and the suite hashes) it had before they existed."""
 _POSITIVE = {"mass_scale", "inertia_scale", "thrust_scale", "gust_time_constant_s"}
 _FIELDS = set(_NUMBER_FIELDS) | {"name", "description", "motor_time_constant_s", "wind_mps"}
 RANGES = {
@@ -51,6 +63,8 @@ RANGES = {
     "actuation_delay_s": 1.0, "position_noise_m": 100.0, "velocity_noise_mps": 100.0, "attitude_noise_rad": 10.0,
     "body_rate_noise_radps": 100.0, "accelerometer_noise_mps2": 1000.0, "gust_sd_mps": 100.0,
     "gust_time_constant_s": 1000.0, "drag_coefficient_nspm": 1000.0,
+    "surface_position_noise_m": 10.0, "surface_velocity_noise_mps": 10.0, "surface_attitude_noise_rad": 1.0,
+    "surface_noise_time_constant_s": 1000.0, "surface_delay_s": 1.0,
 }
 """Upper bound of every number field (the lower bound is 0, exclusive for ``_POSITIVE``); wind components
 lie in [-WIND_RANGE_MPS, WIND_RANGE_MPS]. Guards against typos, not design limits."""
@@ -77,6 +91,11 @@ class Scenario:
     gust_sd_mps: float = 0.0
     gust_time_constant_s: float = 0.5
     drag_coefficient_nspm: float = 0.0
+    surface_position_noise_m: float = 0.0
+    surface_velocity_noise_mps: float = 0.0
+    surface_attitude_noise_rad: float = 0.0
+    surface_noise_time_constant_s: float = 0.5
+    surface_delay_s: float = 0.0
 
     def __post_init__(self) -> None:
         where = f"scenario '{self.name}'"
@@ -110,6 +129,11 @@ class Scenario:
                                    self.body_rate_noise_radps))
 
     @property
+    def senses_surface_with_error(self) -> bool:
+        """Whether what the planners and trackers see of the surface differs from the surface."""
+        return any(getattr(self, key) > 0 for key in SURFACE_SENSING_FIELDS if key != "surface_noise_time_constant_s")
+
+    @property
     def has_aerodynamics(self) -> bool:
         return self.drag_coefficient_nspm > 0
 
@@ -127,18 +151,25 @@ class Scenario:
         sensors' noise is the same whether or not the tracker reads an accelerometer."""
         return np.random.Generator(np.random.PCG64([seed, launch_index, zlib.crc32(self.name.encode()), 2]))
 
+    def surface_rng(self, seed: int, launch_index: int) -> np.random.Generator:
+        """The generator of one flight's surface-measurement noise (a stream of its own)."""
+        return np.random.Generator(np.random.PCG64([seed, launch_index, zlib.crc32(self.name.encode()), 3]))
+
     def with_values(self, **values) -> "Scenario":
         """A copy with some fields changed (used by sweeps); names are checked."""
-        unknown = set(values) - set(self.to_dict())
+        unknown = set(values) - set(asdict(self))
         if unknown:
             raise UserInputError(f"unknown scenario field(s) {', '.join(sorted(unknown))}")
-        data = {**self.to_dict(), **values}
+        data = {**asdict(self), **values}
         data["wind_mps"] = tuple(data["wind_mps"])
         return Scenario(**data)
 
     def to_dict(self) -> dict:
         out = asdict(self)
         out["wind_mps"] = list(self.wind_mps)
+        for key in SURFACE_SENSING_FIELDS:
+            if out[key] == _NUMBER_FIELDS[key]:
+                del out[key]
         return out
 
 
