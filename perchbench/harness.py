@@ -58,7 +58,7 @@ from perchbench.folder_lock import locked_folder
 from perchbench.problem.launches import MAX_LAUNCHES, load_launch_set
 from perchbench.problem.surface import load_surface
 
-SWEEP_SURFACE_FIELDS = ("incline_deg", "heading_deg")
+SWEEP_SURFACE_FIELDS = ("incline_deg", "heading_deg", "speed_mps")
 """The surface fields a sweep takes (``--param surface.incline_deg=0:180:7``)."""
 from perchbench.metrics import SuccessCriteria
 from perchbench.registry import planner_class, tracker_class
@@ -255,7 +255,9 @@ class Harness:
                                  + ", ".join(f"surface.{k}" for k in SWEEP_SURFACE_FIELDS))
         values = {k: float(v) for k, v in fields.items()}
         label = ";".join(f"{k}={v:g}" for k, v in values.items())
-        surface = dataclasses.replace(self.surface, name=f"{self.surface.name}({label})", **values)
+        speed = values.pop("speed_mps", None)  # the speed of its constant-velocity motion
+        motion = self.surface.motion if speed is None else self.surface.motion.with_speed(speed)
+        surface = dataclasses.replace(self.surface, name=f"{self.surface.name}({label})", motion=motion, **values)
         try:
             return self.base_launch_set.on_surface(surface)
         except UserInputError as err:

@@ -18,7 +18,9 @@ one grid. The harness checks that the scope is in the run and that the component
 
 ``surface.incline_deg`` and ``surface.heading_deg`` sweep the perch surface (:mod:`perchbench.problem.surface`):
 each point perches on the run's surface with that field changed, its launches drawn in front of it, on
-the base scenario's plant; results carry the point's ``incline_deg``.
+the base scenario's plant; results carry the point's ``incline_deg``. ``surface.speed_mps`` sweeps the
+speed of a constant-velocity motion (``--surface moving-1mps``: along its fixed direction; a random
+direction keeps being drawn per launch); results carry ``surface_speed_mps``.
 
 ``replan_hz`` sweeps the replan rate (``--replan``; :mod:`perchbench.replanning`): at each point the flights
 replan that many times per second (0: one plan per launch), on the base scenario's plant.
@@ -59,7 +61,8 @@ SWEEP_PARAMS = {
 }
 _WIND_AXIS = {"wind_x_mps": 0, "wind_y_mps": 1, "wind_z_mps": 2}
 RUN_SETTING_PARAMS = {"replan_hz": ("replan", "hz", "replans per second")}
-SURFACE_PARAMS = {"surface.incline_deg": "surface incline (deg)", "surface.heading_deg": "surface heading (deg)"}
+SURFACE_PARAMS = {"surface.incline_deg": "surface incline (deg)", "surface.heading_deg": "surface heading (deg)",
+                  "surface.speed_mps": "surface speed (m/s; of a constant-velocity motion)"}
 """Sweepable fields of the perch surface (each point's launches are drawn in front of its surface)."""
 """Sweepable settings of the run itself: name -> (scope, key, label)."""
 MAX_COUNT = 1000

@@ -297,3 +297,19 @@ def test_an_oscillating_surface_is_perched_by_tracking_relative_to_it_planned_on
         assert perchbench.run(surface=surface, **kw).success.all()
         replanned = perchbench.run(surface=surface, replan={"hz": 10, "stop_distance_m": 0.2, "stop_time_s": 0.2}, **kw)
         assert replanned.success.all() and replanned.replans.sum() >= 5
+
+
+def test_a_sweep_of_the_surface_speed_flies_each_speed_and_a_static_surface_refuses_it(tmp_path, capsys):
+    out = tmp_path / "sweep"
+    assert main(["sweep", "--surface", "moving-1mps", "--planners", "minsnap", "--trackers", "se3", "--n", "2",
+                 "--seed", "3", "--param", "surface.speed_mps=0:2:3", "--out", str(out)]) == 0
+    df = pd.read_csv(out / "results.csv")
+    speeds = df.groupby("scenario").surface_speed_mps.max().to_dict()
+    assert speeds == pytest.approx({"surface.speed_mps=0": 0.0, "surface.speed_mps=1": 1.0, "surface.speed_mps=2": 2.0},
+                                   abs=1e-12)
+    assert (out / "sweep-surface.speed_mps.png").exists() and df.success.all()
+    capsys.readouterr()
+    assert main(["sweep", "--planners", "minsnap", "--n", "1", "--param", "surface.speed_mps=0:1:2",
+                 "--out", str(tmp_path / "static")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "constant_velocity" in err and len(err.splitlines()) == 1 and not (tmp_path / "static").exists()

@@ -90,6 +90,22 @@ class SurfaceMotion:
             return self.heave_m == 0.0 and self.sway_m == 0.0 and self.rock_deg == 0.0
         return False
 
+    def with_speed(self, speed_mps: float, where: str = "surface.speed_mps") -> "SurfaceMotion":
+        """The same constant-velocity motion at ``speed_mps`` (a sweep point): the random direction's speed,
+        or the fixed velocity scaled along its direction."""
+        speed = float(speed_mps)
+        if not (math.isfinite(speed) and 0.0 <= speed <= SPEED_MAX_MPS):
+            raise UserInputError(f"{where}: a speed in [0, {SPEED_MAX_MPS:g}] m/s, got {speed_mps!r:.40}")
+        if self.kind != "constant_velocity":
+            raise UserInputError(f"{where} sets the speed of a constant_velocity motion; this surface's motion is "
+                                 f"{self.kind} (give --surface a moving-* preset or a file with one)")
+        if self.direction == "random":
+            return replace(self, speed_mps=speed)
+        norm = math.sqrt(sum(v * v for v in self.velocity_mps))
+        if norm == 0.0:
+            raise UserInputError(f"{where}: the motion's velocity_mps is zero, so it has no direction to scale")
+        return replace(self, velocity_mps=tuple(v * speed / norm for v in self.velocity_mps))
+
     def resolve(self, seed: int, launch_index: int) -> "SurfaceMotion":
         """The motion one launch flies: a random direction drawn (stream keyed by ``seed`` and
         ``launch_index``), every other model unchanged."""
