@@ -39,6 +39,10 @@ from perchbench.replanning import NO_REPLANS
 from perchbench.simulation import FlightResult
 from perchbench.problem.task import Outcome, Verdict, judge_contact
 
+TRACKER_COLUMNS = ("mpc_ms_median", "mpc_ms_max", "mpc_overruns")
+"""Columns a tracker measures itself (:meth:`perchbench.tracking.Tracker.flight_columns`): ``nmpc``'s solve
+times (ms) and its solves slower than the control period; empty for the other trackers."""
+
 REASONS = (tuple(v.label for v in Verdict)
            + tuple(o.label for o in Outcome if o not in (Outcome.RUNNING, Outcome.CONTACT)) + ("plan_failed",))
 """Every ``reason`` a result row may have: a contact's :class:`perchbench.problem.task.Verdict`, how a flight without
@@ -92,6 +96,8 @@ def flight_metrics(result: FlightResult, target: Target, criteria: SuccessCriter
     row = {c: None for c in CONTACT_COLUMNS}
     row["tracking_rms_cm"] = 100.0 * result.tracking_rms_m
     row.update(NO_REPLANS if result.replans is None else result.replans.columns())
+    row.update(dict.fromkeys(TRACKER_COLUMNS), **{k: v for k, v in (result.tracker_columns or {}).items()
+                                                  if k in TRACKER_COLUMNS})
     if result.outcome != "contact":
         row.update(success=False, reason=result.outcome)
         return row

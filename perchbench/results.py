@@ -24,8 +24,9 @@ from perchbench.results_schema import RESULT_COLUMNS, read_results  # noqa: F401
 from perchbench.rotations import to_quaternion
 from perchbench.simulation import FlightLog
 
-TIMING_COLUMNS = ("plan_time_ms", "plan_cpu_ms", "retime_ms", "replan_ms_median", "replan_ms_max", "replan_overruns")
-"""The columns measured by the clock (the overruns too: replans slower than their period): they differ
+TIMING_COLUMNS = ("plan_time_ms", "plan_cpu_ms", "retime_ms", "replan_ms_median", "replan_ms_max", "replan_overruns",
+                  "mpc_ms_median", "mpc_ms_max", "mpc_overruns")
+"""The columns measured by the clock (the overruns too: replans or MPC solves slower than their period): they differ
 between runs; every other column is the same for the same seed and inputs."""
 FLIGHT_COLUMNS = ("t", "x", "y", "z", "vx", "vy", "vz", "qw", "qx", "qy", "qz", "wx", "wy", "wz",
                   "T1", "T2", "T3", "T4", "ref_x", "ref_y", "ref_z", "cmd1", "cmd2", "cmd3", "cmd4", "plan")

@@ -20,7 +20,7 @@ from pathlib import Path
 from typing import Any
 
 from perchbench.errors import UserInputError
-from perchbench.metrics import REASONS
+from perchbench.metrics import REASONS, TRACKER_COLUMNS
 from perchbench.tomlio import read_utf8
 
 RESULT_COLUMNS = (
@@ -31,18 +31,19 @@ RESULT_COLUMNS = (
     "replans", "replan_ms_median", "replan_ms_max", "replan_overruns", "replan_failures",
     "surface", "incline_deg", "contact_u_cm", "contact_v_cm",
     "rel_normal_speed_mps", "rel_tangential_speed_mps", "surface_speed_mps",
+    "mpc_ms_median", "mpc_ms_max", "mpc_overruns",
 )
 REPLAN_COLUMNS = ("replans", "replan_ms_median", "replan_ms_max", "replan_overruns", "replan_failures")
 SURFACE_COLUMNS = ("surface", "incline_deg", "contact_u_cm", "contact_v_cm")
 MOTION_COLUMNS = ("rel_normal_speed_mps", "rel_tangential_speed_mps", "surface_speed_mps")
-LATER_COLUMNS = ("retime_ms", "plan_cpu_ms") + REPLAN_COLUMNS + SURFACE_COLUMNS + MOTION_COLUMNS
+LATER_COLUMNS = ("retime_ms", "plan_cpu_ms") + REPLAN_COLUMNS + SURFACE_COLUMNS + MOTION_COLUMNS + TRACKER_COLUMNS
 """Columns a file written by an earlier perchbench may lack (they read as empty)."""
 
 NAME_COLUMNS = ("planner", "tracker", "scenario")
 REQUIRED_NUMBERS = ("plan_time_ms", "x0", "y0", "z0", "vx0", "vy0", "vz0")
 NON_NEGATIVE_NUMBERS = ("plan_time_ms", "plan_cpu_ms", "retime_ms", "time_to_contact_s", "contact_error_cm", "attitude_error_deg",
                         "tangential_speed_mps", "body_rate_radps", "tracking_rms_cm", "plan_duration_s",
-                        "rel_tangential_speed_mps", "surface_speed_mps") + REPLAN_COLUMNS
+                        "rel_tangential_speed_mps", "surface_speed_mps") + REPLAN_COLUMNS + TRACKER_COLUMNS
 OPTIONAL_NUMBERS = tuple(c for c in RESULT_COLUMNS if c not in NAME_COLUMNS + REQUIRED_NUMBERS
                          + ("seed", "launch", "success", "reason", "detail", "feasible", "surface"))
 LAUNCH_COLUMNS = ("x0", "y0", "z0", "vx0", "vy0", "vz0")

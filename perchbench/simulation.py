@@ -131,6 +131,7 @@ class FlightResult:
         replans: the flight's :class:`~perchbench.replanning.ReplanRecord` when it replanned, else None.
         surface: on a moving surface, its pose at the event (:class:`~perchbench.problem.surface_track.SurfacePoses`,
             N = 1), else None.
+        tracker_columns: the columns the tracker measured for the flight (:meth:`Tracker.flight_columns`).
     """
 
     outcome: str
@@ -142,6 +143,7 @@ class FlightResult:
     tracking_rms_m: float
     log: FlightLog | None = field(default=None, repr=False)
     replans: ReplanRecord | None = None
+    tracker_columns: dict | None = None
     surface: SurfacePoses | None = None
 
 
@@ -309,6 +311,7 @@ def fly(tracker: Tracker, plant_vehicle: Vehicle, scenario: Scenario, target: Ta
             if sensing:
                 tracker.observe(_readings(plant_vehicle, state, produced, disturbance.accelerometer(tick),
                                           disturbance.force(state, k)))
+            tracker.observe_active(active)
             command = np.clip(tracker.command(t, measured), lo, hi)
             err = np.linalg.norm(state.position_m - ref_tick[:, tick], axis=-1)
             sq_err[active] += err[active] ** 2
@@ -383,6 +386,8 @@ def fly(tracker: Tracker, plant_vehicle: Vehicle, scenario: Scenario, target: Ta
     if replanner is not None:
         for i in range(n):
             results[i].replans = replanner.records[i]
+    for i in range(n):
+        results[i].tracker_columns = tracker.flight_columns(i)
     return results  # type: ignore[return-value]
 
 

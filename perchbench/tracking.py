@@ -139,6 +139,15 @@ class Tracker(ABC):
         poses = self.surface_poses
         return self.target.distance_m(position_m) if poses is None else poses.distance_m(position_m)
 
+    def observe_active(self, active: np.ndarray) -> None:
+        """Which flights (N,) of the batch still fly at the tick whose :meth:`command` follows (the
+        others are frozen and their commands unused): a tracker that solves per flight may skip them."""
+
+    def flight_columns(self, index: int) -> dict:
+        """Result columns of flight ``index`` that the tracker measures itself (e.g. ``nmpc``'s solve times,
+        :data:`perchbench.results_schema.TRACKER_COLUMNS`); called once the batch has flown. Empty by default."""
+        return {}
+
     def stage(self) -> np.ndarray:
         """Current stage per flight (N,): 2 = path following, 3 = perch attitude. Optional."""
         return np.full(0, 2)
