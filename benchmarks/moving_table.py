@@ -3,16 +3,16 @@
     for s in wall benchmarks/surfaces/drift-*.toml benchmarks/surfaces/sway-wall.toml moving-1mps moving-3mps heave-deck truck-lid; do
         name=$(basename $s .toml)
         perchbench compare --planners minsnap,collocation,rl --trackers se3,pd-geometric --surface $s \
-            --n 200 --seed 11 --workers 2 --out runs/moving/once/$name
+            --scenarios nominal,perception --n 200 --seed 11 --workers 2 --out runs/moving/once/$name
         perchbench compare --planners minsnap,collocation,rl --trackers se3 --surface $s \
-            --n 100 --seed 11 --workers 2 --replan 10 --settings benchmarks/settings/replan_moving.toml \
-            --out runs/moving/replan10/$name
+            --scenarios nominal,perception --n 100 --seed 11 --workers 2 --replan 10 \
+            --settings benchmarks/settings/replan_moving.toml --out runs/moving/replan10/$name
     done
     python benchmarks/moving_table.py runs/moving/once/* runs/moving/replan10/* --save docs/results/moving/results.csv.gz
     python benchmarks/moving_table.py docs/results/moving/results.csv.gz
 
 prints two Markdown tables, one column per surface (by median surface speed at contact): perched per planner x
-tracker x replanning (``once``: the launch plan flown to the end; ``replan HZ``: replanned at HZ), then
+tracker x scenario x replanning (``once``: the launch plan flown to the end; ``replan HZ``: replanned at HZ), then
 the perched flights' median contact error (cm) and median relative normal speed (m/s).
 """
 
@@ -56,15 +56,15 @@ def table(df) -> str:
     speed = df.groupby("surface")["surface_speed_mps"].median().fillna(0.0)
     surfaces = sorted(dict.fromkeys(df["surface"]), key=lambda s: (round(float(speed.get(s, 0.0)), 3), s))
     head = " | ".join(surfaces)
-    keys = ["planner", "tracker", "replanning"]
-    out = [f"| planner | tracker | replanning | {head} |", "|---|---|---|" + "---|" * len(surfaces)]
+    keys = ["planner", "tracker", "scenario", "replanning"]
+    out = [f"| planner | tracker | scenario | replanning | {head} |", "|---|---|---|---|" + "---|" * len(surfaces)]
     for key, g in df.groupby(keys):
         cells = []
         for s in surfaces:
             c = g[g["surface"] == s]
             cells.append(f"{int(c['success'].sum())}/{len(c)}" if len(c) else "")
         out.append(f"| {' | '.join(key)} | {' | '.join(cells)} |")
-    out += ["", f"| planner | tracker | replanning | {head} |", "|---|---|---|" + "---|" * len(surfaces)]
+    out += ["", f"| planner | tracker | scenario | replanning | {head} |", "|---|---|---|---|" + "---|" * len(surfaces)]
     for key, g in df[df["success"]].groupby(keys):
         cells = []
         for s in surfaces:
