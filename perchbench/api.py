@@ -96,9 +96,8 @@ def suite(name: str, planners: str | Sequence[str] | None = None, trackers: str 
     ``out`` (default: a temporary folder; an existing suite folder is resumed) and return its leaderboard
     (``reports.leaderboard.COLUMNS``, one row per planner x tracker). ``n`` other than the suite's marks the
     run unofficial; ``settings`` as in :func:`run` (planner and tracker scopes only)."""
-    import os
 
-    from perchbench.registry import planner_names, tracker_class, tracker_names
+    from perchbench.registry import default_tracker_names, planner_names
     from perchbench.reports.leaderboard import build_leaderboard
     from perchbench.suites import SuiteRun, load_suite, run_suite
 
@@ -111,8 +110,7 @@ def suite(name: str, planners: str | Sequence[str] | None = None, trackers: str 
     folder = Path(out) if out is not None else Path(tempfile.mkdtemp(prefix="perchbench-suite-"))
     run = SuiteRun(suite=load_suite(name), out=folder, n=n, overrides=overrides, workers=workers, progress=progress,
                    planners=names(planners) if planners else planner_names(),
-                   trackers=names(trackers) if trackers else [t for t in tracker_names()
-                                                              if getattr(tracker_class(t), "requires_planner", None) is None])
+                   trackers=names(trackers) if trackers else default_tracker_names())
     return build_leaderboard([run_suite(run)])[0]
 
 

@@ -382,8 +382,16 @@ def _suite(args) -> int:
         print(results_table(read_leaderboard(args.file)), end="")
         return 0
     if args.suite_command == "report":
-        from perchbench.reports.leaderboard import build_leaderboard, write_leaderboard
+        from perchbench.reports.leaderboard import (build_leaderboard, committed_leaderboard, read_leaderboard,
+                                                    results_table, write_leaderboard)
 
+        committed = [committed_leaderboard(d) for d in args.dirs]
+        if any(committed):
+            if not (args.markdown and len(args.dirs) == 1):
+                raise UserInputError(f"{args.dirs[0]} holds a committed leaderboard, not a suite run: render it alone "
+                                     f"with `perchbench suite report {args.dirs[0]} --markdown`")
+            print(results_table(read_leaderboard(committed[0])), end="")
+            return 0
         if args.markdown:
             print(build_leaderboard(args.dirs)[1], end="")
             return 0
@@ -391,7 +399,7 @@ def _suite(args) -> int:
         print(write_leaderboard(args.dirs, out), end="")
         print(f"\nleaderboard: {out / 'leaderboard.md'}, {out / 'leaderboard.csv'}")
         return 0
-    from perchbench.registry import planner_names, tracker_class, tracker_names
+    from perchbench.registry import default_tracker_names, planner_names
     from perchbench.reports.leaderboard import write_leaderboard
 
     suite = load_suite(args.name)
@@ -401,8 +409,7 @@ def _suite(args) -> int:
         raise UserInputError(f"suite run: --set {bad[0]}.* would change the suite's protocol; only planner and tracker "
                              "settings may be set (a changed protocol is a new suite)")
     run = SuiteRun(suite=suite, planners=args.planners or planner_names(),
-                   trackers=args.trackers or [t for t in tracker_names()
-                                              if getattr(tracker_class(t), "requires_planner", None) is None],
+                   trackers=args.trackers or default_tracker_names(),
                    out=args.out or Path("runs") / f"suite-{suite.name}", n=args.n, overrides=overrides,
                    workers=args.workers or os.cpu_count() or 1, executor=args.executor, ray_address=args.ray_address,
                    batch_size=args.batch_size, progress=not args.quiet, command=" ".join(["perchbench"] + sys.argv[1:]))
@@ -552,11 +559,10 @@ def _main(parser: argparse.ArgumentParser, args) -> int:
         if args.command == "run":
             return _run(args, [args.planner] if args.planner else None, [args.tracker] if args.tracker else None,
                         [args.scenario] if args.scenario else None)
-        from perchbench.registry import planner_names, tracker_class, tracker_names
+        from perchbench.registry import default_tracker_names, planner_names
         resuming = args.resume is not None
         planners = args.planners or (None if resuming else planner_names())
-        trackers = args.trackers or (None if resuming else [
-            t for t in tracker_names() if getattr(tracker_class(t), "requires_planner", None) is None])
+        trackers = args.trackers or (None if resuming else default_tracker_names())
         if args.command == "sweep":
             return _sweep(args, planners, trackers)
         return _run(args, planners, trackers, args.scenarios)

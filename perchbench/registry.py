@@ -26,6 +26,18 @@ def tracker_names() -> list[str]:
     return sorted(_entry_points(TRACKER_GROUP))
 
 
+def default_tracker_names() -> list[str]:
+    """The trackers a run flies when none is named: every one that pairs with any planner and does not
+    ask to be named (``Tracker.in_default_runs``: ``nmpc``, which solves an optimal control problem per
+    flight and tick)."""
+    out = []
+    for name in tracker_names():
+        cls = tracker_class(name)
+        if getattr(cls, "requires_planner", None) is None and getattr(cls, "in_default_runs", True):
+            out.append(name)
+    return out
+
+
 def _load(group: str, name: str, kind: str):
     eps = _entry_points(group)
     if name not in eps:

@@ -81,6 +81,9 @@ class Tracker(ABC):
     config_file: ClassVar[Path | None] = None
     config_schema: ClassVar[type[TrackerSettings] | None] = None
     requires_planner: ClassVar[str | None] = None
+    in_default_runs: ClassVar[bool] = True
+    """Whether a run that names no tracker (``compare``, ``sweep``, ``suite run``) flies this one; a tracker
+    that costs far more per flight than the others sets False and is flown when named."""
 
     def __init__(self, vehicle: Vehicle, target: Target, config: dict[str, Any] | None = None):
         self.vehicle = vehicle

@@ -37,6 +37,14 @@ COLUMNS = ("rank", "suite", "hash", "official", "planner", "tracker", "settings"
 """The columns of ``leaderboard.csv`` (one row per suite x planner x tracker x settings)."""
 
 
+def committed_leaderboard(folder: Path) -> Path | None:
+    """``folder/leaderboard.csv`` where ``folder`` holds a leaderboard and no suite run (the committed
+    results of ``docs/results/suites/``), else None."""
+    folder = Path(folder)
+    path = folder / "leaderboard.csv"
+    return path if path.is_file() and not (folder / SUITE_FILE).is_file() else None
+
+
 def suite_rows(folder: Path) -> tuple[dict, pd.DataFrame, list[dict]]:
     """(suite.json, every result row of the suite run in ``folder``, the config.json of each of its runs)."""
     folder = Path(folder)

@@ -18,7 +18,8 @@ FOLDER = ROOT / "docs" / "results" / "suites" / "paper-v1"
 LEADERBOARD = FOLDER / "leaderboard.csv"
 COMMANDS = ("perchbench suite run paper-v1 --planners minsnap,collocation,rl --out runs/suite-paper-v1 --workers 2",
             "perchbench suite report runs/suite-paper-v1 --out docs/results/suites/paper-v1",
-            "perchbench suite table docs/results/suites/paper-v1/leaderboard.csv")
+            "perchbench suite report docs/results/suites/paper-v1 --markdown",
+            "docs/results/suites/paper-v1/leaderboard.csv")
 START, END = "<!-- results-table -->\n", "<!-- /results-table -->"
 
 
@@ -90,3 +91,14 @@ def test_bad_input_is_one_line_exit_2(case, tmp_path, capsys):
     assert main(["suite", "table", str(make(tmp_path))]) == 2
     err = capsys.readouterr().err
     assert err.startswith("perchbench: error: ") and err.count("\n") == 1 and needle in err, err
+
+
+def test_suite_report_renders_the_committed_leaderboard_folder_as_the_readme_shows_it(capsys):
+    from perchbench.cli import main
+
+    assert main(["suite", "report", str(FOLDER), "--markdown"]) == 0
+    _, table = _readme()
+    assert capsys.readouterr().out == table
+    assert main(["suite", "report", str(FOLDER)]) == 2  # a leaderboard is rendered, never rewritten from rows
+    err = capsys.readouterr().err.strip()
+    assert "--markdown" in err and len(err.splitlines()) == 1

@@ -109,6 +109,7 @@ class NMPCTracker(StagedReferenceTracker):
     name = "nmpc"
     config_file = Path(__file__).with_name("nmpc.toml")
     config_schema: ClassVar[type[TrackerSettings] | None] = NMPCSettings
+    in_default_runs = False  # a QP per flight and tick: flown where named (--trackers nmpc)
 
     def __init__(self, vehicle, target, config=None):
         super().__init__(vehicle, target, config)
