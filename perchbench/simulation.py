@@ -26,7 +26,10 @@ time: the contact is the first step whose signed distance to the moving plane go
 the time where the distance interpolated linearly over the step reaches 0 (the surface's pose there
 recorded with the result); the trackers and the replanner are handed the surface's poses at each
 control tick (:meth:`perchbench.tracking.Tracker.observe_surface`), and ``diverged`` counts from the
-moving perch point. A scenario that measures the surface with error (its ``surface_*`` fields) flies this
+moving perch point. The trackers fly each plan relative to the surface as they see it: the measured state
+they are handed is carried by the gap between the surface and the plan's prediction
+(:class:`perchbench.moving_frame.PlanFrames`; ``relative_to_surface = false``: tracked in the
+prediction). A scenario that measures the surface with error (its ``surface_*`` fields) flies this
 loop on any surface, static too: the trackers and the replanner see its estimate
 (:mod:`perchbench.problem.surface_sensing`), the contact is with the surface itself.
 
@@ -305,7 +308,7 @@ def fly(tracker: Tracker, plant_vehicle: Vehicle, scenario: Scenario, target: Ta
                         last_step = min(int(np.ceil(end_time[i] / dt)) + 1, n_steps)
                         ref_log[i][k:last_step + 1] = plan.sample(np.arange(k, last_step + 1) * dt).position_m
                     plan_index[i] += 1
-            if frames is not None:  # the plan flown relative to the surface as seen (module docstring)
+            if frames is not None:  # the plan flown relative to the surface as seen (moving_frame.PlanFrames)
                 measured, seen_in_plan = frames.carry(measured, seen, t)
                 tracker.observe_surface(seen_in_plan)
             if sensing:
