@@ -19,12 +19,17 @@ The reference ``x_r``, ``u_r`` is the plan's, from the reference table every tra
 (:class:`perchbench.reference.ReferenceTable`: position, velocity, attitude, body rates, and the motor
 thrusts of the collective thrust and the torque ``J dOmega_r + Omega_r x J Omega_r``). Stage III is
 the staged trackers' (:mod:`perchbench.staged_tracking`: the distance to the surface below ``epsilon_m``
-within ``switch_window_s`` of the plan's end): from then on every node's attitude reference is the
-perch attitude ``R_P`` of the surface's current normal, with zero body rates and the plan's end thrust,
-weighted by ``perch_attitude_weight`` times the attitude weight: a terminal attitude on the perch. The
-nodes past the plan's end hold the same perch reference (the plan's own extension there, at its end
-velocity with no acceleration, would have the hover's attitude) and do not weigh the position and
-velocity: the plan ends at the contact, and what follows it is the perch attitude alone.
+within ``switch_window_s`` of the plan's end): from then on, and on every node past the plan's end, the
+attitude reference is the perch attitude ``R_P = Q R_r(T)``, the plan's end attitude turned by the
+smallest rotation ``Q`` that takes its thrust axis onto the surface's current normal, with zero body
+rates, weighted by ``perch_attitude_weight`` times the attitude weight: a terminal attitude on the
+perch. ``R_P`` keeps the plan's heading at its end rather than the staged trackers' heading rule: a
+policy's rollout may turn its heading by up to 180 deg while it flips, and a perch attitude of another
+heading would ask for that turn about the normal in the last tenth of a second (with it, 8 of 100
+held-out rl launches ended on the floor). Past the plan's end the nodes also keep the end thrust (the
+plan's own extension there, at its end velocity with no acceleration, would have the hover's attitude)
+and do not weigh the position and velocity: the plan ends at the contact, and what follows it is the
+perch attitude alone.
 
 **Solver.** A real-time iteration (Diehl, Bock and Schloeder 2005): one Gauss-Newton SQP step a tick
 (``iterations``), linearising the dynamics and the residuals at the previous solution shifted by one
@@ -61,8 +66,8 @@ from perchbench.config import POSITIVE, Range, setting
 from perchbench.errors import UserInputError
 from perchbench.model import State, numpy_backend
 from perchbench.replanning import LATENCY_MODES, MAX_LATENCY_S
-from perchbench.rotations import to_quaternion
-from perchbench.staged_tracking import StagedReferenceTracker, StagedTrackerSettings, perch_attitudes
+from perchbench.rotations import tilt_to_thrust_axis, to_quaternion
+from perchbench.staged_tracking import StagedReferenceTracker, StagedTrackerSettings
 from perchbench.tracking import TrackerSettings
 
 QP_SOLVERS = ("osqp", "qrqp")
@@ -218,19 +223,23 @@ class NMPCTracker(StagedReferenceTracker):
         # past the plan's end the plan runs on at its end velocity with no acceleration, whose attitude
         # would be the hover's: there the nodes hold the perch (attitude R_P, no rates, the end thrusts)
         end = min(int(np.floor(tab.duration_s[i] / tab.dt_s + 1e-9)), len(tab.t_s) - 1)
-        after = (times > tab.duration_s[i]) | perch
-        k_att = np.where(after, end, k)
-        thrust = tab.thrust_n[i, k_att]
-        omega = np.where(after[:, None], 0.0, tab.body_rate_radps[i, k_att])
+        past = times > tab.duration_s[i]
+        k_ref = np.where(past, end, k)
+        thrust = tab.thrust_n[i, k_ref]
+        omega = np.where(past[:, None], 0.0, tab.body_rate_radps[i, k_ref])
         torque = numpy_backend.body_torque(self.vehicle.inertia_kgm2, omega,
-                                           np.where(after[:, None], 0.0, tab.body_accel_radps2[i, k_att]))
+                                           np.where(past[:, None], 0.0, tab.body_accel_radps2[i, k_ref]))
         motors = numpy_backend.motor_commands(self.vehicle.inverse_allocation_matrix,
                                               np.concatenate([torque, thrust[:, None]], axis=-1))
         motors = np.clip(motors, self.vehicle.thrust_min_n, self.vehicle.thrust_max_n)
-        rot = np.where(after[:, None, None], perch_attitudes(tab.yaw_rad[i, k_att], self._normal_of(i)),
-                       tab.attitude[i, k_att])
-        weight = np.concatenate([np.where(after, float(self.config["perch_attitude_weight"]), 1.0),
-                                 np.where(times > tab.duration_s[i], 0.0, 1.0)])
+        rot = tab.attitude[i, k_ref]
+        perching = past | perch
+        if np.any(perching):  # the plan's end attitude turned to put its thrust axis on the normal
+            perch_attitude = tilt_to_thrust_axis(tab.end_attitude[i], self._normal_of(i))
+            rot = np.where(perching[:, None, None], perch_attitude, rot)
+            omega = np.where(perching[:, None], 0.0, omega)
+        weight = np.concatenate([np.where(perching, float(self.config["perch_attitude_weight"]), 1.0),
+                                 np.where(past, 0.0, 1.0)])
         q = to_quaternion(rot)
         q = np.where((q @ q_now < 0)[:, None], -q, q)  # the reference's sign nearest the vehicle's
         x_ref = np.concatenate([tab.position_m[i, k], tab.velocity_mps[i, k], q, omega]
