@@ -150,7 +150,7 @@ EXAMPLES = {
     "suite": "perchbench suite list\n"
              "  perchbench suite run paper-v1 --planners minsnap,collocation,rl --trackers pd-geometric,se3 --out runs/paper-v1\n"
              "  perchbench suite report runs/paper-v1 runs/my-planner-paper-v1\n"
-             "  perchbench suite table docs/results/suites/paper-v1/leaderboard.csv",
+             "  perchbench suite table docs/results/paper-v1/leaderboard.csv",
     "animate": "perchbench animate runs/<folder> --launch 0\n"
                "  perchbench animate runs/<folder> --launch 2 --planner rl --tracker se3 --scenario mismatch",
 }

@@ -39,7 +39,7 @@ COLUMNS = ("rank", "suite", "hash", "official", "planner", "tracker", "settings"
 
 def committed_leaderboard(folder: Path) -> Path | None:
     """``folder/leaderboard.csv`` where ``folder`` holds a leaderboard and no suite run (the committed
-    results of ``docs/results/suites/``), else None."""
+    results of ``docs/results/``), else None."""
     folder = Path(folder)
     path = folder / "leaderboard.csv"
     return path if path.is_file() and not (folder / SUITE_FILE).is_file() else None

@@ -1,5 +1,5 @@
 """The README's results table is generated, not pasted: it equals the render of the committed `paper-v1`
-leaderboard (docs/results/suites/paper-v1/leaderboard.csv), with the commands that make it beside it;
+leaderboard (docs/results/paper-v1/leaderboard.csv), with the commands that make it beside it;
 `perchbench suite table` prints that render and refuses bad input in one line, exit 2."""
 
 from __future__ import annotations
@@ -14,12 +14,12 @@ from perchbench.reports.leaderboard import COLUMNS, read_leaderboard, results_ta
 from perchbench.suites import load_suite
 
 ROOT = Path(__file__).parent.parent
-FOLDER = ROOT / "docs" / "results" / "suites" / "paper-v1"
+FOLDER = ROOT / "docs" / "results" / "paper-v1"
 LEADERBOARD = FOLDER / "leaderboard.csv"
 COMMANDS = ("perchbench suite run paper-v1 --planners minsnap,collocation,rl --out runs/suite-paper-v1 --workers 2",
-            "perchbench suite report runs/suite-paper-v1 --out docs/results/suites/paper-v1",
-            "perchbench suite report docs/results/suites/paper-v1 --markdown",
-            "docs/results/suites/paper-v1/leaderboard.csv")
+            "perchbench suite report runs/suite-paper-v1 --out docs/results/paper-v1",
+            "perchbench suite report docs/results/paper-v1 --markdown",
+            "docs/results/paper-v1/leaderboard.csv")
 START, END = "<!-- results-table -->\n", "<!-- /results-table -->"
 
 
