@@ -82,6 +82,8 @@ class MinSnapSettings:
     segments: int = setting(Range(1, None))
     segment_fractions: list[float] = setting()
     wall_constraint: bool = setting()
+    wall_clearance_m: float = setting(NON_NEGATIVE)
+    wall_clearance_ramp: float = setting(Range(0.0, 1.0, low_open=True))
     floor_constraint: bool = setting()
     floor_clearance_m: float = setting(NON_NEGATIVE)
     constraint_samples_per_segment: int = setting(Range(1, None))
@@ -206,6 +208,7 @@ class MinSnapPlanner(Planner):
             thrust_turn=self._thrust_turn, incline_rad=math.radians(float(self.target.surface.incline_deg)),
             heading_axis=self._heading_axis(), thrust_turn_min_mps2=float(c["thrust_turn_min_weight"]) * self.vehicle.gravity_mps2,
             gravity_mps2=self.vehicle.gravity_mps2, thrust_turn_start=float(c["thrust_turn_start"]),
+            wall_clearance_m=float(c["wall_clearance_m"]), wall_clearance_ramp=float(c["wall_clearance_ramp"]),
         ))
         v = self.vehicle
         self._limits = FeasibilityLimits.from_vehicle(v, float(c["feasibility_margin"]), float(c["feasibility_dt_s"]))

@@ -186,6 +186,9 @@ class QPSettings:
             equally spaced normalised times (end excluded).
         wall: add the surface rows ``-n . p <= -n . p*`` (``surface_normal`` n, ``surface_point_m`` p*;
             on the wall ``x <= x*``); floor: add ``z >= floor_min_z_m`` rows (m).
+        wall_clearance_m, wall_clearance_ramp: the surface rows keep ``n . (p - p*) >= c(u)``, ``c(u) =
+            wall_clearance_m min(1, (1 - u) / wall_clearance_ramp)`` at normalised time u: a clearance that
+            falls to 0 over the last ``wall_clearance_ramp`` of the plan (0: the rows above).
         eps_abs, eps_rel, max_iter, polish, check_termination: OSQP settings.
         solver: one of :data:`QP_SOLVERS`, for the solves where an inequality row is active.
     """
@@ -209,6 +212,8 @@ class QPSettings:
     thrust_turn_min_mps2: float = 0.0
     thrust_turn_start: float = 0.0
     gravity_mps2: float = 9.81
+    wall_clearance_m: float = 0.0
+    wall_clearance_ramp: float = 0.3
 
 
 @dataclass
@@ -289,7 +294,8 @@ class MinSnapQP:
                     r[col(s, axis):col(s, axis) + n1] = derivative_row(v, 0) * into[axis]
                     term = into[axis] * float(settings.surface_point_m[axis])
                     bound = term if bound is None else bound + term
-                g_rows.append(r), g_lo.append(-_OSQP_INF), g_hi.append(bound), g_lo_t2.append(0.0)
+                clearance = settings.wall_clearance_m * min(max((1.0 - u) / settings.wall_clearance_ramp, 0.0), 1.0)
+                g_rows.append(r), g_lo.append(-_OSQP_INF), g_hi.append(bound - clearance), g_lo_t2.append(0.0)
             if settings.floor:
                 r = np.zeros(n)
                 r[col(s, 2):col(s, 2) + n1] = derivative_row(v, 0)

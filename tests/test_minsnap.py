@@ -591,3 +591,40 @@ def test_the_thrust_turn_qp_has_one_optimum_with_daqp_and_osqp():
         cost = lambda x: float(x @ daqp_p._qp.P @ x)  # noqa: E731
         assert status.value == "solved" and cost(x_o) == pytest.approx(cost(x_d), rel=1e-4)
         assert cost(x_d) <= cost(x_o) * (1 + 1e-9)  # DAQP's exact optimum is the lower
+
+
+def test_the_wall_clearance_keeps_a_plan_rushing_at_the_surface_off_it_until_the_ramp(vehicle, launch_set):
+    """A launch moving at 2 m/s towards the wall (as a wall coming at it sees it): without a clearance its
+    plan grazes the wall plane long before its end; with one, every constraint sample keeps
+    ``n . (p - p*) >= c(u)``, and the end is still the perch."""
+    base = launch_set.generate(1, seed=1)[0]
+    rushing = Launch(0, base.position_m, np.array([2.0, 0.54, -0.1]), base.rotation, base.body_rate_radps)
+    target = launch_set.target
+    plans = {}
+    for clearance in (0.0, 0.05):
+        planner = MinSnapPlanner(vehicle, target, {"wall_clearance_m": clearance})
+        planner.setup()
+        plans[clearance] = planner.plan(rushing)
+    ramp = 0.3
+    for clearance, plan in plans.items():
+        u = np.arange(1, 20) / 20
+        distance = target.distance_m(plan.sample(u * plan.duration).position_m)
+        needed = clearance * np.minimum((1 - u) / ramp, 1.0)
+        if clearance:
+            assert np.all(distance >= needed - 1e-7)
+        else:
+            assert distance[u < 1 - ramp].min() < 0.01  # the row allows the graze the clearance removes
+        end = plan.sample(np.array([plan.duration])).position_m[0]
+        assert np.allclose(end, target.point_m, atol=1e-9)
+
+
+def test_the_default_wall_clearance_leaves_the_paper_launches_plans_as_they_were(vehicle, launch_set, launches):
+    without = MinSnapPlanner(vehicle, launch_set.target, {"wall_clearance_m": 0.0})
+    without.setup()
+    default = MinSnapPlanner(vehicle, launch_set.target)
+    default.setup()
+    assert default.config["wall_clearance_m"] > 0
+    for la in launches:
+        a, b = without.plan(la), default.plan(la)
+        t = np.linspace(0.0, a.duration, 40)
+        assert a.duration == b.duration and np.array_equal(a.sample(t).position_m, b.sample(t).position_m)
