@@ -36,3 +36,14 @@ def install_plugin(folder: Path, monkeypatch, module: str, source: str, planners
     lines = "".join(f"{name} = {target}\n" for name, target in planners.items())
     (dist / "entry_points.txt").write_text("[perchbench.planners]\n" + lines)
     monkeypatch.syspath_prepend(str(folder))
+
+
+def benchmark_script(name: str):
+    """The module ``benchmarks/NAME.py`` (the scripts that make the docs' tables), imported from its file."""
+    import importlib.util
+
+    path = Path(__file__).parent.parent / "benchmarks" / f"{name}.py"
+    spec = importlib.util.spec_from_file_location(name, path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module

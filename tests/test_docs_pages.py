@@ -4,7 +4,6 @@ docs/moving.md are generated from their committed results, and the gains table o
 
 from __future__ import annotations
 
-import importlib.util
 import re
 from pathlib import Path
 
@@ -36,9 +35,9 @@ def test_a_notes_page_says_it_is_a_dated_record(page):
 
 
 def test_the_moving_surface_tables_are_generated_from_their_committed_results():
-    spec = importlib.util.spec_from_file_location("moving_table", ROOT / "benchmarks" / "moving_table.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
+    from run_helpers import benchmark_script
+
+    module = benchmark_script("moving_table")
     made = module.table(module.rows([ROOT / "docs" / "results" / "moving" / "results.csv.gz"]))
     text = (ROOT / "docs" / "moving.md").read_text(encoding="utf-8")
     inside = text.split("<!-- moving-table -->\n", 1)[1].split("<!-- /moving-table -->", 1)[0]

@@ -256,11 +256,10 @@ def test_an_unknown_surface_and_a_box_through_the_ground_are_one_line_errors(cap
 def test_the_surface_tables_in_the_docs_are_the_command_s_output():
     """The surface tables of docs/surfaces.md and docs/rl.md are generated from their committed CSVs in
     docs/results/, not pasted."""
-    import importlib.util
+    from run_helpers import benchmark_script
+
     root = Path(__file__).parent.parent
-    spec = importlib.util.spec_from_file_location("surface_table", root / "benchmarks" / "surface_table.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
+    module = benchmark_script("surface_table")
     made = module.table(module.rows([root / "docs" / "results" / "surfaces" / "results.csv"]))
     text = (root / "docs" / "surfaces.md").read_text(encoding="utf-8")
     committed = text.split("<!-- surface-table -->\n", 1)[1].split("\n<!-- /surface-table -->", 1)[0]

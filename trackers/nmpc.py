@@ -65,7 +65,7 @@ import numpy as np
 from perchbench.config import POSITIVE, Range, setting
 from perchbench.errors import UserInputError
 from perchbench.model import State, numpy_backend
-from perchbench.replanning import LATENCY_MODES, MAX_LATENCY_S
+from perchbench.replanning import LATENCY_MODES, MAX_LATENCY_S, _seconds
 from perchbench.rotations import tilt_to_thrust_axis, to_quaternion
 from perchbench.staged_tracking import StagedReferenceTracker, StagedTrackerSettings
 from perchbench.tracking import TrackerSettings
@@ -77,11 +77,8 @@ def _latency_s(text: str) -> float | None:
     """A latency written as seconds, or None for a mode (``period``, ``measured``)."""
     if text in LATENCY_MODES:
         return None
-    try:
-        value = float(text)
-    except (TypeError, ValueError):
-        value = float("nan")
-    if not (math.isfinite(value) and 0.0 <= value <= MAX_LATENCY_S):
+    value = _seconds(text)
+    if value is None or not 0.0 <= value <= MAX_LATENCY_S:
         raise UserInputError(f"nmpc: 'latency' must be period, measured or a time in seconds in [0, "
                              f"{MAX_LATENCY_S:g}], got {text!r:.40}")
     return value
