@@ -92,3 +92,54 @@ def test_a_bad_nmpc_setting_is_one_line_exit_2(setting, needle, tmp_path, capsys
                  "--out", str(tmp_path / "o")]) == 2
     err = capsys.readouterr().err.strip()
     assert needle in err and len(err.splitlines()) == 1 and not (tmp_path / "o").exists()
+
+
+def _hover_height_error_m(config: dict, mass_scale: float, monkeypatch) -> tuple[float, np.ndarray]:
+    """The height error and the disturbance estimate 1.8 s into a 3 s hover plan (the horizon short of its
+    end) on a plant ``mass_scale`` times the model's mass."""
+    target, plan, launch = _hover(3.0)
+    tracker = NMPCTracker(VEHICLE, target, config)
+    estimates = []
+    original = NMPCTracker._observe_disturbance
+
+    def recorded(self, i, x_hat, tick_s):
+        original(self, i, x_hat, tick_s)
+        estimates.append(self._disturbance[i].copy())
+
+    monkeypatch.setattr(NMPCTracker, "_observe_disturbance", recorded)
+    scenario = Scenario("heavy", mass_scale=mass_scale)
+    result = fly(tracker, scenario.plant_vehicle(VEHICLE), scenario, target, [plan], [launch], record=(0,))[0]
+    k = int(np.searchsorted(result.log.t_s, 1.8))
+    return float(result.log.state[k, 2]), estimates[int(round(1.8 * tracker.rate_hz))]
+
+
+def test_the_disturbance_estimate_holds_a_heavier_hover_offset_free(monkeypatch):
+    # 30 % more mass than the model: the missing acceleration is d = g (1 - 1.3) along z at hover
+    error, estimate = _hover_height_error_m({"disturbance_time_constant_s": 0.05}, 1.3, monkeypatch)
+    assert abs(error) < 1e-5
+    assert np.allclose(estimate, [0.0, 0.0, -0.3 * VEHICLE.gravity_mps2], atol=1e-3)
+    sagging, none = _hover_height_error_m({"disturbance_time_constant_s": 0.0}, 1.3, monkeypatch)
+    assert sagging < -0.01 and not none.any()  # without it the cost's balance leaves the vehicle low
+
+
+def test_an_assumed_motor_lag_adds_motor_states_estimated_from_the_commands():
+    target, plan, launch = _hover()
+    tracker = NMPCTracker(VEHICLE, target, {"model_motor_time_constant_s": 0.03})
+    assert tracker.model_vehicle.motor_time_constant_s == 0.03 and tracker.estimates_motors
+    tracker.reset([plan], [launch], 0.5)
+    assert tracker._problem["nx"] == 17
+    lagging = VEHICLE.scaled(motor_time_constant_s=0.05)
+    own = NMPCTracker(lagging, target, {"model_motor_time_constant_s": 0.03})
+    assert own.model_vehicle.motor_time_constant_s == 0.05 and not own.estimates_motors  # the vehicle's, measured
+    assert np.isclose(tracker._motor_gain(0.03), 1 - np.exp(-1.0))
+
+
+def test_the_assumed_motor_lag_is_what_flies_a_plant_with_lag_and_delay(tmp_path):
+    # an unknown 30 ms motor lag with a 10 ms delay: a model of ideal motors leaves the vehicle on the floor
+    scenario = tmp_path / "lag_delay.toml"
+    scenario.write_text('[scenario]\nname = "lag-delay"\nmotor_time_constant_s = 0.03\nactuation_delay_s = 0.01\n')
+    runs = {}
+    for tau in (0.0, 0.015):
+        runs[tau] = perchbench.run(planners=["minsnap"], trackers=["nmpc"], scenarios=[str(scenario)], n=3, seed=1,
+                                   nmpc={"model_motor_time_constant_s": tau})
+    assert not runs[0.0].success.any() and runs[0.015].success.all()

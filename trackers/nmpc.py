@@ -4,12 +4,12 @@ At each control tick the tracker solves, for each flight, the optimal control pr
 ``N = horizon_steps`` intervals of ``h = horizon_s / N``::
 
     min   sum_{j=1..N} |r_x(x_j, t + j h)|^2  +  sum_{j=0..N-1} |r_u(u_j, t + j h)|^2
-    s.t.  x_0 = x_hat,   x_{j+1} = F(x_j, u_j),   T_min <= u_j <= T_max
+    s.t.  x_0 = x_hat,   x_{j+1} = F(x_j, u_j, d),   T_min <= u_j <= T_max
 
-with the state ``x = [p, v, q, Omega]`` (plus the four motor thrusts ``T`` where the vehicle has a motor
+with the state ``x = [p, v, q, Omega]`` (plus the four motor thrusts ``T`` where the model has a motor
 lag), the motor-thrust commands ``u`` as inputs, and ``F`` the classic Runge-Kutta step (``rk4_substeps``
 per interval) of :func:`perchbench.model.casadi_backend.quaternion_rhs`, the same equations the plant
-integrates (:mod:`perchbench.model.equations`). The residuals are scaled by tolerances, so the cost is
+integrates (:mod:`perchbench.model.equations`), plus the estimated acceleration disturbance ``d`` (below). The residuals are scaled by tolerances, so the cost is
 unitless and carries over between vehicles::
 
     r_x = [(p - p_r) / s_p, (v - v_r) / s_v, 2 vec(q_r^* (x) q) / s_q, (Omega - Omega_r) / s_Omega, (T - u_r) / s_u T_h]
@@ -30,6 +30,23 @@ held-out rl launches ended on the floor). Past the plan's end the nodes also kee
 plan's own extension there, at its end velocity with no acceleration, would have the hover's attitude)
 and do not weigh the position and velocity: the plan ends at the contact, and what follows it is the
 perch attitude alone.
+
+**Disturbance estimate (offset-free tracking).** The prediction model carries a constant world-frame
+acceleration ``d`` (``dv/dt = R e3 T / m + g + d``), estimated each tick from the velocity the model
+missed: the last measured state carried one tick by the model under the command in effect gives
+``v_model``, and ``d <- d + (1 - exp(-dt / tau_d)) (v - v_model) / dt`` (``tau_d =
+disturbance_time_constant_s``; 0: no estimate). The reference thrust is shifted to match (offset-free
+MPC's target): ``T_r - m d . R_r e3``, the thrust along the plan's axis that makes up for ``d``, so a
+heavier plant moves the thrusts instead of leaving a height error that the cost balances against the
+thrust residual. The reference attitude is not tilted into ``d``: a tilted reference held a crosswind's
+drift better (seed 1, wind: tracking RMS 0.35 against 0.41 cm) but kept the vehicle tilted at contact
+(`severe`, assumed lag: 10 of 10 minsnap flights ``bad_attitude``, 12-18 deg).
+
+**An assumed motor lag.** ``model_motor_time_constant_s`` gives the model a first-order motor lag where
+the vehicle's own is shorter; the motor states are then the commands in effect filtered by that lag
+(the tracker's own estimate, no measurement). With ideal motors in the model, a plant with a 30 ms lag
+and a 10 ms delay (``mismatch``) makes its predictions run ahead until the vehicle oscillates into the
+floor; with the lag assumed it tracks there, at a cost in nominal precision (``docs/trackers.md``).
 
 **Solver.** A real-time iteration (Diehl, Bock and Schloeder 2005): one Gauss-Newton SQP step a tick
 (``iterations``), linearising the dynamics and the residuals at the previous solution shifted by one
@@ -100,6 +117,8 @@ class NMPCSettings(StagedTrackerSettings):
     body_rate_tolerance_radps: float = setting(POSITIVE)
     thrust_tolerance: float = setting(POSITIVE)
     perch_attitude_weight: float = setting(POSITIVE)
+    model_motor_time_constant_s: float = setting(Range(0.0, 1.0))
+    disturbance_time_constant_s: float = setting(Range(0.0, 10.0))
 
     def __post_init__(self) -> None:
         _latency_s(self.latency)
@@ -119,6 +138,11 @@ class NMPCTracker(StagedReferenceTracker):
         self.steps = int(c["horizon_steps"])
         self.h = float(c["horizon_s"]) / self.steps
         self.fixed_latency_s = _latency_s(str(c["latency"]))
+        # the prediction model: the vehicle, its motor lag at least model_motor_time_constant_s
+        tau = max(vehicle.motor_time_constant_s, float(c["model_motor_time_constant_s"]))
+        self.model_vehicle = vehicle.scaled(motor_time_constant_s=tau)
+        self.estimates_motors = tau > vehicle.motor_time_constant_s  # motor thrusts estimated, not measured
+        self.disturbance_tau_s = float(c["disturbance_time_constant_s"])
         self._problem = None
 
     # ------------------------------------------------------------------ the problem, built once
@@ -128,10 +152,14 @@ class NMPCTracker(StagedReferenceTracker):
 
         from perchbench.model import casadi_backend
 
-        veh, c, n = self.vehicle, self.config, self.steps
+        veh, c, n = self.model_vehicle, self.config, self.steps
         nx, nu = casadi_backend.state_size(veh), 4
-        f = casadi_backend.quaternion_rhs(veh)
+        rhs = casadi_backend.quaternion_rhs(veh)
         x, u, dt = ca.SX.sym("x", nx), ca.SX.sym("u", nu), ca.SX.sym("dt")
+        d = ca.SX.sym("d", 3)  # the estimated acceleration disturbance (world, m/s^2)
+
+        def f(y, u0):
+            return rhs(y, u0) + ca.vertcat(ca.SX.zeros(3), d, ca.SX.zeros(nx - 6))
 
         def rk4(x0, u0, span, substeps):
             y, step = x0, span / substeps
@@ -143,8 +171,8 @@ class NMPCTracker(StagedReferenceTracker):
                 y = y + step / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
             return y
 
-        interval = ca.Function("F", [x, u], [rk4(x, u, self.h, int(c["rk4_substeps"]))])
-        tick = ca.Function("tick", [x, u, dt], [rk4(x, u, dt, int(c["rk4_substeps"]))])
+        interval = ca.Function("F", [x, u, d], [rk4(x, u, self.h, int(c["rk4_substeps"]))])
+        tick = ca.Function("tick", [x, u, dt, d], [rk4(x, u, dt, int(c["rk4_substeps"]))])
 
         hover = veh.hover_thrust_n / 4
         s_u = float(c["thrust_tolerance"]) * hover
@@ -160,7 +188,7 @@ class NMPCTracker(StagedReferenceTracker):
         residuals, defects = [], []
         for j in range(n):
             residuals.append((us[j] - u_ref[:, j]) / s_u)
-            defects.append(xs[j + 1] - interval(xs[j], us[j]))
+            defects.append(xs[j + 1] - interval(xs[j], us[j], d))
         for j in range(1, n + 1):
             xj, xr = xs[j], x_ref[:, j]
             inverse = np.array([1.0 / s for s in scale])
@@ -171,7 +199,7 @@ class NMPCTracker(StagedReferenceTracker):
         z = ca.vertcat(us[0], *[ca.vertcat(xs[j], us[j]) for j in range(1, n)], xs[n])
         r, g = ca.vertcat(*residuals), ca.vertcat(*defects)
         jr, jg = ca.jacobian(r, z), ca.jacobian(g, z)
-        p = ca.vertcat(x0, ca.vec(x_ref), ca.vec(u_ref), att, track)
+        p = ca.vertcat(x0, ca.vec(x_ref), ca.vec(u_ref), att, track, d)
         qp_data = ca.Function("qp_data", [z, p], [ca.sparsify(ca.mtimes(jr.T, jr)), ca.mtimes(jr.T, r),
                                                   ca.sparsify(jg), g])
         options = {"error_on_fail": False}
@@ -194,6 +222,9 @@ class NMPCTracker(StagedReferenceTracker):
         self._z = [None] * n                  # each flight's last solution (stage-ordered)
         self._pending: list[list[tuple[int, np.ndarray]]] = [[] for _ in range(n)]  # (ready tick, command)
         self._in_effect = np.zeros((n, 4))
+        self._motors = np.zeros((n, 4))       # the motor thrusts the model assumes (estimates_motors)
+        self._disturbance = np.zeros((n, 3))  # the acceleration disturbance estimate (m/s^2, world)
+        self._measured: list[np.ndarray | None] = [None] * n  # each flight's last measured model state
         self._started = np.zeros(n, dtype=bool)
         self._times_ms: list[list[float]] = [[] for _ in range(n)]
         self._overruns = np.zeros(n, dtype=int)
@@ -223,13 +254,15 @@ class NMPCTracker(StagedReferenceTracker):
         past = times > tab.duration_s[i]
         k_ref = np.where(past, end, k)
         thrust = tab.thrust_n[i, k_ref]
+        rot = tab.attitude[i, k_ref]
+        # the thrust along the plan's axis that makes up for the disturbance (the offset-free target)
+        thrust = thrust - self.vehicle.mass_kg * (rot[:, :, 2] @ self._disturbance[i])
         omega = np.where(past[:, None], 0.0, tab.body_rate_radps[i, k_ref])
         torque = numpy_backend.body_torque(self.vehicle.inertia_kgm2, omega,
                                            np.where(past[:, None], 0.0, tab.body_accel_radps2[i, k_ref]))
         motors = numpy_backend.motor_commands(self.vehicle.inverse_allocation_matrix,
                                               np.concatenate([torque, thrust[:, None]], axis=-1))
         motors = np.clip(motors, self.vehicle.thrust_min_n, self.vehicle.thrust_max_n)
-        rot = tab.attitude[i, k_ref]
         perching = past | perch
         if np.any(perching):  # the plan's end attitude turned to put its thrust axis on the normal
             perch_attitude = tilt_to_thrust_axis(tab.end_attitude[i], self._normal_of(i))
@@ -258,9 +291,14 @@ class NMPCTracker(StagedReferenceTracker):
         for i in np.flatnonzero(self._active):
             if not self._started[i]:  # the first tick: the plan's own thrusts until a solve takes over
                 self._in_effect[i] = self._references(i, t_s, quaternions[i], bool(perch[i]))[1][:, 0]
+                self._motors[i] = self._in_effect[i]
                 self._started[i] = True
+            elif self.estimates_motors:  # the assumed lag over the last tick, under the command in effect
+                self._motors[i] += self._motor_gain(tick_s) * (self._in_effect[i] - self._motors[i])
+            motors = self._motors[i] if self.estimates_motors else state.array[i, 18:22]
             x_hat = np.concatenate([state.position_m[i], state.velocity_mps[i], quaternions[i], state.body_rate_radps[i]]
-                                   + ([state.array[i, 18:22]] if pb["nx"] > 13 else []))
+                                   + ([motors] if pb["nx"] > 13 else []))
+            self._observe_disturbance(i, x_hat, tick_s)
             delay = 1 if self.fixed_latency_s is None else int(math.ceil(self.fixed_latency_s / tick_s - 1e-9))
             x_hat = self._carried(i, x_hat, tick, delay, tick_s)
             t0 = time.perf_counter()
@@ -274,6 +312,23 @@ class NMPCTracker(StagedReferenceTracker):
             self._in_effect[i] = self._take(i, tick)
             out[i] = self._in_effect[i]
         return out
+
+    def _observe_disturbance(self, i: int, x_hat: np.ndarray, tick_s: float) -> None:
+        """Move the disturbance estimate by the velocity the model missed over the last tick.
+
+        ``d <- d + (1 - exp(-dt / tau_d)) (v - v_model) / dt``, with ``v_model`` the last measured state
+        carried one tick by the model (with ``d``) under the command in effect: a first-order filter,
+        of time constant ``tau_d``, of the acceleration the model lacks."""
+        last, self._measured[i] = self._measured[i], x_hat
+        if self.disturbance_tau_s <= 0 or last is None:
+            return
+        predicted = np.asarray(self._problem["tick"](last, self._in_effect[i], tick_s, self._disturbance[i])).ravel()
+        gain = 1.0 - math.exp(-tick_s / self.disturbance_tau_s)
+        self._disturbance[i] += gain * (x_hat[3:6] - predicted[3:6]) / tick_s
+
+    def _motor_gain(self, span_s: float) -> float:
+        """How far a first-order motor of the model's lag moves toward a constant command in ``span_s``."""
+        return 1.0 - math.exp(-span_s / self.model_vehicle.motor_time_constant_s)
 
     def _take(self, i: int, tick: int) -> np.ndarray:
         """The command in effect at ``tick``: the newest one ready by then."""
@@ -296,7 +351,7 @@ class NMPCTracker(StagedReferenceTracker):
             for ready, command in pending:
                 if ready <= k:
                     u = command
-            x = np.asarray(tick_model(x, u, tick_s)).ravel()
+            x = np.asarray(tick_model(x, u, tick_s, self._disturbance[i])).ravel()
         return x
 
     def _solve(self, i: int, x_hat: np.ndarray, t_s: float, q_now: np.ndarray, perch: bool, tick_s: float) -> np.ndarray:
@@ -308,7 +363,7 @@ class NMPCTracker(StagedReferenceTracker):
             z = np.zeros(pb["nz"])
             z[pb["u_index"]] = u_ref.T.ravel()
             z[pb["x_index"]] = x_ref[:, 1:].T.ravel()
-        params = np.concatenate([x_hat, x_ref.T.ravel(), u_ref.T.ravel(), weight])
+        params = np.concatenate([x_hat, x_ref.T.ravel(), u_ref.T.ravel(), weight, self._disturbance[i]])
         lo, hi = self._lo, self._hi
         for _ in range(int(self.config["iterations"])):
             h, g, a, defect = pb["qp_data"](z, params)
