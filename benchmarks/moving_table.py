@@ -11,6 +11,13 @@
     python benchmarks/moving_table.py runs/moving/once/* runs/moving/replan10/* --save docs/results/moving/results.csv.gz
     python benchmarks/moving_table.py docs/results/moving/results.csv.gz
 
+Re-flown cases replace theirs in the saved CSV (a later path's rows of a case win), e.g. after a change
+that moves only the oscillating surfaces' flights::
+
+    python benchmarks/moving_table.py docs/results/moving/results.csv.gz runs/moving/once/sway-wall \
+        runs/moving/once/heave-deck runs/moving/replan10/sway-wall runs/moving/replan10/heave-deck \
+        --save docs/results/moving/results.csv.gz
+
 prints two Markdown tables, one column per surface (by median surface speed at contact): perched per planner x
 tracker x scenario x replanning (``once``: the launch plan flown to the end; ``replan HZ``: replanned at HZ), then
 the perched flights' median contact error (cm) and median relative normal speed (m/s).
@@ -36,18 +43,28 @@ def _replanning(folder: Path) -> str:
     return "once" if hz == 0 else f"replan {hz:g}"
 
 
+KEY = ["replanning", "surface", "planner", "tracker", "scenario"]
+"""A case of the tables: a later path's rows of a case replace an earlier path's."""
+
+
 def rows(paths: list[Path]):
-    """The results of results folders (tagged with their replanning rate), or of a CSV (``.csv`` or
-    ``.csv.gz``) that ``--save`` wrote."""
+    """The results of results folders (tagged with their replanning rate) and of CSVs (``.csv`` or
+    ``.csv.gz``) that ``--save`` wrote, in order: the rows of a case (:data:`KEY`) come from the last
+    path that has it, so that re-flown cases replace theirs in a saved CSV."""
     import pandas as pd
 
-    if len(paths) == 1 and paths[0].name.endswith((".csv", ".csv.gz")):
-        return pd.read_csv(paths[0])
     frames = []
-    for folder in paths:
-        df = perchbench.load(folder)
-        df.insert(0, "replanning", _replanning(folder))
-        frames.append(df[COLUMNS])
+    for path in paths:
+        if path.name.endswith((".csv", ".csv.gz")):
+            df = pd.read_csv(path)
+        else:
+            df = perchbench.load(path)
+            df.insert(0, "replanning", _replanning(path))
+            df = df[COLUMNS]
+        if frames:
+            cases = pd.MultiIndex.from_frame(df[KEY].drop_duplicates())
+            frames = [f[~pd.MultiIndex.from_frame(f[KEY]).isin(cases)] for f in frames]
+        frames.append(df)
     return pd.concat(frames, ignore_index=True)
 
 
@@ -77,7 +94,8 @@ def table(df) -> str:
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("paths", nargs="+", type=Path, help="results folders, or one CSV written by --save")
+    parser.add_argument("paths", nargs="+", type=Path,
+                        help="results folders and CSVs written by --save; a later path's cases replace an earlier's")
     parser.add_argument("--save", type=Path, default=None, help="write the rows the tables read to this CSV")
     args = parser.parse_args(argv)
     df = rows(args.paths)

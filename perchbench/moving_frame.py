@@ -138,14 +138,18 @@ class PlanFrames:
     tracker is handed the vehicle at ``p - delta``, ``v - delta'`` and the surface at ``D(t)`` with the
     seen orientation: the vehicle's position relative to the surface (and so its distance to the plane)
     is the same, and the plan's reference ``p_F(t) + D(t)`` is flown as ``p_F(t) + d_s(t)``, relative to
-    the surface as it is seen. A replan, made in the frame of its own measurement, is handed to the
+    the surface as it is seen. That frame accelerates with the surface (``delta'' = d_s''``, the
+    prediction's own acceleration being 0): the poses handed over carry ``d_s''``, which the staged
+    trackers add to the plan's acceleration as a feed-forward (``feedforward = False``: the poses carry
+    none, and the trackers' feedback alone follows the frame). A replan, made in the frame of its own measurement, is handed to the
     tracker in the launch frame (:meth:`in_frame`): its plan relative to the surface continues the one
     before it, so the switch is no jump of the reference. On a surface that moves as predicted (a
     constant velocity, exactly seen) ``delta`` is 0 and the plans are the planners' own.
     """
 
-    def __init__(self, trajectories):
+    def __init__(self, trajectories, feedforward: bool = True):
         n = len(trajectories)
+        self.feedforward = feedforward
         self.offset_m = np.zeros((n, 3))
         self.velocity_mps = np.zeros((n, 3))
         for i, plan in enumerate(trajectories):
@@ -167,9 +171,10 @@ class PlanFrames:
         predicted = self.offset_m + self.velocity_mps * float(t_s)
         delta = seen.displacement_m - predicted
         delta_v = seen.velocity_mps - self.velocity_mps
+        acceleration = seen.acceleration_mps2 if self.feedforward else None
         if not (np.any(delta) or np.any(delta_v)):
-            return measured, seen
+            return measured, replace(seen, acceleration_mps2=acceleration)
         out = measured.copy()
         out.array[:, 0:3] -= delta
         out.array[:, 3:6] -= delta_v
-        return out, SurfacePoses(seen.point_m - delta, seen.frame, predicted, self.velocity_mps.copy())
+        return out, SurfacePoses(seen.point_m - delta, seen.frame, predicted, self.velocity_mps.copy(), acceleration)

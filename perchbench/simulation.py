@@ -29,7 +29,8 @@ control tick (:meth:`perchbench.tracking.Tracker.observe_surface`), and ``diverg
 moving perch point. The trackers fly each plan relative to the surface as they see it: the measured state
 they are handed is carried by the gap between the surface and the plan's prediction
 (:class:`perchbench.moving_frame.PlanFrames`; ``relative_to_surface = false``: tracked in the
-prediction). A scenario that measures the surface with error (its ``surface_*`` fields) flies this
+prediction), and the staged trackers feed the surface's acceleration forward (``surface_feedforward =
+false``: they do not). A scenario that measures the surface with error (its ``surface_*`` fields) flies this
 loop on any surface, static too: the trackers and the replanner see its estimate
 (:mod:`perchbench.problem.surface_sensing`), the contact is with the surface itself.
 
@@ -41,7 +42,7 @@ With the ``se3`` tracker and no replanning the same loop runs compiled, flight b
 from __future__ import annotations
 
 from collections import deque
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -80,9 +81,10 @@ class SimulationConfig:
     diverge_body_rate_radps: float = 100.0
     compiled_loop: bool = True
     relative_to_surface: bool = True
+    surface_feedforward: bool = True
 
     def __post_init__(self) -> None:
-        for key in ("compiled_loop", "relative_to_surface"):
+        for key in ("compiled_loop", "relative_to_surface", "surface_feedforward"):
             if not isinstance(getattr(self, key), bool):
                 raise UserInputError(f"simulation: '{key}' must be true or false, got {getattr(self, key)!r:.40}")
         if self.integrator not in INTEGRATORS:
@@ -284,7 +286,8 @@ def fly(tracker: Tracker, plant_vehicle: Vehicle, scenario: Scenario, target: Ta
     command = hover.copy()
     produced = hover * scenario.thrust_scale  # the thrusts applied over the last plant step (at launch: hover)
     poses = None if track is None else track.at(0.0)
-    frames = PlanFrames(trajectories) if track is not None and config.relative_to_surface else None
+    frames = (PlanFrames(trajectories, config.surface_feedforward)
+              if track is not None and config.relative_to_surface else None)
     if replanner is not None:
         replanner.reset(trajectories, ratio * dt, relative_to_surface=frames is not None)
     for k in range(n_steps):
@@ -293,8 +296,8 @@ def fly(tracker: Tracker, plant_vehicle: Vehicle, scenario: Scenario, target: Ta
             tick = k // ratio
             measured = disturbance.measure(state, tick)
             seen = poses if sensor is None else sensor.at(tick)  # what the vehicle sees of the surface
-            if seen is not None and not config.relative_to_surface:
-                tracker.observe_surface(seen)
+            if seen is not None and not config.relative_to_surface:  # no frame to feed forward
+                tracker.observe_surface(replace(seen, acceleration_mps2=None))
             if replanner is not None:
                 # what the vehicle knows: the measured kinematics and the thrusts it last commanded
                 known = measured.array.copy()

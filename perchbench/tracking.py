@@ -142,6 +142,13 @@ class Tracker(ABC):
         poses = self.surface_poses
         return self.target.distance_m(position_m) if poses is None else poses.distance_m(position_m)
 
+    def surface_acceleration_mps2(self) -> np.ndarray | float:
+        """The acceleration (N, 3) of the frame the plans are flown in, to feed forward: the surface's as
+        seen, where the simulator flies the plans relative to a moving surface
+        (:class:`~perchbench.moving_frame.PlanFrames`); else 0."""
+        poses = self.surface_poses
+        return 0.0 if poses is None or poses.acceleration_mps2 is None else poses.acceleration_mps2
+
     def observe_active(self, active: np.ndarray) -> None:
         """Which flights (N,) of the batch still fly at the tick whose :meth:`command` follows (the
         others are frozen and their commands unused): a tracker that solves per flight may skip them."""

@@ -44,6 +44,22 @@ def test_the_moving_surface_tables_are_generated_from_their_committed_results():
     assert inside == made
 
 
+def test_re_flown_moving_cases_replace_theirs_in_the_saved_rows(tmp_path):
+    import pandas as pd
+    from run_helpers import benchmark_script
+
+    module = benchmark_script("moving_table")
+    base = dict(replanning="once", planner="minsnap", tracker="se3", scenario="nominal", reason="perched",
+                surface_speed_mps=0.0, contact_error_cm=0.1, rel_normal_speed_mps=1.0)
+    old = pd.DataFrame([dict(base, surface=s, launch=i, success=True) for s in ("wall", "sway-wall") for i in range(3)])
+    new = pd.DataFrame([dict(base, surface="sway-wall", launch=i, success=False) for i in range(2)])
+    old.to_csv(tmp_path / "old.csv", index=False)
+    new.to_csv(tmp_path / "new.csv", index=False)
+    merged = module.rows([tmp_path / "old.csv", tmp_path / "new.csv"])
+    assert len(merged) == 5 and merged[merged.surface == "wall"].success.all()
+    assert not merged[merged.surface == "sway-wall"].success.any()
+
+
 def _gain_cells(row: str) -> list[dict[str, float]]:
     """The ``k_name = value`` pairs of each cell of a Markdown table row."""
     cells = [c.strip() for c in row.strip().strip("|").split("|")]

@@ -52,6 +52,10 @@ def test_oscillation_heaves_sways_and_rocks_the_normal_by_the_amplitudes():
     assert np.allclose(tilt, np.abs(5.0 * np.sin(0.5 * math.pi * t)), atol=1e-6)
     assert np.allclose(np.einsum("kij,kil->kjl", q, q), np.eye(3), atol=1e-14)  # rotations
     assert np.allclose(q @ floor.tangent_u, floor.tangent_u)  # about u
+    _, wp, _ = m.state(t + h, floor.tangent_u, floor.normal)  # the acceleration is the velocity's derivative
+    _, wm, _ = m.state(t - h, floor.tangent_u, floor.normal)
+    assert np.allclose((wp - wm) / (2 * h), m.acceleration(t, floor.tangent_u), atol=1e-6)
+    assert not SurfaceMotion("constant_velocity", velocity_mps=(1.0, 2.0, 0.0)).acceleration(t, floor.tangent_u).any()
 
 
 def test_a_recording_is_interpolated_and_holds_at_rest_outside_its_samples(tmp_path):
@@ -297,6 +301,36 @@ def test_an_oscillating_surface_is_perched_by_tracking_relative_to_it_planned_on
         assert perchbench.run(surface=surface, **kw).success.all()
         replanned = perchbench.run(surface=surface, replan={"hz": 10, "stop_distance_m": 0.2, "stop_time_s": 0.2}, **kw)
         assert replanned.success.all() and replanned.replans.sum() >= 5
+
+
+def test_the_trackers_feed_the_surface_s_acceleration_forward(tmp_path):
+    """A wall swaying 0.1 m at 1 Hz (up to 3.9 m/s^2 in its plane): the frame the plans are flown in
+    accelerates with it. The poses handed to the trackers carry that acceleration, which the staged
+    trackers add to the plan's; without it (``surface_feedforward = false``) their feedback alone
+    follows the wall, lags it, and some contacts miss."""
+    import perchbench
+    from perchbench.model.state import State
+    from perchbench.moving_frame import MovingFrameTrajectory, PlanFrames
+    from perchbench.trajectory import SampledTrajectory
+
+    wall = load_surface("wall")
+    t = np.linspace(0.0, 1.0, 11)
+    plan = MovingFrameTrajectory(SampledTrajectory(t, np.zeros((11, 3)), np.zeros((11, 3)), np.zeros((11, 3)),
+                                                   np.zeros((11, 3))), [0.0, 0.0, 0.0], [0.0, 0.0, 0.0])
+    track = SurfaceTrack(wall, [0.0, 0.0, 1.0], [SurfaceMotion("oscillating", sway_m=0.1, sway_hz=1.0)])
+    seen = track.at(0.3)
+    x = State(np.tile(np.r_[np.zeros(6), np.eye(3).ravel(), np.zeros(7)], (1, 1)))
+    for feedforward, expected in ((True, seen.acceleration_mps2), (False, None)):
+        _, poses = PlanFrames([plan], feedforward).carry(x, seen, 0.3)
+        assert (poses.acceleration_mps2 is None) if expected is None else np.array_equal(poses.acceleration_mps2, expected)
+    assert np.allclose(seen.acceleration_mps2, -0.1 * (2 * math.pi) ** 2 * math.sin(0.6 * math.pi) * wall.tangent_u)
+
+    sway = _surface_file(tmp_path, 'kind = "oscillating"\nsway_m = 0.1\nsway_hz = 1.0', name="sway")
+    kw = dict(planners=["minsnap"], trackers=["se3", "pd-geometric"], n=5, seed=2, surface=str(sway))
+    fed = perchbench.run(**kw)
+    alone = perchbench.run(simulation={"surface_feedforward": False}, **kw)
+    assert fed.success.all() and not alone.success.all()
+    assert fed.contact_error_cm.max() < 0.7 * alone.contact_error_cm.max()
 
 
 def test_a_sweep_of_the_surface_speed_flies_each_speed_and_a_static_surface_refuses_it(tmp_path, capsys):

@@ -40,7 +40,9 @@ MPC's target): ``T_r - m d . R_r e3``, the thrust along the plan's axis that mak
 heavier plant moves the thrusts instead of leaving a height error that the cost balances against the
 thrust residual. The reference attitude is not tilted into ``d``: a tilted reference held a crosswind's
 drift better (seed 1, wind: tracking RMS 0.35 against 0.41 cm) but kept the vehicle tilted at contact
-(`severe`, assumed lag: 10 of 10 minsnap flights ``bad_attitude``, 12-18 deg).
+(`severe`, assumed lag: 10 of 10 minsnap flights ``bad_attitude``, 12-18 deg). On a moving surface the
+plan is flown in a frame that accelerates with the surface (:class:`perchbench.moving_frame.PlanFrames`);
+the model takes that acceleration ``a_s`` as known, ``d = d_hat - a_s``, and estimates the rest.
 
 **An assumed motor lag.** ``model_motor_time_constant_s`` gives the model a first-order motor lag where
 the vehicle's own is shorter; the motor states are then the commands in effect filtered by that lag
@@ -256,7 +258,7 @@ class NMPCTracker(StagedReferenceTracker):
         thrust = tab.thrust_n[i, k_ref]
         rot = tab.attitude[i, k_ref]
         # the thrust along the plan's axis that makes up for the disturbance (the offset-free target)
-        thrust = thrust - self.vehicle.mass_kg * (rot[:, :, 2] @ self._disturbance[i])
+        thrust = thrust - self.vehicle.mass_kg * (rot[:, :, 2] @ self._model_disturbance(i))
         omega = np.where(past[:, None], 0.0, tab.body_rate_radps[i, k_ref])
         torque = numpy_backend.body_torque(self.vehicle.inertia_kgm2, omega,
                                            np.where(past[:, None], 0.0, tab.body_accel_radps2[i, k_ref]))
@@ -322,9 +324,15 @@ class NMPCTracker(StagedReferenceTracker):
         last, self._measured[i] = self._measured[i], x_hat
         if self.disturbance_tau_s <= 0 or last is None:
             return
-        predicted = np.asarray(self._problem["tick"](last, self._in_effect[i], tick_s, self._disturbance[i])).ravel()
+        predicted = np.asarray(self._problem["tick"](last, self._in_effect[i], tick_s, self._model_disturbance(i))).ravel()
         gain = 1.0 - math.exp(-tick_s / self.disturbance_tau_s)
         self._disturbance[i] += gain * (x_hat[3:6] - predicted[3:6]) / tick_s
+
+    def _model_disturbance(self, i: int) -> np.ndarray:
+        """Flight ``i``'s ``d`` in the model: the estimate, less the acceleration of the frame the plan is
+        flown in (a moving surface's, :meth:`surface_acceleration_mps2`), known rather than estimated."""
+        frame = self.surface_acceleration_mps2()
+        return self._disturbance[i] - (frame[i] if np.ndim(frame) == 2 else frame)
 
     def _motor_gain(self, span_s: float) -> float:
         """How far a first-order motor of the model's lag moves toward a constant command in ``span_s``."""
@@ -351,7 +359,7 @@ class NMPCTracker(StagedReferenceTracker):
             for ready, command in pending:
                 if ready <= k:
                     u = command
-            x = np.asarray(tick_model(x, u, tick_s, self._disturbance[i])).ravel()
+            x = np.asarray(tick_model(x, u, tick_s, self._model_disturbance(i))).ravel()
         return x
 
     def _solve(self, i: int, x_hat: np.ndarray, t_s: float, q_now: np.ndarray, perch: bool, tick_s: float) -> np.ndarray:
@@ -363,7 +371,7 @@ class NMPCTracker(StagedReferenceTracker):
             z = np.zeros(pb["nz"])
             z[pb["u_index"]] = u_ref.T.ravel()
             z[pb["x_index"]] = x_ref[:, 1:].T.ravel()
-        params = np.concatenate([x_hat, x_ref.T.ravel(), u_ref.T.ravel(), weight, self._disturbance[i]])
+        params = np.concatenate([x_hat, x_ref.T.ravel(), u_ref.T.ravel(), weight, self._model_disturbance(i)])
         lo, hi = self._lo, self._hi
         for _ in range(int(self.config["iterations"])):
             h, g, a, defect = pb["qp_data"](z, params)

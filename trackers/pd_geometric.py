@@ -196,6 +196,7 @@ class PDGeometricTracker(StagedReferenceTracker):
         x, v = state.position_m, state.velocity_mps
         r, omega = state.rotation, state.body_rate_radps
         x_ref, v_ref, a_ref = tab.position_m[:, k], tab.velocity_mps[:, k], tab.acceleration_mps2[:, k]
+        a_ref = a_ref + self.surface_acceleration_mps2()  # the plan's frame moves with the surface
         yaw_ref, r_ref = tab.yaw_rad[:, k], tab.attitude[:, k]
         omega_ref = tab.body_rate_radps[:, k] if self.use_rate_feedforward else np.zeros_like(x)
 

@@ -114,6 +114,7 @@ class SE3Tracker(StagedReferenceTracker):
         x, v = state.position_m, state.velocity_mps
         r, omega = state.rotation, state.body_rate_radps
         x_d, v_d, a_d = tab.position_m[:, k], tab.velocity_mps[:, k], tab.acceleration_mps2[:, k]
+        a_d = a_d + self.surface_acceleration_mps2()  # the plan's frame moves with the surface
         yaw_d, r_ref = tab.yaw_rad[:, k], tab.attitude[:, k]
         if self.use_rate_feedforward:
             omega_d, domega_d = tab.body_rate_radps[:, k], tab.body_accel_radps2[:, k]

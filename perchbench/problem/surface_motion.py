@@ -162,6 +162,19 @@ class SurfaceMotion:
             d, w, q = self._recorded(t, np.asarray(normal, dtype=float))
         return d, w, q
 
+    def acceleration(self, t_s, tangent_u: np.ndarray) -> np.ndarray:
+        """``d''`` (K, 3) at times ``t_s`` (K,): ``oscillating``'s ``-A (2 pi f)^2 sin(2 pi f t)`` along each
+        axis; 0 for the other models (a recording's d is linear between its samples)."""
+        t = np.atleast_1d(np.asarray(t_s, dtype=float))
+        a = np.zeros((t.shape[0], 3))
+        if self.kind == "oscillating":
+            u = np.asarray(tangent_u, dtype=float)
+            for amp, hz, axis in ((self.heave_m, self.heave_hz, np.array([0.0, 0.0, 1.0])), (self.sway_m, self.sway_hz, u)):
+                if amp:
+                    om = 2.0 * math.pi * hz
+                    a -= (amp * om * om * np.sin(om * t))[:, None] * axis
+        return a
+
     def _recorded(self, t: np.ndarray, normal: np.ndarray):
         rows = np.asarray(self.samples, dtype=float)
         times = rows[:, 0]

@@ -20,7 +20,8 @@ prediction (:func:`~perchbench.problem.surface_motion.predict`)::
 and that estimate is what the planners plan to (at launch: tick 0; at each replan: its tick) and what the
 trackers and the replanner's stop rule see. A late estimate of a surface moving at constant velocity is
 therefore exact; of an oscillating one it is wrong by what the prediction misses over ``delta``. The
-contact, the metrics and the success are judged against the surface itself.
+estimate's acceleration is the surface's at ``t_m``, without error (what a tracker feeds forward: its
+motion model, late). The contact, the metrics and the success are judged against the surface itself.
 
 The errors of flight ``i`` come from its own generator (:meth:`Scenario.surface_rng`: run seed, launch
 index, scenario name), drawn up front in tick order, so a flight's estimates do not depend on its batch.
@@ -78,7 +79,7 @@ class SurfaceSensor:
         w = truth.velocity_mps + noise[:, 3:6]
         frame = expm_so3(noise[:, 6:9]) @ truth.frame
         now = d + w * self.delay_s
-        return SurfacePoses(self.track.point_m + now, frame, now, w)
+        return SurfacePoses(self.track.point_m + now, frame, now, w, truth.acceleration_mps2)
 
 
 def launch_estimate(track: SurfaceTrack, scenario: Scenario, launch_indices, seed: int) -> SurfacePoses:

@@ -21,13 +21,15 @@ class SurfacePoses:
 
     Attributes:
         point_m: (N, 3) the perch point ``s = p* + d``; frame: (N, 3, 3) ``R_S(t)``, columns ``(-n, u, v)``;
-        displacement_m: (N, 3) ``d``; velocity_mps: (N, 3) ``d'``.
+        displacement_m: (N, 3) ``d``; velocity_mps: (N, 3) ``d'``; acceleration_mps2: (N, 3) ``d''``, or
+        None where it is not known.
     """
 
     point_m: np.ndarray
     frame: np.ndarray
     displacement_m: np.ndarray
     velocity_mps: np.ndarray
+    acceleration_mps2: np.ndarray | None = None
 
     @property
     def normal(self) -> np.ndarray:
@@ -46,7 +48,8 @@ class SurfacePoses:
     def row(self, i: int) -> "SurfacePoses":
         """Flight ``i`` alone (N = 1)."""
         return SurfacePoses(self.point_m[i:i + 1], self.frame[i:i + 1], self.displacement_m[i:i + 1],
-                            self.velocity_mps[i:i + 1])
+                            self.velocity_mps[i:i + 1],
+                            None if self.acceleration_mps2 is None else self.acceleration_mps2[i:i + 1])
 
 
 class SurfaceTrack:
@@ -78,14 +81,17 @@ class SurfaceTrack:
         base = self.surface.frame
         if self._constant:
             d = float(t_s) * self._velocity
-            return SurfacePoses(self.point_m + d, np.broadcast_to(base, (n, 3, 3)).copy(), d, self._velocity.copy())
-        d, w, q = np.empty((n, 3)), np.empty((n, 3)), np.empty((n, 3, 3))
+            return SurfacePoses(self.point_m + d, np.broadcast_to(base, (n, 3, 3)).copy(), d, self._velocity.copy(),
+                                np.zeros((n, 3)))
+        d, w, a, q = np.empty((n, 3)), np.empty((n, 3)), np.empty((n, 3)), np.empty((n, 3, 3))
         for motion, ix in self._groups:
             dm, wm, qm = motion.state([t_s], self.surface.tangent_u, self.surface.normal)
             d[ix], w[ix], q[ix] = dm[0], wm[0], qm[0]
-        return SurfacePoses(self.point_m + d, q @ base, d, w)
+            a[ix] = motion.acceleration([t_s], self.surface.tangent_u)[0]
+        return SurfacePoses(self.point_m + d, q @ base, d, w, a)
 
     def one(self, i: int, t_s: float) -> SurfacePoses:
         """Flight ``i``'s pose at ``t_s`` (N = 1)."""
-        d, w, q = self.motions[i].state([t_s], self.surface.tangent_u, self.surface.normal)
-        return SurfacePoses(self.point_m + d, q @ self.surface.frame, d, w)
+        motion = self.motions[i]
+        d, w, q = motion.state([t_s], self.surface.tangent_u, self.surface.normal)
+        return SurfacePoses(self.point_m + d, q @ self.surface.frame, d, w, motion.acceleration([t_s], self.surface.tangent_u))
