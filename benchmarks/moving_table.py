@@ -102,6 +102,7 @@ def main(argv=None) -> int:
     if args.save is not None:
         args.save.parent.mkdir(parents=True, exist_ok=True)
         df.to_csv(args.save, index=False, float_format="%.5g")
+        df = rows([args.save])  # the tables of the saved rows (rounded as saved), as the docs show them
     sys.stdout.write(table(df))
     return 0
 
