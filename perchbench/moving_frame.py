@@ -141,10 +141,11 @@ class PlanFrames:
     the surface as it is seen. That frame accelerates with the surface (``delta'' = d_s''``, the
     prediction's own acceleration being 0): the poses handed over carry ``d_s''``, which the staged
     trackers add to the plan's acceleration as a feed-forward (``feedforward = False``: the poses carry
-    none, and the trackers' feedback alone follows the frame). A replan, made in the frame of its own measurement, is handed to the
-    tracker in the launch frame (:meth:`in_frame`): its plan relative to the surface continues the one
-    before it, so the switch is no jump of the reference. On a surface that moves as predicted (a
-    constant velocity, exactly seen) ``delta`` is 0 and the plans are the planners' own.
+    none, and the trackers' feedback alone follows the frame). A replan, made in the frame of its own
+    measurement, is handed to the tracker in the launch frame (:meth:`in_frame`): its plan relative to
+    the surface continues the one before it, so the switch is no jump of the reference. On a surface
+    that moves as predicted (a constant velocity, exactly seen) ``delta`` is 0 and the plans are the
+    planners' own.
     """
 
     def __init__(self, trajectories, feedforward: bool = True):

@@ -149,15 +149,12 @@ class SurfaceMotion:
             d = t[:, None] * v
             w[:] = v
         elif self.kind == "oscillating":
-            u = np.asarray(tangent_u, dtype=float)
-            for amp, hz, axis in ((self.heave_m, self.heave_hz, np.array([0.0, 0.0, 1.0])), (self.sway_m, self.sway_hz, u)):
-                if amp:
-                    om = 2.0 * math.pi * hz
-                    d += (amp * np.sin(om * t))[:, None] * axis
-                    w += (amp * om * np.cos(om * t))[:, None] * axis
+            for amp, om, axis in self._oscillations(tangent_u):
+                d += (amp * np.sin(om * t))[:, None] * axis
+                w += (amp * om * np.cos(om * t))[:, None] * axis
             if self.rock_deg:
                 angle = math.radians(self.rock_deg) * np.sin(2.0 * math.pi * self.rock_hz * t)
-                q = _axis_angle(u, angle)
+                q = _axis_angle(np.asarray(tangent_u, dtype=float), angle)
         elif self.kind == "trajectory":
             d, w, q = self._recorded(t, np.asarray(normal, dtype=float))
         return d, w, q
@@ -168,12 +165,16 @@ class SurfaceMotion:
         t = np.atleast_1d(np.asarray(t_s, dtype=float))
         a = np.zeros((t.shape[0], 3))
         if self.kind == "oscillating":
-            u = np.asarray(tangent_u, dtype=float)
-            for amp, hz, axis in ((self.heave_m, self.heave_hz, np.array([0.0, 0.0, 1.0])), (self.sway_m, self.sway_hz, u)):
-                if amp:
-                    om = 2.0 * math.pi * hz
-                    a -= (amp * om * om * np.sin(om * t))[:, None] * axis
+            for amp, om, axis in self._oscillations(tangent_u):
+                a -= (amp * om * om * np.sin(om * t))[:, None] * axis
         return a
+
+    def _oscillations(self, tangent_u: np.ndarray) -> list[tuple[float, float, np.ndarray]]:
+        """``oscillating``'s translations as ``(amplitude (m), angular frequency (rad/s), unit axis (3,))``:
+        the heave along world up and the sway along ``tangent_u``, those of nonzero amplitude."""
+        axes = ((self.heave_m, self.heave_hz, np.array([0.0, 0.0, 1.0])),
+                (self.sway_m, self.sway_hz, np.asarray(tangent_u, dtype=float)))
+        return [(amp, 2.0 * math.pi * hz, axis) for amp, hz, axis in axes if amp]
 
     def _recorded(self, t: np.ndarray, normal: np.ndarray):
         rows = np.asarray(self.samples, dtype=float)

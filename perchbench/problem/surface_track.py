@@ -94,4 +94,5 @@ class SurfaceTrack:
         """Flight ``i``'s pose at ``t_s`` (N = 1)."""
         motion = self.motions[i]
         d, w, q = motion.state([t_s], self.surface.tangent_u, self.surface.normal)
-        return SurfacePoses(self.point_m + d, q @ self.surface.frame, d, w, motion.acceleration([t_s], self.surface.tangent_u))
+        return SurfacePoses(self.point_m + d, q @ self.surface.frame, d, w,
+                            motion.acceleration([t_s], self.surface.tangent_u))
