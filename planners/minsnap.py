@@ -76,6 +76,7 @@ class MinSnapSettings:
     thrust_turn: bool = setting()
     thrust_turn_min_weight: float = setting(Range(0.0, 1.0))
     thrust_turn_start: float = setting(Range(0.0, 1.0, high_open=True))
+    thrust_turn_durations_s: list[float] = setting()
     overhang_segments: int = setting(Range(0, None))
     overhang_body_rate_max_radps: float = setting(POSITIVE)
     terminal_jerk_zero: bool = setting()
@@ -126,6 +127,8 @@ class PlanInfo:
         qp_status, qp_iterations: how the returned plan was solved (``closed form`` and 0 where no
             inequality row is active, else the ``qp_solver``'s status and iterations).
         inequalities_active: the final solution differs from the equality-constrained closed form.
+        turn_duration_s: the thrust turn's length (s) of the plan, or 0 (no turn, or one from
+            ``thrust_turn_start``).
     """
 
     duration_s: float
@@ -138,6 +141,7 @@ class PlanInfo:
     qp_status: str
     qp_iterations: int
     inequalities_active: bool
+    turn_duration_s: float = 0.0
 
 
 # ------------------------------------------------------------------------------------ planner
@@ -190,6 +194,14 @@ class MinSnapPlanner(Planner):
                 bad("segment_fractions", f"{segments} positive numbers (one per segment) or empty")
             w = w / w.sum()
         self.layout = SegmentLayout.from_fractions(w)
+        try:
+            turns = [float(t) for t in c["thrust_turn_durations_s"]]
+        except (TypeError, ValueError):
+            bad("thrust_turn_durations_s", "a list of positive numbers of seconds (empty: thrust_turn_start)")
+        if not all(math.isfinite(t) and t > 0 for t in turns):
+            bad("thrust_turn_durations_s", "a list of positive numbers of seconds (empty: thrust_turn_start)")
+        self._turn_durations = turns if self._thrust_turn and turns else [0.0]
+        """The turn lengths to try, in order (s); [0.0]: one try, the turn from ``thrust_turn_start`` (or no turn)."""
 
     # ---------------------------------------------------------------- set-up (once)
     def setup(self) -> None:
@@ -206,7 +218,7 @@ class MinSnapPlanner(Planner):
             polish=bool(c["osqp_polish"]), check_termination=int(c["osqp_check_termination"]),
             solver=str(c["qp_solver"]),
             thrust_turn=self._thrust_turn, incline_rad=math.radians(float(self.target.surface.incline_deg)),
-            heading_axis=self._heading_axis(), thrust_turn_min_mps2=float(c["thrust_turn_min_weight"]) * self.vehicle.gravity_mps2,
+            heading_axis=self._heading_axis(), thrust_turn_min_mps2=self.turn_thrust_min_mps2,
             gravity_mps2=self.vehicle.gravity_mps2, thrust_turn_start=float(c["thrust_turn_start"]),
             wall_clearance_m=float(c["wall_clearance_m"]), wall_clearance_ramp=float(c["wall_clearance_ramp"]),
         ))
@@ -247,6 +259,15 @@ class MinSnapPlanner(Planner):
         most = 4 * (v.thrust_max_n - margin * (v.thrust_max_n - v.thrust_min_n)) / v.mass_kg  # the motors' with margin
         return grown if grown <= most else None
 
+    @property
+    def turn_thrust_min_mps2(self) -> float:
+        """f_min of the thrust-turn rows (m/s^2): the least collective thrust the feasibility check
+        allows (every motor at ``T_min + margin (T_max - T_min)``), per unit mass, plus
+        ``thrust_turn_min_weight`` g."""
+        v, margin = self.vehicle, float(self.config["feasibility_margin"])
+        least = 4 * (v.thrust_min_n + margin * (v.thrust_max_n - v.thrust_min_n)) / v.mass_kg
+        return least + float(self.config["thrust_turn_min_weight"]) * v.gravity_mps2
+
     def _heading_axis(self) -> np.ndarray:
         """h (3,): the horizontal direction the thrust turns through, the normal's heading."""
         h = math.radians(float(self.target.surface.heading_deg))
@@ -265,9 +286,10 @@ class MinSnapPlanner(Planner):
         ``a_h (1 + (i - 90) / overhang_doubling_deg)`` where the motors (less the feasibility margin) can
         give that thrust, and stays a_h where they cannot (the default vehicle at 150 and 180 deg). There,
         with ``thrust_turn``, the QP's thrust-turn rows (:mod:`~perchbench.planners.minsnap_qp`) keep the
-        thrust within 90 deg of a direction turning from up onto the normal over the last
-        ``1 - thrust_turn_start`` of the plan, on ``overhang_segments`` segments, under the body-rate cap
-        ``overhang_body_rate_max_radps``: the turn past the horizontal is faster than a wall's pitch-up.
+        thrust within 90 deg of a direction turning from up onto the normal over the last tau seconds of
+        the plan (the first of ``thrust_turn_durations_s`` that plans; with none, over the last
+        ``1 - thrust_turn_start`` of it), on ``overhang_segments`` segments, under the body-rate cap
+        ``overhang_body_rate_max_radps``.
         """
         g = self.vehicle.gravity_mps2
         r = np.asarray(launch.rotation, float)
@@ -390,12 +412,17 @@ class MinSnapPlanner(Planner):
         self._check_endpoints(start, end)
         prob = self._problem(start, end)
         closed, _ = self._closed_form(prob, [remaining])
-        coef, _, _ = self._qp.solve(prob, remaining, closed[0] if self.config["osqp_warm_start"] else None)
-        if coef is None:
-            raise PlanFailed(f"QP infeasible at the remaining {remaining:.4g} s (wall/floor constraints)")
-        if self._slack(coef[None], [remaining])[0] < 0:
-            raise PlanFailed(f"the plan that keeps the arrival ({remaining:.4g} s to go) fails the feasibility check")
-        return self._trajectory(coef, remaining)
+        failure = None
+        for turn in self._turn_durations:  # the gentlest turn that keeps the arrival and passes the check
+            self._qp.turn_duration_s = turn
+            coef, _, _ = self._qp.solve(prob, remaining, closed[0] if self.config["osqp_warm_start"] else None)
+            if coef is None:
+                failure = failure or f"QP infeasible at the remaining {remaining:.4g} s (wall/floor constraints)"
+            elif self._slack(coef[None], [remaining])[0] < 0:
+                failure = f"the plan that keeps the arrival ({remaining:.4g} s to go) fails the feasibility check"
+            else:
+                return self._trajectory(coef, remaining)
+        raise PlanFailed(failure)
 
     def _plan_between(self, start: np.ndarray, end: np.ndarray) -> PiecewisePolynomialTrajectory:
         """The shortest feasible min-snap plan between boundary conditions start (4, 3), end (3, 3)."""
@@ -403,12 +430,17 @@ class MinSnapPlanner(Planner):
         prob = self._problem(start, end)
         t_lb, source, t_ref = self.lower_bound(prob, start, end)
         stats = SearchStats()
-        feasible, infeasible = self._search.search(prob, t_lb, stats)
+        for turn in self._turn_durations:  # past the vertical: the gentlest turn that plans
+            self._qp.turn_duration_s = turn
+            feasible, infeasible = self._search.search(prob, t_lb, stats)
+            if feasible is not None:
+                break
         if feasible is None:
             t_max = float(self.config["duration_max_s"])
+            turns = "" if len(self._turn_durations) == 1 else f" with each thrust turn of {self._turn_durations} s"
             raise PlanFailed(
                 f"no feasible duration in [{infeasible:.3g}, {t_max:.3g}] s with feasibility margin "
-                f"{self.config['feasibility_margin']:g} ({stats.candidates} durations tried, "
+                f"{self.config['feasibility_margin']:g}{turns} ({stats.candidates} durations tried, "
                 f"{stats.qp_infeasible} QP-infeasible or unsolved); at {t_max:.3g} s: {self._report(prob, t_max)}")
         # the returned plan: the closed form where it meets every inequality row (it is then the QP's
         # optimum, exactly), else the QP solver's optimum at the chosen duration
@@ -421,6 +453,7 @@ class MinSnapPlanner(Planner):
             bracket_s=None if infeasible is None else (infeasible, feasible),
             candidates=stats.candidates, passes=stats.passes, qp_status=status.value,
             qp_iterations=iterations, inequalities_active=not bool(inactive[0]),
+            turn_duration_s=self._qp.turn_duration_s,
         )
         return self._trajectory(x, feasible)
 
@@ -431,6 +464,7 @@ class MinSnapPlanner(Planner):
         if not self._ready:
             self.setup()
         prob = self._problem(*self.boundary_conditions(launch))
+        self._qp.turn_duration_s = self._turn_durations[0]
         warm = self.config["osqp_warm_start"] if warm_start is None else warm_start
         closed, _ = self._closed_form(prob, [duration_s])
         x, res = self._qp.osqp_solve(prob, float(duration_s), closed[0] if warm else None)

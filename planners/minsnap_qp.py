@@ -9,16 +9,21 @@ Segment ``s`` lasts ``h_s = w_s T`` (fractions ``w_s`` summing to 1) and is writ
 * continuity rows (C^6): ``w_s^-k p_s^(k)(1) - w_(s+1)^-k p_(s+1)^(k)(0) = 0``, k = 0..6;
 * inequality rows: the surface ``-n . p(v_i) <= -n . p*`` (on the wall ``x(v_i) <= x_wall``) and
   ``z(v_i) >= floor_z + clearance`` at sample times; past a vertical surface, optionally the thrust turn
-  ``w(u_i) . (a(u_i) + g e_z) >= f_min`` with ``w(u) = cos(i u) e_z + sin(i u) h`` turning from up onto
-  the normal over the plan (``h`` the normal's horizontal heading, ``i`` the incline): the thrust never
-  passes near zero on its way past the horizontal. In normalised time the row is
-  ``w . w_s^-2 d^2p/dv^2 >= T^2 (f_min - g w_z)``: its bound is the only one that depends on T.
+  ``w(u_i) . (a(u_i) + g e_z) >= f_min`` with ``w(u) = cos(theta(u)) e_z + sin(theta(u)) h``
+  turning from up onto the normal (``h`` the normal's horizontal heading): ``theta(u) = i clip((u -
+  u_0) / (1 - u_0), 0, 1)`` with i the incline and the turn starting at ``u_0``. The thrust never passes
+  near zero on its way past the horizontal. In normalised time the row is ``w . w_s^-2 d^2p/dv^2 >=
+  T^2 (f_min - g w_z)``. With a turn of fixed length tau (s) the turn starts at ``u_0 = max(0, 1 -
+  tau / T)``, so its rows depend on T: each is the combination ``cos(theta) R_z + sin(theta) R_h`` of
+  two fixed rows (the thrust's up and h components), formed per duration; with ``u_0`` a fixed
+  fraction of the plan only their bounds do.
 
-So P and A do not depend on T: :class:`MinSnapQP` builds the OSQP problem once and every solve only
-updates ``l`` and ``u`` (and warm-starts). The equality-constrained optimum is linear in the right-hand
-side, ``c = M b(T)``, M from the KKT system ``[[P, A^T], [A, 0]]`` (solved once, by the null-space
-method); for one launch it is a polynomial in T (:class:`_Problem`), evaluated for many durations at
-once by :meth:`MinSnapQP.closed_form`. Whenever it also satisfies the inequality rows it *is* the QP
+So P, the equality rows and the surface and floor rows do not depend on T: :class:`MinSnapQP` builds
+the OSQP problem once and every solve updates ``l`` and ``u`` (and the turn rows' values, and
+warm-starts). The equality-constrained optimum is linear in the right-hand side, ``c = M b(T)``, M
+from the KKT system ``[[P, A^T], [A, 0]]`` (solved once, by the null-space method); for one launch it
+is a polynomial in T (:class:`_Problem`), evaluated for many durations at once by
+:meth:`MinSnapQP.closed_form`. Whenever it also satisfies the inequality rows it *is* the QP
 optimum.
 
 Where the closed form breaks an inequality row the QP is solved by one of two solvers (``qp_solver``):
@@ -191,6 +196,11 @@ class QPSettings:
             falls to 0 over the last ``wall_clearance_ramp`` of the plan (0: the rows above).
         eps_abs, eps_rel, max_iter, polish, check_termination: OSQP settings.
         solver: one of :data:`QP_SOLVERS`, for the solves where an inequality row is active.
+        thrust_turn, incline_rad, heading_axis: add the thrust-turn rows (module docstring) turning by
+            the incline through the horizontal direction heading_axis (3,); their bounds
+            thrust_turn_min_mps2 (m/s^2); the turn starts at the
+            fraction thrust_turn_start of the plan, or, where thrust_turn_duration_s > 0, lasts that
+            long (s) at the end of the plan (all of a shorter plan).
     """
 
     terminal_jerk_zero: bool
@@ -211,6 +221,7 @@ class QPSettings:
     heading_axis: np.ndarray | None = None
     thrust_turn_min_mps2: float = 0.0
     thrust_turn_start: float = 0.0
+    thrust_turn_duration_s: float = 0.0
     gravity_mps2: float = 9.81
     wall_clearance_m: float = 0.0
     wall_clearance_ramp: float = 0.3
@@ -282,7 +293,8 @@ class MinSnapQP:
         a_eq /= row_scale[:, None]
         # inequality rows at interior sample times (normalised), end excluded
         ns = settings.samples_per_segment
-        g_rows, g_lo, g_hi, g_lo_t2 = [], [], [], []
+        g_rows, g_lo, g_hi = [], [], []
+        turn_u, turn_z, turn_h = [], [], []
         for u in np.arange(1, ns * S) / (ns * S):
             s = min(int(np.searchsorted(layout.knots, u, side="right")) - 1, S - 1)
             v = (u - layout.knots[s]) / w[s]
@@ -295,27 +307,33 @@ class MinSnapQP:
                     term = into[axis] * float(settings.surface_point_m[axis])
                     bound = term if bound is None else bound + term
                 clearance = settings.wall_clearance_m * min(max((1.0 - u) / settings.wall_clearance_ramp, 0.0), 1.0)
-                g_rows.append(r), g_lo.append(-_OSQP_INF), g_hi.append(bound - clearance), g_lo_t2.append(0.0)
+                g_rows.append(r), g_lo.append(-_OSQP_INF), g_hi.append(bound - clearance)
             if settings.floor:
                 r = np.zeros(n)
                 r[col(s, 2):col(s, 2) + n1] = derivative_row(v, 0)
-                g_rows.append(r), g_lo.append(settings.floor_min_z_m), g_hi.append(_OSQP_INF), g_lo_t2.append(0.0)
-            if settings.thrust_turn:  # w . (a + g e_z) >= f_min, times T^2 (module docstring)
-                u0 = settings.thrust_turn_start
-                angle = settings.incline_rad * min(max((u - u0) / (1.0 - u0), 0.0), 1.0)
-                turn = math.cos(angle) * np.array([0.0, 0.0, 1.0]) + math.sin(angle) * np.asarray(settings.heading_axis, float)
-                r = np.zeros(n)
-                for axis in np.flatnonzero(np.abs(turn) > 1e-15):
-                    r[col(s, axis):col(s, axis) + n1] = derivative_row(v, 2) * w[s] ** -2 * turn[axis]
-                g_rows.append(r), g_lo.append(0.0), g_hi.append(_OSQP_INF)
-                g_lo_t2.append(settings.thrust_turn_min_mps2 - settings.gravity_mps2 * turn[2])
+                g_rows.append(r), g_lo.append(settings.floor_min_z_m), g_hi.append(_OSQP_INF)
+            if settings.thrust_turn:  # R_z, R_h: the thrust's up and h components (module docstring)
+                rz, rh = np.zeros(n), np.zeros(n)
+                d2 = derivative_row(v, 2) * w[s] ** -2
+                rz[col(s, 2):col(s, 2) + n1] = d2
+                heading = np.asarray(settings.heading_axis, float)
+                for axis in np.flatnonzero(np.abs(heading) > 1e-15):
+                    rh[col(s, axis):col(s, axis) + n1] = d2 * heading[axis]
+                turn_u.append(u), turn_z.append(rz), turn_h.append(rh)
         g = np.array(g_rows).reshape(-1, n)
         self.P, self.A_eq, self.G = p, a_eq, g
+        """The surface and floor rows G (m_in, n), g_lo <= G c <= g_hi; the thrust-turn rows, which may
+        depend on T, are :meth:`turn_rows`."""
         self.g_lo, self.g_hi = np.array(g_lo, float), np.array(g_hi, float)
-        self.g_lo_t2 = np.array(g_lo_t2, float)
-        """Per inequality row, the part of its lower bound that grows as T^2 (the thrust-turn rows')."""
+        self.turn_u = np.array(turn_u, float)
+        self.turn_z, self.turn_h = np.array(turn_z).reshape(-1, n), np.array(turn_h).reshape(-1, n)
+        self._turn = settings
+        self.turn_duration_s = float(settings.thrust_turn_duration_s)
+        """The turn's length (s) the next solves use (0: from ``thrust_turn_start``); a planner that tries
+        several turns sets it before each."""
         self.m_eq, self.n = m_eq, n
-        self._z_map, self._sizes = self._kkt_map(p, a_eq, g, orders, src, row_scale)
+        self._z_map, self._sizes = self._kkt_map(p, a_eq, np.vstack([g, self.turn_z, self.turn_h]), orders, src,
+                                                 row_scale)
         # the reduced problem of DAQP (module docstring): a basis of null(A_eq), H = N^T P N, G N
         if settings.solver not in QP_SOLVERS:
             raise UserInputError(f"planner 'minsnap': qp_solver must be one of {', '.join(QP_SOLVERS)}, "
@@ -323,14 +341,22 @@ class MinSnapQP:
         self.solver = settings.solver
         self._null = np.linalg.svd(a_eq)[2][m_eq:].T
         self._h_null = self._null.T @ p @ self._null
-        self._g_null = g @ self._null if len(g) else np.zeros((0, self._null.shape[1]))
-        # OSQP, built once; each solve updates l, u (and warm-starts x, y)
-        a_full = np.vstack([a_eq, g]) if len(g) else a_eq
-        self._l = np.concatenate([np.zeros(m_eq), self.g_lo])
-        self._u = np.concatenate([np.zeros(m_eq), self.g_hi])
+        self._g_null = g @ self._null
+        self._turn_z_null, self._turn_h_null = self.turn_z @ self._null, self.turn_h @ self._null
+        # OSQP, built once on the rows [A_eq; G; turn rows], the turn rows with the nonzeros of R_z and
+        # R_h (explicit zeros kept); each solve updates l, u, the turn rows' values (and warm-starts x, y)
+        m_fixed = m_eq + len(g)
+        pattern = sp.csc_matrix(np.vstack([a_eq, g, np.abs(self.turn_z) + np.abs(self.turn_h)]))
+        self._a_rows = pattern.indices  # row and column of each stored entry
+        self._a_cols = np.repeat(np.arange(n), np.diff(pattern.indptr))
+        self._a_turn = self._a_rows >= m_fixed
+        pattern.data = np.vstack([a_eq, g, self.turn_z])[self._a_rows, self._a_cols]  # the turn rows at theta = 0
+        self._a_full, self._m_fixed = pattern, m_fixed
+        self._l = np.concatenate([np.zeros(m_eq), self.g_lo, np.zeros(len(self.turn_u))])
+        self._u = np.concatenate([np.zeros(m_eq), self.g_hi, np.zeros(len(self.turn_u))])
         self._osqp = osqp.OSQP()
         self._osqp.setup(
-            sp.triu(sp.csc_matrix(p), format="csc"), np.zeros(n), sp.csc_matrix(a_full), self._l, self._u,
+            sp.triu(sp.csc_matrix(p), format="csc"), np.zeros(n), self._a_full, self._l, self._u,
             eps_abs=settings.eps_abs, eps_rel=settings.eps_rel, max_iter=settings.max_iter,
             polishing=settings.polish, check_termination=settings.check_termination, verbose=False,
         )
@@ -378,16 +404,44 @@ class MinSnapQP:
         return _Problem(coef_pow=out[:, :n], dual_pow=out[:, n:n + m_eq], rhs_pow=out[:, n + m_eq:n + 2 * m_eq],
                         ineq_pow=out[:, n + 2 * m_eq:])
 
+    def turn_angles(self, durations) -> np.ndarray:
+        """theta (K, m_turn): the turn's angle at each thrust-turn sample for K durations (s)."""
+        t = np.asarray(durations, float).reshape(-1, 1)
+        st = self._turn
+        if self.turn_duration_s > 0:
+            u0 = np.maximum(1.0 - self.turn_duration_s / t, 0.0)
+        else:
+            u0 = np.full_like(t, st.thrust_turn_start)
+        return st.incline_rad * np.clip((self.turn_u - u0) / (1.0 - u0), 0.0, 1.0)
+
+    def turn_rows(self, duration: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The thrust-turn rows at ``duration`` (s): (rows (m_turn, n), lower, upper), in normalised time
+        (module docstring)."""
+        theta = self.turn_angles([duration])[0]
+        cos, sin = np.cos(theta), np.sin(theta)
+        rows = cos[:, None] * self.turn_z + sin[:, None] * self.turn_h
+        return rows, *self._turn_bounds(duration, cos)
+
+    def _turn_bounds(self, duration, cos: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The bounds of the thrust-turn rows: ``T^2 (f_min - g w_z)`` below, none above."""
+        st = self._turn
+        lower = np.asarray(duration, float) ** 2 * (st.thrust_turn_min_mps2 - st.gravity_mps2 * cos)
+        return lower, np.full_like(lower, _OSQP_INF)
+
     def closed_form(self, prob: _Problem, durations) -> tuple[np.ndarray, np.ndarray]:
         """Equality-constrained optimum (K, n) at K durations (s) and whether it meets every
         inequality row (K,)."""
         pw = _powers(durations)
         coef = pw @ prob.coef_pow
-        if prob.ineq_pow.shape[1]:
-            gc = pw @ prob.ineq_pow
-            inactive = np.all((gc >= self.g_lo + pw[:, 2:3] * self.g_lo_t2) & (gc <= self.g_hi), axis=1)
-        else:
-            inactive = np.ones(len(pw), bool)
+        m_g, m_t = len(self.G), len(self.turn_u)
+        gc = pw @ prob.ineq_pow
+        inactive = np.all((gc[:, :m_g] >= self.g_lo) & (gc[:, :m_g] <= self.g_hi), axis=1)
+        if m_t:
+            theta = self.turn_angles(durations)
+            cos = np.cos(theta)
+            tc = cos * gc[:, m_g:m_g + m_t] + np.sin(theta) * gc[:, m_g + m_t:]
+            lower, upper = self._turn_bounds(np.asarray(durations, float).reshape(-1, 1), cos)
+            inactive &= np.all((tc >= lower) & (tc <= upper), axis=1)
         return coef, inactive
 
     def solve(self, prob: _Problem, duration: float, warm: np.ndarray | None = None):
@@ -406,10 +460,19 @@ class MinSnapQP:
     def daqp_solve(self, prob: _Problem, duration: float, closed: np.ndarray):
         """DAQP on the null space of the equality rows (module docstring), from the closed form
         ``closed`` (n,) at ``duration``: (coefficients or None where infeasible, status, iterations)."""
-        gc = self.G @ closed
-        lower = np.where(self.g_lo <= -_OSQP_INF, -_OSQP_INF, self.g_lo + duration * duration * self.g_lo_t2 - gc)
-        upper = np.where(self.g_hi >= _OSQP_INF, _OSQP_INF, self.g_hi - gc)
-        xi, _, flag, info = daqp.solve(self._h_null, np.zeros(len(self._h_null)), self._g_null, upper, lower,
+        rows, lo, hi = self.G, self.g_lo, self.g_hi
+        rows_null = self._g_null
+        if len(self.turn_u):
+            theta = self.turn_angles([duration])[0]
+            cos, sin = np.cos(theta), np.sin(theta)
+            t_lo, t_hi = self._turn_bounds(duration, cos)
+            rows = np.vstack([rows, cos[:, None] * self.turn_z + sin[:, None] * self.turn_h])
+            rows_null = np.vstack([rows_null, cos[:, None] * self._turn_z_null + sin[:, None] * self._turn_h_null])
+            lo, hi = np.concatenate([lo, t_lo]), np.concatenate([hi, t_hi])
+        gc = rows @ closed
+        lower = np.where(lo <= -_OSQP_INF, -_OSQP_INF, lo - gc)
+        upper = np.where(hi >= _OSQP_INF, _OSQP_INF, hi - gc)
+        xi, _, flag, info = daqp.solve(self._h_null, np.zeros(len(self._h_null)), rows_null, upper, lower,
                                        None, primal_tol=1e-12)
         if flag == _DAQP_INFEASIBLE:
             return None, SolveStatus.INFEASIBLE, int(info["iterations"])
@@ -432,7 +495,11 @@ class MinSnapQP:
         l, u = self._l.copy(), self._u.copy()
         l[:m_eq] = b
         u[:m_eq] = b
-        l[m_eq:] = np.where(self.g_lo <= -_OSQP_INF, -_OSQP_INF, self.g_lo + duration * duration * self.g_lo_t2)
+        if len(self.turn_u):
+            rows, l[self._m_fixed:], u[self._m_fixed:] = self.turn_rows(duration)
+            values = self._a_full.data.copy()
+            values[self._a_turn] = rows[self._a_rows[self._a_turn] - self._m_fixed, self._a_cols[self._a_turn]]
+            self._osqp.update(Ax=values)
         self._osqp.update(l=l, u=u)
         self._osqp.update_settings(rho=self._rho0)
         if warm is not None:

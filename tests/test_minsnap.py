@@ -442,6 +442,8 @@ def test_impossible_target_gives_plan_failed(vehicle):
     ({"feasibility_margin": 0.6}, "feasibility_margin"),
     ({"toppra_path": "bezier"}, "toppra_path"),
     ({"duration_max_s": 0.1}, "duration_max_s"),
+    ({"thrust_turn_durations_s": [0.5, -0.2]}, "thrust_turn_durations_s"),
+    ({"thrust_turn_durations_s": ["half"]}, "thrust_turn_durations_s"),
 ])
 def test_bad_parameters_are_user_errors(vehicle, launch_set, override, word):
     with pytest.raises(UserInputError, match=word):
@@ -549,48 +551,91 @@ def _overhang(incline: float):
     return load_launch_set("paper").on_surface(Surface(f"overhang-{incline:g}", incline, 180.0, floor_below_perch_m=2.5))
 
 
-def test_past_the_vertical_the_thrust_turn_rows_hold_on_every_plan_and_its_end_is_the_perch():
-    """On an overhang of 150 deg the grown end thrust is beyond the default vehicle's motors, so the QP
-    carries the thrust-turn rows: at every constraint sample the thrust lies f_min or more along the
-    turning direction w(u), on two segments, and the plan ends at the perch with its thrust on the normal."""
+@pytest.mark.parametrize("incline", [150.0, 180.0])
+def test_past_the_vertical_the_thrust_turn_rows_hold_on_every_plan_and_its_end_is_the_perch(incline):
+    """At 150 deg and on the ceiling the grown end thrust is beyond the default vehicle's motors, so the
+    QP carries the thrust-turn rows: the turn lasts the first of ``thrust_turn_durations_s`` that plans
+    and ends with the plan (t_0 = T - tau), and at every constraint sample the thrust lies f_min or more
+    (the feasibility check's least collective thrust plus a share of g) along the turning direction
+    w(t), on three segments; the plan ends at the perch with its thrust on the normal and passes the
+    feasibility check."""
     v = load_vehicle("default")
-    ls = _overhang(150.0)
+    ls = _overhang(incline)
     planner = MinSnapPlanner(v, ls.target)
-    assert planner._thrust_turn and planner.layout.segments == 2 and planner.vehicle.body_rate_max_radps == 12.0
+    assert planner._thrust_turn and planner.layout.segments == 3
+    assert planner.vehicle.body_rate_max_radps == v.body_rate_max_radps  # the cap is the vehicle's own
     assert not MinSnapPlanner(v, _overhang(120.0).target)._thrust_turn  # 120 deg: the grown end thrust
     c = planner.config
+    f_min = 4 * c["feasibility_margin"] * v.thrust_max_n / v.mass_kg + c["thrust_turn_min_weight"] * v.gravity_mps2
+    assert v.thrust_min_n == 0.0 and planner.turn_thrust_min_mps2 == pytest.approx(f_min, rel=1e-12)
     n, h = ls.target.normal, np.array([-1.0, 0.0, 0.0])
+    turns = set()
     for launch in ls.generate(4, 13):
         plan = planner.plan(launch)
+        tau = planner.last_info.turn_duration_s
+        assert tau in c["thrust_turn_durations_s"]
+        turns.add(tau)
         samples = c["constraint_samples_per_segment"] * planner.layout.segments
-        u = np.arange(1, samples) / samples
-        angle = math.radians(150.0) * np.clip((u - c["thrust_turn_start"]) / (1 - c["thrust_turn_start"]), 0, 1)
+        t = np.arange(1, samples) / samples * plan.duration
+        angle = math.radians(incline) * np.clip((t - (plan.duration - tau)) / tau, 0, 1)
         w = np.cos(angle)[:, None] * [0.0, 0.0, 1.0] + np.sin(angle)[:, None] * h
-        f = plan.sample(u * plan.duration).acceleration_mps2 + [0.0, 0.0, v.gravity_mps2]
-        assert np.all(np.einsum("ki,ki->k", f, w) >= c["thrust_turn_min_weight"] * v.gravity_mps2 - 1e-6)
+        f = plan.sample(t).acceleration_mps2 + [0.0, 0.0, v.gravity_mps2]
+        assert np.all(np.einsum("ki,ki->k", f, w) >= f_min - 1e-6)
         end = plan.sample(np.array([plan.duration]))
         assert np.allclose(end.position_m[0], ls.target.point_m, atol=1e-6)
         thrust = end.acceleration_mps2[0] + [0.0, 0.0, v.gravity_mps2]
         assert np.allclose(thrust / np.linalg.norm(thrust), n, atol=1e-6)
         assert check_feasibility(plan, planner.vehicle, c["feasibility_margin"]).feasible
+    if incline == 150.0:
+        assert turns == {c["thrust_turn_durations_s"][0]}  # the gentlest turn plans every launch there
 
 
-def test_the_thrust_turn_qp_has_one_optimum_with_daqp_and_osqp():
-    """The rows' bounds grow as T^2: both solvers take them at the solve's duration and agree."""
+@pytest.mark.parametrize("incline", [150.0, 180.0])
+def test_the_thrust_turn_qp_has_one_optimum_with_daqp_and_osqp(incline):
+    """The rows of a turn of fixed length change with T (and their bounds grow as T^2): both solvers form
+    them at the solve's duration and agree, and a turn's rows at a duration are the rows
+    ``w(u) . w_s^-2 d^2p/dv^2`` written out directly."""
+    from perchbench.planners.minsnap_qp import derivative_row
+
     v = load_vehicle("default")
-    ls = _overhang(150.0)
+    ls = _overhang(incline)
     daqp_p = MinSnapPlanner(v, ls.target, {"qp_solver": "daqp"})
     osqp_p = MinSnapPlanner(v, ls.target, {"qp_solver": "osqp", "osqp_eps_abs": 1e-7, "osqp_eps_rel": 1e-7,
                                            "osqp_max_iter": 400000})
     daqp_p.setup(), osqp_p.setup()
     for launch in ls.generate(3, 13):
         plan = daqp_p.plan(launch)
+        osqp_p._qp.turn_duration_s = daqp_p._qp.turn_duration_s
         prob = daqp_p._problem(*daqp_p.boundary_conditions(launch))
         x_d, status, _ = daqp_p._qp.solve(prob, plan.duration)
         x_o, _ = osqp_p._qp.osqp_solve(osqp_p._problem(*osqp_p.boundary_conditions(launch)), plan.duration, None)
         cost = lambda x: float(x @ daqp_p._qp.P @ x)  # noqa: E731
         assert status.value == "solved" and cost(x_o) == pytest.approx(cost(x_d), rel=1e-4)
-        assert cost(x_d) <= cost(x_o) * (1 + 1e-9)  # DAQP's exact optimum is the lower
+        qp = daqp_p._qp
+        rows, lower, _ = qp.turn_rows(plan.duration)
+
+        def worst(x):  # the largest violation of a row, turn and floor/surface rows alike
+            return max(float((lower - rows @ x).max()), float((qp.G @ x - qp.g_hi).max()),
+                       float((qp.g_lo - qp.G @ x).max()))
+
+        assert worst(x_d) <= 1e-9 and worst(x_o) <= 1e-5  # OSQP: to its tolerance
+        if worst(x_o) <= 1e-9:
+            assert cost(x_d) <= cost(x_o) * (1 + 1e-9)  # DAQP's exact optimum is the lower
+    qp, tau, T = daqp_p._qp, daqp_p._qp.turn_duration_s, 2.0
+    rows, lower, _ = qp.turn_rows(T)
+    layout = daqp_p.layout
+    for k in (0, len(qp.turn_u) // 2, len(qp.turn_u) - 1):
+        u = qp.turn_u[k]
+        s = min(int(np.searchsorted(layout.knots, u, side="right")) - 1, layout.segments - 1)
+        frac = layout.fractions[s]
+        angle = math.radians(incline) * min(max((u - (1 - tau / T)) / (tau / T), 0.0), 1.0)
+        direct = np.zeros(qp.n)
+        d2 = derivative_row((u - layout.knots[s]) / frac, 2) * frac ** -2
+        direct[(s * 3 + 0) * 8:(s * 3 + 1) * 8] = -math.sin(angle) * d2
+        direct[(s * 3 + 2) * 8:(s * 3 + 3) * 8] = math.cos(angle) * d2
+        assert np.allclose(rows[k], direct, atol=1e-12)
+        f_min = daqp_p.turn_thrust_min_mps2
+        assert lower[k] == pytest.approx(T * T * (f_min - v.gravity_mps2 * math.cos(angle)), rel=1e-12)
 
 
 def test_the_wall_clearance_keeps_a_plan_rushing_at_the_surface_off_it_until_the_ramp(vehicle, launch_set):
