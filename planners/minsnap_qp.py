@@ -196,11 +196,11 @@ class QPSettings:
             falls to 0 over the last ``wall_clearance_ramp`` of the plan (0: the rows above).
         eps_abs, eps_rel, max_iter, polish, check_termination: OSQP settings.
         solver: one of :data:`QP_SOLVERS`, for the solves where an inequality row is active.
-        thrust_turn, incline_rad, heading_axis: add the thrust-turn rows (module docstring) turning by
-            the incline through the horizontal direction heading_axis (3,); their bounds
-            thrust_turn_min_mps2 (m/s^2); the turn starts at the
-            fraction thrust_turn_start of the plan, or, where thrust_turn_duration_s > 0, lasts that
-            long (s) at the end of the plan (all of a shorter plan).
+        thrust_turn, incline_rad, heading_axis: add the thrust-turn rows (module docstring), turning by
+            the incline through the horizontal direction heading_axis (3,), with the lower bound
+            thrust_turn_min_mps2 (m/s^2). The turn starts at the fraction thrust_turn_start of the
+            plan or, where thrust_turn_duration_s > 0, lasts that long (s) at its end (all of a shorter
+            plan); :attr:`MinSnapQP.turn_duration_s` starts at that value and may be changed.
     """
 
     terminal_jerk_zero: bool

@@ -81,6 +81,8 @@ class RLSettings:
     pitch_trim_distance_m: float = setting(Range(0.0, 1.0))
     pitch_tolerance_deg: float = setting(Range(0.0, 90.0))
     pitch_trim_iterations: int = setting(Range(0, 20))
+    trim_aim_corrections: int = setting(Range(0, 20))
+    trim_aim_tolerance_cm: float = setting(Range(0.0, 100.0))
     margins_fallback: bool = setting()
     max_time_s: float = setting(Range(1e-3, 1e3))
     contact_error_max_cm: float = setting(POSITIVE)
@@ -498,14 +500,41 @@ class RLPlanner(Planner):
             best, braked = (x2, build2, aim), True
         return outcome, (self._reaim(x0, best, compiled) if braked else best)
 
+    def _upright_in_time(self, xc: np.ndarray) -> bool:
+        """Whether a crossing state (22,) meets the pitch and normal-speed criteria of a plan."""
+        c = self.config
+        upright = abs(float(pitch_deg(xc[6:15].reshape(3, 3))) - 90.0) <= c["pitch_error_max_deg"]
+        return upright and c["normal_speed_min_mps"] <= xc[3] <= c["normal_speed_max_mps"]
+
     def _checked_plan(self, x0: np.ndarray, aim: np.ndarray, compiled) -> SampledTrajectory:
         """The plan of :meth:`_aimed_rollout` on ``compiled``, its approach to the wall trimmed in pitch
-        (:meth:`_trim_pitch`), or PlanFailed where it misses the criteria."""
+        (:meth:`_trim_pitch`), or PlanFailed where it misses the criteria. Off a vertical surface, where
+        the trim moves the landing point by centimetres, a trimmed rollout landing further than
+        ``trim_aim_tolerance_cm`` away is replaced by one aimed at its miss's correction and trimmed again,
+        up to ``trim_aim_corrections`` times, while that lands closer and meets the pitch and speed
+        criteria (on a vertical surface, where the
+        trim moves it by millimetres, the plans are the wall policies' as they were)."""
         perch = np.asarray(self.target.point_m, dtype=float)
         outcome, best = self._aimed_rollout(x0, aim, compiled)
         if best is None:
             raise PlanFailed(f"policy rollout ended with {outcome} before reaching the wall")
         (xc, build, best_aim), _ = self._trim_pitch(best, compiled)
+        retrims = 0 if self.target.surface.is_wall_orientation else int(self.config["trim_aim_corrections"])
+        for _ in range(retrims):
+            # the trim turns the thrust over the last stretch and moves the landing point (off a vertical
+            # surface by centimetres): aim the untrimmed rollout at the trimmed miss's correction, trim again
+            miss = xc[1:3] - perch[1:3]
+            if 100 * np.hypot(*miss) <= self.config["trim_aim_tolerance_cm"]:
+                break
+            aim2 = best[2].copy()
+            aim2[1:3] -= miss
+            _, x2, build2 = self._rollout_one(x0, aim2, compiled)
+            if x2 is None:
+                break
+            (xt, bt, at), _ = self._trim_pitch((x2, build2, aim2), compiled)
+            if np.hypot(*(xt[1:3] - perch[1:3])) >= np.hypot(*miss) or not self._upright_in_time(xt):
+                break
+            best, (xc, build, best_aim) = (x2, build2, aim2), (xt, bt, at)
         miss = xc[1:3] - perch[1:3]
         err_cm = 100 * float(np.hypot(*miss))
         pitch = float(pitch_deg(xc[6:15].reshape(3, 3)))

@@ -499,6 +499,33 @@ def test_the_pitch_trim_replays_on_the_model_and_brings_the_plans_upright():
     assert np.max(np.abs(trim[:, 1:] - none[:, 1:])) < 0.002
 
 
+def test_off_a_vertical_surface_a_trim_that_moves_the_landing_is_aimed_again():
+    """On the 150 deg overhang the pitch trim moves the landing point by centimetres. Launches 9 and 28 of
+    ``generate(30, 3)`` miss the perch point by more than the criterion once trimmed
+    (``trim_aim_corrections = 0``: plan_failed); aimed at the trimmed miss's correction and trimmed again
+    (the default), they plan, land within ``contact_error_max_cm`` and stay trimmed upright. On the wall
+    the setting changes nothing: its plans are the wall policies' as they were."""
+    from perchbench.problem.surface import load_surface
+
+    vehicle = load_vehicle("default")
+    ls = load_launch_set("paper").on_surface(load_surface("overhang-150"))
+    launches = ls.generate(30, 3)
+    once = RLPlanner(vehicle, ls.target, {"trim_aim_corrections": 0})
+    again = RLPlanner(vehicle, ls.target)
+    for i in (9, 28):
+        with pytest.raises(PlanFailed, match="misses the perch point"):
+            once.plan(launches[i])
+        plan = again.plan(launches[i])
+        end = plan.sample(np.array([plan.duration])).position_m[0]
+        assert 100 * np.linalg.norm(end - ls.target.point_m) <= again.config["contact_error_max_cm"]
+        thrust_axis = np.asarray(plan.knot_attitude[-1])[:, 2]
+        assert np.degrees(np.arccos(thrust_axis @ ls.target.normal)) <= again.config["pitch_error_max_deg"]
+    wall = load_launch_set("paper")
+    a, b = RLPlanner(vehicle, wall.target, {"trim_aim_corrections": 0}), RLPlanner(vehicle, wall.target)
+    for launch in wall.generate(5, 3):
+        assert np.array_equal(a.plan(launch).knot_values[0], b.plan(launch).knot_values[0])
+
+
 def test_a_rollout_within_the_aim_tolerance_is_not_re_aimed():
     """A replan from a state on its plan, first aimed where the plan was aimed, lands within
     ``aim_tolerance_cm`` of the perch point and takes one rollout; with a zero tolerance it is re-aimed (a
