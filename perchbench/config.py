@@ -49,13 +49,14 @@ FRACTION = Range(0.0, 1.0, high_open=True)
 COUNT = Range(1, 10_000)
 
 
-def setting(allowed: Range | None = None, *, choices: tuple[str, ...] = ()) -> Any:
+def setting(allowed: Range | None = None, *, choices: tuple[str, ...] = (), any_length: bool = False) -> Any:
     """A field of a settings schema, with its allowed values: ``allowed`` for a number (each element of
-    a list of numbers), ``choices`` for a string. The field has no default: the component's TOML gives it.
+    a list of numbers), ``choices`` for a string. A list keeps the length of its default (a vector, a
+    range) unless ``any_length``. The field has no default: the component's TOML gives it.
 
     Example: ``epsilon_m: float = setting(NON_NEGATIVE)``, ``gains: str = setting(choices=("design", "manual"))``.
     """
-    return field(metadata={"range": allowed, "choices": tuple(choices)})
+    return field(metadata={"range": allowed, "choices": tuple(choices), "any_length": any_length})
 
 
 def _has_type(value: Any, kind: Any) -> bool:
@@ -137,7 +138,8 @@ def checked_settings(schema: type, defaults: dict[str, Any], overrides: dict[str
     range or the choices (:func:`check_settings`) raise :class:`UserInputError`. ``source`` names the
     defaults (the TOML file) for :func:`check_schema_defaults`."""
     check_schema_defaults(schema, defaults, source)
-    config = merge_config(defaults, overrides, where)
+    any_length = {f.name for f in fields(schema) if f.metadata.get("any_length")}
+    config = merge_config(defaults, overrides, where, any_length)
     check_settings(schema, config, where)
     return config
 
@@ -147,8 +149,10 @@ def load_defaults(path: Path) -> dict[str, Any]:
     return load_toml(path)
 
 
-def merge_config(defaults: dict[str, Any], overrides: dict[str, Any] | None, where: str) -> dict[str, Any]:
-    """``defaults`` updated by ``overrides`` (nested tables merge), type-checked against the defaults."""
+def merge_config(defaults: dict[str, Any], overrides: dict[str, Any] | None, where: str,
+                 any_length: set[str] | frozenset[str] = frozenset()) -> dict[str, Any]:
+    """``defaults`` updated by ``overrides`` (nested tables merge), type-checked against the defaults; a
+    list keeps its default's length but for the keys in ``any_length``."""
     out = copy.deepcopy(defaults)
     for key, value in (overrides or {}).items():
         if key not in defaults:
@@ -162,11 +166,13 @@ def merge_config(defaults: dict[str, Any], overrides: dict[str, Any] | None, whe
             continue
         if isinstance(value, dict):
             raise UserInputError(f"{where}: parameter '{key}' is a value, not a table")
-        out[key] = _coerce(default, value, f"{where}: parameter '{key}'")
+        out[key] = _coerce(default, value, f"{where}: parameter '{key}'", key in any_length)
     return out
 
 
-def _coerce(default: Any, value: Any, what: str) -> Any:
+def _coerce(default: Any, value: Any, what: str, any_length: bool = False) -> Any:
+    """``value`` as the type of ``default`` (a list of its element type, of its length unless
+    ``any_length``), or UserInputError naming ``what``."""
     if isinstance(default, bool):
         if isinstance(value, bool):
             return value
@@ -190,7 +196,7 @@ def _coerce(default: Any, value: Any, what: str) -> Any:
             return [_coerce(default[0], value, what)] * len(default)  # one number for every axis
         if isinstance(value, str):
             value = [v for v in value.strip("[]").split(",") if v.strip()]
-        if not isinstance(value, list) or (default and len(value) != len(default)):
+        if not isinstance(value, list) or (default and not any_length and len(value) != len(default)):
             either = "one number (for every axis) or " if _is_per_axis(default) else ""
             raise UserInputError(f"{what} must be {either}a list of {len(default)} values, got {value!r}")
         return [_coerce(default[0], v, what) if default else v for v in value]

@@ -76,7 +76,7 @@ class MinSnapSettings:
     thrust_turn: bool = setting()
     thrust_turn_min_weight: float = setting(Range(0.0, 1.0))
     thrust_turn_start: float = setting(Range(0.0, 1.0, high_open=True))
-    thrust_turn_durations_s: list[float] = setting()
+    thrust_turn_durations_s: list[float] = setting(POSITIVE, any_length=True)
     overhang_segments: int = setting(Range(0, None))
     overhang_body_rate_max_radps: float = setting(POSITIVE)
     terminal_jerk_zero: bool = setting()
@@ -194,12 +194,7 @@ class MinSnapPlanner(Planner):
                 bad("segment_fractions", f"{segments} positive numbers (one per segment) or empty")
             w = w / w.sum()
         self.layout = SegmentLayout.from_fractions(w)
-        try:
-            turns = [float(t) for t in c["thrust_turn_durations_s"]]
-        except (TypeError, ValueError):
-            bad("thrust_turn_durations_s", "a list of positive numbers of seconds (empty: thrust_turn_start)")
-        if not all(math.isfinite(t) and t > 0 for t in turns):
-            bad("thrust_turn_durations_s", "a list of positive numbers of seconds (empty: thrust_turn_start)")
+        turns = [float(t) for t in c["thrust_turn_durations_s"]]  # positive: the schema checked them
         self._turn_durations = turns if self._thrust_turn and turns else [0.0]
         """The turn lengths to try, in order (s); [0.0]: one try, the turn from ``thrust_turn_start`` (or no turn)."""
 

@@ -130,6 +130,24 @@ def test_one_number_sets_a_gain_on_every_axis(tmp_path: Path):
         merge_config({"r": [0.9, 1.1]}, {"r": 1.0}, "t")  # a range is not per axis
 
 
+def test_a_list_setting_of_any_length_takes_another_length(tmp_path: Path):
+    """``setting(any_length=True)`` (minsnap's ``thrust_turn_durations_s``): ``--set`` gives it a list of
+    another length, each element checked against the range; a list of fixed length keeps refusing one."""
+    import json
+
+    from perchbench.config import merge_config
+    out = tmp_path / "turns"
+    assert main(["run", "--planner", "minsnap", "--n", "1", "--out", str(out), "--quiet", "--surface", "ceiling",
+                 "--set", "minsnap.thrust_turn_durations_s=[0.7,0.5]"]) == 0
+    cfg = json.loads((out / "config.json").read_text())["planners"]["minsnap"]["config"]
+    assert cfg["thrust_turn_durations_s"] == [0.7, 0.5]
+    assert main(["run", "--planner", "minsnap", "--n", "1", "--out", str(tmp_path / "bad"), "--quiet",
+                 "--set", "minsnap.thrust_turn_durations_s=[0.5,0]"]) == 2
+    assert merge_config({"r": [1.0, 2.0]}, {"r": [3.0]}, "t", {"r"}) == {"r": [3.0]}
+    with pytest.raises(UserInputError, match="must be a list of 2 values"):
+        merge_config({"r": [1.0, 2.0]}, {"r": [3.0]}, "t")
+
+
 def test_a_settings_file_is_the_same_as_its_set_options(tmp_path: Path):
     """``--settings FILE`` gives each key as ``--set`` would, nested tables included; a later file wins over
     an earlier one and ``--set`` over both; the run records what it flew with."""
