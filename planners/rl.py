@@ -500,6 +500,37 @@ class RLPlanner(Planner):
             best, braked = (x2, build2, aim), True
         return outcome, (self._reaim(x0, best, compiled) if braked else best)
 
+    def _aimed_trim(self, x0: np.ndarray, best: tuple, compiled) -> tuple:
+        """``best`` = (crossing state, rollout, aim) trimmed (:meth:`_trim_pitch`). Off a vertical surface,
+        where the trim moves the landing point by centimetres, a trimmed rollout landing further than
+        ``trim_aim_tolerance_cm`` away is replaced by the untrimmed rollout aimed at its miss's correction
+        and trimmed again, up to ``trim_aim_corrections`` times, while that lands closer and meets the pitch
+        and speed criteria; and where no trimmed rollout lands within ``contact_error_max_cm`` but the
+        untrimmed one does and meets the criteria, the untrimmed one is kept. On a vertical surface, where
+        the trim moves it by millimetres, the trimmed rollout as it is (the wall policies' plans as they
+        were). Returns (crossing state, rollout, aim)."""
+        perch = np.asarray(self.target.point_m, dtype=float)
+        trimmed, _ = self._trim_pitch(best, compiled)
+        retrims = 0 if self.target.surface.is_wall_orientation else int(self.config["trim_aim_corrections"])
+        for _ in range(retrims):
+            miss = trimmed[0][1:3] - perch[1:3]
+            if 100 * np.hypot(*miss) <= self.config["trim_aim_tolerance_cm"]:
+                break
+            aim = best[2].copy()
+            aim[1:3] -= miss
+            _, x2, build2 = self._rollout_one(x0, aim, compiled)
+            if x2 is None:
+                break
+            again, _ = self._trim_pitch((x2, build2, aim), compiled)
+            if np.hypot(*(again[0][1:3] - perch[1:3])) >= np.hypot(*miss) or not self._upright_in_time(again[0]):
+                break
+            best, trimmed = (x2, build2, aim), again
+        limit_m = float(self.config["contact_error_max_cm"]) / 100.0
+        if retrims and np.hypot(*(trimmed[0][1:3] - perch[1:3])) > limit_m \
+                and np.hypot(*(best[0][1:3] - perch[1:3])) <= limit_m and self._upright_in_time(best[0]):
+            return best
+        return trimmed
+
     def _upright_in_time(self, xc: np.ndarray) -> bool:
         """Whether a crossing state (22,) meets the pitch and normal-speed criteria of a plan."""
         c = self.config
@@ -508,33 +539,13 @@ class RLPlanner(Planner):
 
     def _checked_plan(self, x0: np.ndarray, aim: np.ndarray, compiled) -> SampledTrajectory:
         """The plan of :meth:`_aimed_rollout` on ``compiled``, its approach to the wall trimmed in pitch
-        (:meth:`_trim_pitch`), or PlanFailed where it misses the criteria. Off a vertical surface, where
-        the trim moves the landing point by centimetres, a trimmed rollout landing further than
-        ``trim_aim_tolerance_cm`` away is replaced by one aimed at its miss's correction and trimmed again,
-        up to ``trim_aim_corrections`` times, while that lands closer and meets the pitch and speed
-        criteria (on a vertical surface, where the
-        trim moves it by millimetres, the plans are the wall policies' as they were)."""
+        (:meth:`_trim_pitch`, aimed off a vertical surface: :meth:`_aimed_trim`), or PlanFailed where it
+        misses the criteria."""
         perch = np.asarray(self.target.point_m, dtype=float)
         outcome, best = self._aimed_rollout(x0, aim, compiled)
         if best is None:
             raise PlanFailed(f"policy rollout ended with {outcome} before reaching the wall")
-        (xc, build, best_aim), _ = self._trim_pitch(best, compiled)
-        retrims = 0 if self.target.surface.is_wall_orientation else int(self.config["trim_aim_corrections"])
-        for _ in range(retrims):
-            # the trim turns the thrust over the last stretch and moves the landing point (off a vertical
-            # surface by centimetres): aim the untrimmed rollout at the trimmed miss's correction, trim again
-            miss = xc[1:3] - perch[1:3]
-            if 100 * np.hypot(*miss) <= self.config["trim_aim_tolerance_cm"]:
-                break
-            aim2 = best[2].copy()
-            aim2[1:3] -= miss
-            _, x2, build2 = self._rollout_one(x0, aim2, compiled)
-            if x2 is None:
-                break
-            (xt, bt, at), _ = self._trim_pitch((x2, build2, aim2), compiled)
-            if np.hypot(*(xt[1:3] - perch[1:3])) >= np.hypot(*miss) or not self._upright_in_time(xt):
-                break
-            best, (xc, build, best_aim) = (x2, build2, aim2), (xt, bt, at)
+        xc, build, best_aim = self._aimed_trim(x0, best, compiled)
         miss = xc[1:3] - perch[1:3]
         err_cm = 100 * float(np.hypot(*miss))
         pitch = float(pitch_deg(xc[6:15].reshape(3, 3)))

@@ -503,8 +503,10 @@ def test_off_a_vertical_surface_a_trim_that_moves_the_landing_is_aimed_again():
     """On the 150 deg overhang the pitch trim moves the landing point by centimetres. Launches 9 and 28 of
     ``generate(30, 3)`` miss the perch point by more than the criterion once trimmed
     (``trim_aim_corrections = 0``: plan_failed); aimed at the trimmed miss's correction and trimmed again
-    (the default), they plan, land within ``contact_error_max_cm`` and stay trimmed upright. On the wall
-    the setting changes nothing: its plans are the wall policies' as they were."""
+    (the default), they plan, land within ``contact_error_max_cm`` and stay trimmed upright. Launch 1 of
+    ``generate(100, 3)`` no trim brings within the criterion (5.3 cm at best): its plan is the untrimmed
+    rollout, which meets it. On the wall the setting changes nothing: its plans are the wall policies' as
+    they were."""
     from perchbench.problem.surface import load_surface
 
     vehicle = load_vehicle("default")
@@ -512,10 +514,10 @@ def test_off_a_vertical_surface_a_trim_that_moves_the_landing_is_aimed_again():
     launches = ls.generate(30, 3)
     once = RLPlanner(vehicle, ls.target, {"trim_aim_corrections": 0})
     again = RLPlanner(vehicle, ls.target)
-    for i in (9, 28):
+    for launch in (launches[9], launches[28], ls.generate(100, 3)[1]):
         with pytest.raises(PlanFailed, match="misses the perch point"):
-            once.plan(launches[i])
-        plan = again.plan(launches[i])
+            once.plan(launch)
+        plan = again.plan(launch)
         end = plan.sample(np.array([plan.duration])).position_m[0]
         assert 100 * np.linalg.norm(end - ls.target.point_m) <= again.config["contact_error_max_cm"]
         thrust_axis = np.asarray(plan.knot_attitude[-1])[:, 2]
