@@ -91,6 +91,7 @@ class CollocationSettings:
     # initial guess
     warm_start: bool = setting()
     warm_start_fallback: bool = setting()
+    guess_fixed_duration_fallback: bool = setting()
     warm_start_multipliers: bool = setting()
     replan_warm_start: bool = setting()
     replan_keeps_arrival: bool = setting()
@@ -142,7 +143,8 @@ class Solution:
         status: IPOPT return_status; iterations: IPOPT iterations; solve_time_s: wall time of the IPOPT call.
         cost: objective value; max_violation: largest constraint violation (own re-check).
         guess: "minsnap", "minsnap (fixed duration)", "warm", "warm (from the launch grid)" (a replan's
-            first solve on the replans' grid) or "minsnap (warm start: ...)" (fallback).
+            first solve on the replans' grid), "minsnap (warm start: ...)" (fallback) or "minsnap (fixed
+            duration) (minsnap plan: ...)" (``guess_fixed_duration_fallback``).
     """
 
     duration_s: float
@@ -368,19 +370,22 @@ class CollocationPlanner(Planner):
             })
             self._guess_planner.setup()
 
-    def _minsnap_plan(self, launch: Launch):
+    def _minsnap_plan(self, launch: Launch, fixed_duration: bool = False):
         self._make_guess_planner()
-        try:
-            return self._guess_planner.plan(launch), "minsnap"
-        except PlanFailed:  # no feasible min-snap plan: its fixed-duration QP still gives a path to map
-            t_guess = min(max(1.5, float(self.config["duration_min_s"])), float(self.config["duration_max_s"]))
-            return self._guess_planner.solve_for_duration(launch, t_guess), "minsnap (fixed duration)"
+        if not fixed_duration:
+            try:
+                return self._guess_planner.plan(launch), "minsnap"
+            except PlanFailed:  # no feasible min-snap plan: its fixed-duration QP still gives a path to map
+                pass
+        t_guess = min(max(1.5, float(self.config["duration_min_s"])), float(self.config["duration_max_s"]))
+        return self._guess_planner.solve_for_duration(launch, t_guess), "minsnap (fixed duration)"
 
-    def flatness_guess(self, launch: Launch, grid: nlp_parts.Grid | None = None) -> tuple[np.ndarray, str]:
+    def flatness_guess(self, launch: Launch, grid: nlp_parts.Grid | None = None,
+                       fixed_duration: bool = False) -> tuple[np.ndarray, str]:
         """The decision vector of ``grid`` (None: the launch grid) from the minsnap plan mapped through
-        differential flatness."""
+        differential flatness (``fixed_duration``: from its QP at a fixed duration even where it plans)."""
         grid = self.grid if grid is None else grid
-        plan, source = self._minsnap_plan(launch)
+        plan, source = self._minsnap_plan(launch, fixed_duration)
         c = self.config
         t_plan = plan.duration
         duration = min(max(t_plan * float(c["guess_duration_scale"]), self.launch_duration_min_s),
@@ -493,7 +498,8 @@ class CollocationPlanner(Planner):
         """Solve from launch state ``x0``; ``warm`` = (initial point, multipliers (lam_x, lam_g) or None),
         or None for the minsnap guess; ``duration_s``: the final time fixed (None: free);
         ``first_command``: (4,) the commands at t = 0 fixed (None: free); ``fallback``: a failed warm
-        solve is repeated from the minsnap guess (with ``warm_start_fallback``); ``accept_feasible``: a
+        solve is repeated from the minsnap guess (with ``warm_start_fallback``), and a failed solve from the
+        minsnap plan from its QP at a fixed duration (with ``guess_fixed_duration_fallback``); ``accept_feasible``: a
         solve stopped at its iteration cap returns its iterate when that meets every constraint to
         the tolerance (the Solution's status says so); ``tolerance``: the largest constraint violation
         accepted on re-evaluation (None: ``solution_tolerance``); ``grid``: the NLP to solve (None: the
@@ -557,6 +563,13 @@ class CollocationPlanner(Planner):
             args = {k: a for k, a in args.items() if k not in ("lam_x0", "lam_g0")}
             args["x0"], source = self.flatness_guess(launch, grid)
             source = f"{source} (warm start: {first})"
+            sol, status, iters, ok = self._solve(grid.solver, args)
+        if not ok and source == "minsnap" and self.config["guess_fixed_duration_fallback"]:
+            # from a minsnap plan that flips late and fast (a ceiling's) IPOPT may stall; its QP at a
+            # fixed duration turns the thrust over a longer stretch
+            first = f"{status} after {iters} iterations"
+            args["x0"], source = self.flatness_guess(launch, grid, fixed_duration=True)
+            source = f"{source} (minsnap plan: {first})"
             sol, status, iters, ok = self._solve(grid.solver, args)
         at_cap = accept_feasible and status == "Maximum_Iterations_Exceeded"
         if not ok and not at_cap:

@@ -453,20 +453,24 @@ class MinSnapPlanner(Planner):
         return self._trajectory(x, feasible)
 
     def solve_for_duration(self, launch: Launch, duration_s: float, warm_start: bool | None = None):
-        """The min-snap plan of a given duration, solved by OSQP (no search, no feasibility check).
+        """The min-snap plan of a given duration, solved by OSQP (no search, no feasibility check): with
+        the thrust-turn rows, the first turn of ``thrust_turn_durations_s`` whose QP is feasible, else the
+        turn from ``thrust_turn_start`` (a path to start from, as collocation's guess, wherever one exists).
 
         Raises PlanFailed when the wall/floor rows make the QP infeasible."""
         if not self._ready:
             self.setup()
         prob = self._problem(*self.boundary_conditions(launch))
-        self._qp.turn_duration_s = self._turn_durations[0]
         warm = self.config["osqp_warm_start"] if warm_start is None else warm_start
         closed, _ = self._closed_form(prob, [duration_s])
-        x, res = self._qp.osqp_solve(prob, float(duration_s), closed[0] if warm else None)
-        if x is None:
-            raise PlanFailed(f"QP infeasible at duration {duration_s:.4g} s (wall/floor constraints)")
-        self.last_osqp = res
-        return self._trajectory(x, float(duration_s))
+        turns = self._turn_durations + ([0.0] if self._turn_durations[-1] > 0 else [])
+        for turn in turns:
+            self._qp.turn_duration_s = turn
+            x, res = self._qp.osqp_solve(prob, float(duration_s), closed[0] if warm else None)
+            if x is not None:
+                self.last_osqp = res
+                return self._trajectory(x, float(duration_s))
+        raise PlanFailed(f"QP infeasible at duration {duration_s:.4g} s (wall/floor constraints)")
 
     def _report(self, prob: _Problem, duration: float) -> str:
         """check_feasibility's verdict at one duration (for failure messages)."""

@@ -267,3 +267,32 @@ def test_plan_failed_rows_through_the_harness(tmp_path: Path):
     for r in rows:
         assert r["reason"] == "plan_failed" and r["success"] == "False"
         assert "IPOPT Maximum_Iterations_Exceeded" in r["detail"]
+
+
+def test_a_launch_ipopt_does_not_solve_from_the_minsnap_plan_is_solved_from_its_fixed_duration_qp():
+    """On the ceiling minsnap's plans flip in their last 0.5-0.7 s; from launch 9 of ``generate(1000, 21)``
+    IPOPT stalls there (local infeasibility) and, with ``guess_fixed_duration_fallback``, solves from
+    minsnap's QP at a fixed 1.5 s instead, whose turn is longer; the plan meets its terminal constraint
+    (thrust axis on the normal) and passes the feasibility check. Without the fallback it is plan_failed.
+    Where minsnap plans none, its fixed-duration QP takes the first turn whose QP is feasible (launch 52)."""
+    from perchbench.planners.minsnap import MinSnapPlanner
+    from perchbench.problem.surface import load_surface
+
+    vehicle = load_vehicle("default")
+    ls = load_launch_set("paper").on_surface(load_surface("ceiling"))
+    launches = ls.generate(1000, 21)
+    off = CollocationPlanner(vehicle, ls.target, {"guess_fixed_duration_fallback": False})
+    with pytest.raises(PlanFailed, match="guess: minsnap"):
+        off.plan(launches[9])
+    on = CollocationPlanner(vehicle, ls.target)
+    traj = on.plan(launches[9])
+    assert on.last_solution.guess.startswith("minsnap (fixed duration) (minsnap plan:")
+    end = on.last_solution.states[-1]
+    thrust_axis = from_quaternion(end[6:10])[:, 2]
+    assert np.degrees(np.arccos(np.clip(thrust_axis @ ls.target.normal, -1, 1))) < 0.5
+    assert check_feasibility(traj, vehicle, 0.05).feasible
+    guess = MinSnapPlanner(vehicle, ls.target)
+    with pytest.raises(PlanFailed):
+        guess.plan(launches[52])
+    path = guess.solve_for_duration(launches[52], 1.5)
+    assert path.duration == 1.5 and guess._qp.turn_duration_s in guess.config["thrust_turn_durations_s"]
