@@ -533,9 +533,19 @@ class RLPlanner(Planner):
 
     def _upright_in_time(self, xc: np.ndarray) -> bool:
         """Whether a crossing state (22,) meets the pitch and normal-speed criteria of a plan."""
+        return self._arrival_failure(xc) is None
+
+    def _arrival_failure(self, xc: np.ndarray) -> str | None:
+        """Why a crossing state (22,) fails the pitch or normal-speed criteria of a plan, or None."""
         c = self.config
-        upright = abs(float(pitch_deg(xc[6:15].reshape(3, 3))) - 90.0) <= c["pitch_error_max_deg"]
-        return upright and c["normal_speed_min_mps"] <= xc[3] <= c["normal_speed_max_mps"]
+        pitch = float(pitch_deg(xc[6:15].reshape(3, 3)))
+        if abs(pitch - 90.0) > c["pitch_error_max_deg"]:
+            return f"policy rollout reaches the wall at pitch {pitch:.1f} deg"
+        if xc[3] > c["normal_speed_max_mps"]:
+            return f"policy rollout hits the wall at {xc[3]:.2f} m/s"
+        if xc[3] < c["normal_speed_min_mps"]:
+            return f"policy rollout reaches the wall at only {xc[3]:.2f} m/s"
+        return None
 
     def _checked_plan(self, x0: np.ndarray, aim: np.ndarray, compiled) -> SampledTrajectory:
         """The plan of :meth:`_aimed_rollout` on ``compiled``, its approach to the wall trimmed in pitch
@@ -546,17 +556,12 @@ class RLPlanner(Planner):
         if best is None:
             raise PlanFailed(f"policy rollout ended with {outcome} before reaching the wall")
         xc, build, best_aim = self._aimed_trim(x0, best, compiled)
-        miss = xc[1:3] - perch[1:3]
-        err_cm = 100 * float(np.hypot(*miss))
-        pitch = float(pitch_deg(xc[6:15].reshape(3, 3)))
+        err_cm = 100 * float(np.hypot(*(xc[1:3] - perch[1:3])))
         if err_cm > self.config["contact_error_max_cm"]:
             raise PlanFailed(f"policy rollout misses the perch point by {err_cm:.1f} cm")
-        if abs(pitch - 90.0) > self.config["pitch_error_max_deg"]:
-            raise PlanFailed(f"policy rollout reaches the wall at pitch {pitch:.1f} deg")
-        if xc[3] > self.config["normal_speed_max_mps"]:
-            raise PlanFailed(f"policy rollout hits the wall at {xc[3]:.2f} m/s")
-        if xc[3] < self.config["normal_speed_min_mps"]:
-            raise PlanFailed(f"policy rollout reaches the wall at only {xc[3]:.2f} m/s")
+        failure = self._arrival_failure(xc)
+        if failure is not None:
+            raise PlanFailed(failure)
         traj = build()
         traj.aim_point_m = self.point_in_frame(best_aim, to_world=True)
         return traj
