@@ -1,12 +1,15 @@
 """Planning time of the ``rl`` planner: one compiled rollout (and its re-aimed repeat) per launch.
 
     python benchmarks/bench_rl.py [--n 50] [--seed 0] [--policy PATH ...] [--settings K=V,K=V ...] [--repeats 1]
+        [--surface PRESET|FILE]
 
 Prints the median and 90th percentile of ``RLPlanner.plan`` over ``--n`` paper launches, per policy
 (``--policy``, repeatable; default the shipped one) and per set of ``rl.toml`` settings (``--settings``,
 repeatable, e.g. ``--settings "" --settings thrust_margin=0,body_rate_max_radps=20``; default: rl.toml),
 the planners taking turns launch by launch, ``--repeats`` passes, in one process, so that their times
-compare under the same load (a ratio to the first planner is printed). No torch is imported.
+compare under the same load (a ratio to the first planner is printed). ``--surface`` (default the wall)
+draws the launches in front of another surface, where the surface-conditioned policy flies
+(``--policy`` then names the wall's, unused). No torch is imported.
 """
 
 from __future__ import annotations
@@ -18,6 +21,7 @@ import time
 import numpy as np
 
 from perchbench.errors import PlanFailed, UserInputError
+from perchbench.problem.surface import load_surface
 from perchbench.problem.launches import load_launch_set
 from perchbench.problem.vehicle import load_vehicle
 from perchbench.planners.rl import RLPlanner
@@ -44,8 +48,12 @@ def main() -> None:
     ap.add_argument("--settings", action="append", default=None,
                     help="comma-separated rl settings KEY=VALUE (repeatable; default: rl.toml as it is)")
     ap.add_argument("--repeats", type=int, default=1)
+    ap.add_argument("--surface", default="wall", help="surface preset or TOML file (default: wall)")
     args = ap.parse_args()
-    ls = load_launch_set("paper")
+    try:
+        ls = load_launch_set("paper").on_surface(load_surface(args.surface))
+    except UserInputError as err:
+        ap.exit(2, f"bench_rl.py: error: {err}\n")
     launches = ls.generate(args.n, args.seed)
     planners = {}
     for path in args.policy or [""]:

@@ -371,12 +371,17 @@ class CollocationPlanner(Planner):
             self._guess_planner.setup()
 
     def _minsnap_plan(self, launch: Launch, fixed_duration: bool = False):
+        """(plan, source): minsnap's plan for ``launch``, or its QP at a fixed duration where it plans none
+        (a path to map) or where ``fixed_duration`` asks for it."""
         self._make_guess_planner()
+        planned = None
         if not fixed_duration:
             try:
-                return self._guess_planner.plan(launch), "minsnap"
-            except PlanFailed:  # no feasible min-snap plan: its fixed-duration QP still gives a path to map
-                pass
+                planned = self._guess_planner.plan(launch)
+            except PlanFailed:
+                planned = None
+        if planned is not None:
+            return planned, "minsnap"
         t_guess = min(max(1.5, float(self.config["duration_min_s"])), float(self.config["duration_max_s"]))
         return self._guess_planner.solve_for_duration(launch, t_guess), "minsnap (fixed duration)"
 
