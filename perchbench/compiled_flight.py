@@ -18,11 +18,12 @@ contact and traces to 1e-9), and ``fly`` uses it only where it does the same thi
 
 Per control tick, with the measured state, the equations are those of ``trackers/se3.py`` and
 ``trackers/pd_geometric.py`` (their module docstrings) and of :mod:`perchbench.staged_tracking` (stage
-III, ``perch_turn`` step or blend), the allocation that of :func:`perchbench.allocation.motor_thrusts`;
-per plant step, the delay line, the thrust scale, :func:`perchbench.model.numba_backend.step_one` and
-the events of ``fly`` in its order (contact, floor, diverged, spin, timeout). Without replanning the
-acceleration offset of a plan switch is zero, so it is left out. ``SimulationConfig.compiled_loop =
-false`` (``--set simulation.compiled_loop=false``) flies every batch through the numpy loop.
+III, ``perch_turn`` step or blend; the motor-lag lead of the feed-forward), the allocation that of
+:func:`perchbench.allocation.motor_thrusts`; per plant step, the delay line, the thrust scale,
+:func:`perchbench.model.numba_backend.step_one` and the events of ``fly`` in its order (contact, floor,
+diverged, spin, timeout). Without replanning the acceleration offset of a plan switch is zero, so it is
+left out. ``SimulationConfig.compiled_loop = false`` (``--set simulation.compiled_loop=false``) flies
+every batch through the numpy loop.
 """
 
 from __future__ import annotations
@@ -189,7 +190,8 @@ def _motor_thrusts(a_inv, torque, thrust, lo, hi, torque_first, boost_max, out, 
 #   gains (8, 3): se3 k_x, k_v, k_R, k_Omega; pd-geometric k_x, k_v, k_R, k_p, k_i, k_d, integrator limit;
 #   flags (9,): rate feed-forward, re-express, perch rate feed-forward, blend, torque first, and for
 #   pd-geometric: attitude from the plan, projected perch thrust, angular acceleration feed-forward;
-#   reals (6,): epsilon, switch window, thrust boost, mass, pd-geometric's filter coefficient and period.
+#   reals (7,): epsilon, switch window, thrust boost, mass, pd-geometric's filter coefficient and period, the
+#   motor lag of the feed-forward's lead (0: none).
 SE3, PD_GEOMETRIC = 0, 1
 
 
@@ -309,9 +311,9 @@ def _in_target_axes(reexpress, r_d, r_ref, v, out, work):
 
 
 @jitable
-def _command(kind, i, k, t, x, v, r, omega, tab_p, tab_v, tab_a, tab_yaw, tab_att, tab_w, tab_dw, duration,
-             end_att, tab_dt, gains, flags, reals, inertia, gravity, normal, point, a_inv, lo, hi, stage, t_switch,
-             memory, first, out, w3, w33, w333, w4):
+def _command(kind, i, k, t, x, v, r, omega, tab_p, tab_v, tab_a, tab_yaw, tab_att, tab_w, tab_dw, tab_thrust,
+             duration, end_att, tab_dt, gains, flags, reals, inertia, gravity, normal, point, a_inv, lo, hi, stage,
+             t_switch, memory, first, out, w3, w33, w333, w4):
     """One flight's ``command`` of the tracker ``kind`` at reference tick ``k`` (time ``t``) into out (4,),
     from the measured state (x, v, r, omega). ``stage``, ``t_switch`` (N,) and ``memory`` (3, 3):
     integral, previous rate error, filtered derivative of pd-geometric; ``first``: its first tick.
@@ -327,14 +329,28 @@ def _command(kind, i, k, t, x, v, r, omega, tab_p, tab_v, tab_a, tab_yaw, tab_at
         plan_w[a] = tab_w[i, k, a] if rate_ff else 0.0
     yaw = tab_yaw[i, k]
     kx, kv, kr = gains[0], gains[1], gains[2]
+    # the motor-lag leads of StagedReferenceTracker.motor_lag_lead
+    lead_a = w3[16]
+    lead_t = 0.0
+    for j in range(3):
+        lead_a[j] = 0.0
+    lag = reals[6]
+    if lag > 0.0:
+        last = min(int(math.floor(duration[i] / tab_dt + 1e-9)), tab_thrust.shape[1] - 1)
+        k_lo, k_hi = min(max(k - 1, 0), last), min(k + 1, last)
+        if k_hi > k_lo:
+            scale = lag / ((k_hi - k_lo) * tab_dt)
+            for j in range(3):
+                lead_a[j] = scale * (tab_dw[i, k_hi, j] - tab_dw[i, k_lo, j])
+            lead_t = scale * (tab_thrust[i, k_hi] - tab_thrust[i, k_lo])
 
     if kind == SE3:
         kw = gains[3]
         for j in range(3):
-            plan_dw[j] = tab_dw[i, k, j] if rate_ff else 0.0
+            plan_dw[j] = tab_dw[i, k, j] + lead_a[j] if rate_ff else 0.0
             f[j] = (-kx[j] * (x[j] - tab_p[i, k, j]) - kv[j] * (v[j] - tab_v[i, k, j])
                     + mass * (tab_a[i, k, j] - gravity[j]))
-        thrust = f[0] * r[0, 2] + f[1] * r[1, 2] + f[2] * r[2, 2]
+        thrust = f[0] * r[0, 2] + f[1] * r[1, 2] + f[2] * r[2, 2] + lead_t
         _thrust_attitude(f, yaw, r_ref, mass, r_d, w3)
         _in_target_axes(reexpress, r_d, r_ref, plan_w, w_d, rel)
         _in_target_axes(reexpress, r_d, r_ref, plan_dw, dw_d, rel)
@@ -386,7 +402,7 @@ def _command(kind, i, k, t, x, v, r, omega, tab_p, tab_v, tab_a, tab_yaw, tab_at
         else:
             _rotation_from_thrust_axis(normal, yaw, r_p, w3[13:15])
         for j in range(3):
-            plan_dw[j] = tab_dw[i, k, j]
+            plan_dw[j] = tab_dw[i, k, j] + lead_a[j]
         _perch_reference(i, t, r_p, r_ref, plan_w, plan_dw, duration, end_att, tab_dt, perch_ff, blend,
                          t_switch, r_d, w_d, dw_d, w3, w33, w333)
         if projected:  # what the body axis can make of f: none of a pull towards the wall
@@ -414,7 +430,7 @@ def _command(kind, i, k, t, x, v, r, omega, tab_p, tab_v, tab_a, tab_yaw, tab_at
                     dw_d[j] = 0.0
         else:
             for j in range(3):
-                plan_dw[j] = tab_dw[i, k, j]
+                plan_dw[j] = tab_dw[i, k, j] + lead_a[j]
             _in_target_axes(reexpress, r_d, r_ref, plan_dw, dw_d, m1)
         _matvec(rel, dw_d, w3[12])
         for j in range(3):
@@ -422,14 +438,14 @@ def _command(kind, i, k, t, x, v, r, omega, tab_p, tab_v, tab_a, tab_yaw, tab_at
     tau = _body_torque(inertia, omega, accel, w3)
     for j in range(3):
         w3[15][j] = tau[j]
-    _motor_thrusts(a_inv, w3[15], thrust, lo, hi, torque_first, boost_max, out, w4)
+    _motor_thrusts(a_inv, w3[15], thrust + lead_t, lo, hi, torque_first, boost_max, out, w4)
 
 
 # ------------------------------------------------------------------------------------ the loop
 @compiled
 def fly_staged(kind, x0, end_time, n_steps, ratio, dt, rk4, p_plant, lo, hi, hover_n, delay_steps, thrust_scale,
                ref_tick, noise, noise_rot, has_force, wind, gust, drag,
-               tab_p, tab_v, tab_a, tab_yaw, tab_att, tab_w, tab_dw, duration, end_att, tab_dt, tab_len,
+               tab_p, tab_v, tab_a, tab_yaw, tab_att, tab_w, tab_dw, tab_thrust, duration, end_att, tab_dt, tab_len,
                gains, flags, reals, inertia, gravity, normal, point, floor_z, a_inv, t_lo, t_hi,
                diverge_distance, diverge_rate, record_slot, log_x, log_u, log_stage, log_len,
                outcome, event_step, x_before, x_after, sq_err, n_err):
@@ -449,7 +465,7 @@ def fly_staged(kind, x0, end_time, n_steps, ratio, dt, rk4, p_plant, lo, hi, hov
     x_new = np.empty(STATE_SIZE)
     scratch = np.empty((5, STATE_SIZE))
     memory = np.empty((3, 3))
-    w3 = np.empty((16, 3))
+    w3 = np.empty((17, 3))
     w33 = np.empty((8, 3, 3))
     w333 = np.empty((3, 3, 3))
     w4 = np.empty((3, 4))
@@ -502,8 +518,8 @@ def fly_staged(kind, x0, end_time, n_steps, ratio, dt, rk4, p_plant, lo, hi, hov
                             rot[a, b] = rot_n[a, b]
                 kt = int(min(max(round(t / tab_dt), 0), tab_len - 1))
                 _command(kind, i, kt, t, pos, vel, rot, om, tab_p, tab_v, tab_a, tab_yaw, tab_att, tab_w, tab_dw,
-                         duration, end_att, tab_dt, gains, flags, reals, inertia, gravity, normal, point, a_inv,
-                         t_lo, t_hi, stage, t_switch, memory, first, raw, w3, w33, w333, w4)
+                         tab_thrust, duration, end_att, tab_dt, gains, flags, reals, inertia, gravity, normal, point,
+                         a_inv, t_lo, t_hi, stage, t_switch, memory, first, raw, w3, w33, w333, w4)
                 first = False
                 for j in range(4):
                     command[j] = min(max(raw[j], lo), hi)
@@ -610,7 +626,7 @@ def supports(tracker, replanner, n_recorded: int = 0, n_steps: int = 0) -> bool:
 
 
 def _parameters(tracker) -> tuple[int, np.ndarray, np.ndarray, np.ndarray]:
-    """(kind, gains (8, 3), flags (9,), reals (6,)) of a supported tracker (the packing above)."""
+    """(kind, gains (8, 3), flags (9,), reals (7,)) of a supported tracker (the packing above)."""
     from perchbench.trackers.se3 import SE3Tracker
 
     c = tracker.config
@@ -618,9 +634,10 @@ def _parameters(tracker) -> tuple[int, np.ndarray, np.ndarray, np.ndarray]:
     flags = np.zeros(9, dtype=np.bool_)
     flags[:5] = (tracker.use_rate_feedforward, tracker.reexpress, bool(c["perch_rate_feedforward"]),
                  c["perch_turn"] == "blend", c["saturation_priority"] == "torque")
-    reals = np.zeros(6)
+    reals = np.zeros(7)
     reals[:4] = (float(c["epsilon_m"]), float(c["switch_window_s"]), float(c["thrust_boost_max"]),
                  float(tracker.vehicle.mass_kg))
+    reals[6] = tracker.lag_s
     if type(tracker) is SE3Tracker:
         gains[:4] = tracker.k_x, tracker.k_v, tracker.k_R, tracker.k_W
         return SE3, gains, flags, reals
@@ -669,7 +686,7 @@ def fly_batch(tracker, plant_vehicle, scenario, target, state, end_time, n_steps
                float(scenario.thrust_scale), np.ascontiguousarray(ref_tick), noise, noise_rot, has_force,
                np.asarray(scenario.wind_mps, dtype=float), gust, float(scenario.drag_coefficient_nspm),
                tab.position_m, tab.velocity_mps, tab.acceleration_mps2, tab.yaw_rad, tab.attitude,
-               tab.body_rate_radps, tab.body_accel_radps2, np.asarray(tab.duration_s, dtype=float),
+               tab.body_rate_radps, tab.body_accel_radps2, tab.thrust_n, np.asarray(tab.duration_s, dtype=float),
                tab.end_attitude, float(tab.dt_s), len(tab.t_s), gains, flags, reals,
                np.ascontiguousarray(veh.inertia_kgm2, dtype=float), np.asarray(veh.gravity_vector, dtype=float),
                np.asarray(target.normal, dtype=float), np.asarray(target.point_m, dtype=float),

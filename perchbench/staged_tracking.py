@@ -64,6 +64,21 @@ short of every commanded thrust by the same fraction: that error turns with the 
 manoeuvre, where the thrust points away from the wall. An additive offset kept from the approach would
 push the opposite way there. Both models give the same ``o`` at the switch, so the command stays
 continuous either way.
+
+**Motors that lag** (``motor_lag_feedforward``, in ``se3`` and ``pd-geometric``). A vehicle whose motors
+follow their commands with a first-order lag ``tau`` (``Vehicle.motor_time_constant_s``),
+``dT/dt = (u - T) / tau``, makes the thrust ``T(t)`` that ``u = T + tau dT/dt`` asks for. The trackers'
+feed-forward (the reference's collective thrust ``T_ref`` and angular acceleration ``dOmega_ref``, which
+the model inverse turns into motor thrusts) is therefore led by ``tau`` times its rate of change::
+
+    T_c      += tau dT_ref/dt              (added to the collective thrust the loop asks for)
+    dOmega_d += tau d(dOmega_ref)/dt       (before the model inverse: a torque lead J tau d(dOmega_ref)/dt)
+
+the rates taken as central differences of the table's columns within each plan (one-sided at its ends,
+zero after it: past its end the reference holds, and a step there is no motion to lead). The feedback
+stays as it is (its loops see the lag as phase, as they do without this). ``tau`` is the tracker's
+vehicle's, so a vehicle with ideal motors (every preset) is flown exactly as without it; a lag the
+tracker does not know (the scenarios' ``motor_time_constant_s``) is not compensated.
 """
 
 from __future__ import annotations
@@ -320,6 +335,21 @@ class StagedReferenceTracker(Tracker):
         keep3 = keep[:, None]
         return (np.where(keep[:, None, None], anchored, perch_attitude), keep,
                 np.where(keep3, rate, 0.0), np.where(keep3, accel, 0.0))
+
+    def motor_lag_lead(self, k: int, lag_s: float) -> tuple[np.ndarray, np.ndarray]:
+        """``lag_s`` times the rates of change of the reference's angular acceleration (N, 3) and
+        collective thrust (N,) at tick ``k``: the leads of the module docstring ("Motors that lag"),
+        from central differences of the table within each plan (one-sided at its first and last tick,
+        zero past its last)."""
+        tab = self.table
+        rows = np.arange(len(tab.duration_s))
+        last = np.minimum(np.floor(tab.duration_s / tab.dt_s + 1e-9).astype(int), len(tab.t_s) - 1)
+        lo, hi = np.minimum(max(k - 1, 0), last), np.minimum(k + 1, last)
+        moving = hi > lo
+        scale = np.where(moving, lag_s / (np.maximum(hi - lo, 1) * tab.dt_s), 0.0)
+        accel = scale[:, None] * (tab.body_accel_radps2[rows, hi] - tab.body_accel_radps2[rows, lo])
+        thrust = scale * (tab.thrust_n[rows, hi] - tab.thrust_n[rows, lo])
+        return accel, thrust
 
     def _reference(self, t_s: float):
         """Reference tick index for time ``t_s``."""

@@ -3,6 +3,7 @@ flights, flight by flight, for both trackers, every scenario, surfaces, settings
 
 import dataclasses
 import functools
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -102,6 +103,16 @@ def test_other_vehicles_and_the_euler_step_fly_the_numpy_flights(tracker):
     v = load_vehicle("default")  # a full inertia tensor: the body torque's general branch
     inertia = v.inertia_kgm2 + np.array([[0.0, 1e-4, -5e-5], [1e-4, 0.0, 2e-5], [-5e-5, 2e-5, 0.0]])
     _assert_same(*_both(tracker, "nominal", _plans("minsnap", n=3), vehicle=dataclasses.replace(v, inertia_kgm2=inertia)))
+
+
+@pytest.mark.parametrize("tracker", ["se3", "pd-geometric"])
+@pytest.mark.parametrize("planner", ["minsnap", "rl"])
+def test_a_vehicle_whose_motors_lag_flies_the_numpy_flights(tracker, planner):
+    # the feed-forward's motor-lag lead (perchbench/staged_tracking.py) on the flown vehicle's own lag
+    plans = _plans(planner, vehicle=str(Path(__file__).parents[1] / "benchmarks/vehicles/light_lag.toml"), n=3)
+    assert plans[0].motor_time_constant_s > 0
+    _assert_same(*_both(tracker, "nominal", plans))
+    _assert_same(*_both(tracker, "mismatch", plans, overrides={"motor_lag_feedforward": False}))
 
 
 @pytest.mark.parametrize("outcome,config", [

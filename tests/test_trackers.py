@@ -12,6 +12,7 @@ Each tracker flies one batch of four flights, shared by the tests below:
 Launches on a trajectory use its flatness attitude and body rates.
 """
 
+import dataclasses
 import math
 
 import numpy as np
@@ -517,3 +518,60 @@ def test_torque_first_saturation_keeps_se3_on_the_rl_plans_pitch_up():
         far[priority] = int(((df.pitch_deg - 90).abs() > 1.0).sum())
     assert spread["torque"] <= 0.5 and spread["torque"] < spread["thrust"], spread
     assert 3 * far["torque"] <= far["thrust"], far
+
+
+def _attitude_error_deg(traj, result, after_s=0.5):
+    log = result.log
+    ref = flat_state(result_vehicle(result), traj.sample(np.clip(log.t_s, 0, traj.duration))).attitude
+    rot = log.state[:, 6:15].reshape(-1, 3, 3)
+    cos = (np.einsum("kij,kij->k", ref, rot) - 1) / 2
+    return np.degrees(np.arccos(np.clip(cos, -1, 1)))[log.t_s > after_s].mean()
+
+
+LAGGED = dataclasses.replace(VEHICLE, motor_time_constant_s=0.04)
+
+
+def result_vehicle(_result):
+    return VEHICLE  # the flatness attitude of a trajectory does not depend on the motors
+
+
+@pytest.mark.parametrize("name", sorted(TRACKERS))
+def test_motor_lag_lead_is_tau_times_the_thrusts_rate_of_change(name):
+    """The lead of the collective thrust is tau dT_ref/dt, T_ref = m |a - g| of the plan, whose rate is
+    m (a - g) . j / |a - g| in closed form; it is one-sided at the plan's last tick and zero after it."""
+    traj = polynomial()
+    tracker = TRACKERS[name](LAGGED, TARGET)
+    tracker.reset([traj], [launch_on(traj, 0)], traj.duration + 0.5)
+    tab = tracker.table
+    for t in (0.3, 1.1, 2.6):
+        k = tab.index(t)
+        s = traj.sample(np.array([tab.t_s[k]]))
+        spec = s.acceleration_mps2[0] - VEHICLE.gravity_vector
+        rate = VEHICLE.mass_kg * spec @ s.jerk_mps3[0] / np.linalg.norm(spec)
+        accel, thrust = tracker.motor_lag_lead(k, 0.04)
+        assert thrust[0] == pytest.approx(0.04 * rate, rel=1e-4, abs=1e-9)
+        next_, prev = tab.body_accel_radps2[0, k + 1], tab.body_accel_radps2[0, k - 1]
+        np.testing.assert_allclose(accel[0], 0.04 * (next_ - prev) / (2 * tab.dt_s), rtol=1e-12)
+    last = tab.index(traj.duration)
+    _, at_end = tracker.motor_lag_lead(last, 0.04)
+    assert at_end[0] == pytest.approx(0.04 * (tab.thrust_n[0, last] - tab.thrust_n[0, last - 1]) / tab.dt_s)
+    accel, after = tracker.motor_lag_lead(last + 1, 0.04)
+    assert after[0] == 0.0 and np.all(accel == 0.0)
+
+
+@pytest.mark.parametrize("name", sorted(TRACKERS))
+def test_motor_lag_feedforward_tightens_tracking_on_a_vehicle_whose_motors_lag(name):
+    """On a vehicle whose motors lag by 40 ms, leading the feed-forward through the lag must cut the
+    attitude error on the fast circle (3 rad/s), and not add to the position error; with ideal motors it
+    is a no-op."""
+    trajs, launches = flights()
+    errs, rms = {}, {}
+    for on in (False, True):
+        tracker = TRACKERS[name](LAGGED, TARGET, {"motor_lag_feedforward": on})
+        res = fly(tracker, LAGGED, SCENARIO, TARGET, trajs[:1], launches[:1], SIM, record=[0])[0]
+        errs[on], rms[on] = _attitude_error_deg(trajs[0], res), res.tracking_rms_m
+    assert errs[True] < 0.5 * errs[False], errs
+    assert rms[True] <= rms[False], rms
+    ideal = [fly(TRACKERS[name](VEHICLE, TARGET, {"motor_lag_feedforward": on}), VEHICLE, SCENARIO, TARGET,
+                 trajs, launches, SIM)[-1] for on in (False, True)]
+    np.testing.assert_array_equal(ideal[0].position_m, ideal[1].position_m)

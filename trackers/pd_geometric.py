@@ -68,6 +68,11 @@ of ``R_c`` itself would also contain the rate of the feedback correction, which 
 of ``a_c``; like the paper, this is left to the feedback loops.) With ``false`` the raw ``Omega_ref``
 is used, which differs by ``(I - R_c^T R_ref) Omega_ref``, second order in the tracking error.
 
+**Motor lag** (not in the paper, whose vehicle's motors it takes as ideal): with
+``motor_lag_feedforward`` and a vehicle whose motors lag by ``tau > 0`` the collective thrust gets
+``+ tau dT_ref/dt`` and the reference angular acceleration ``+ tau d(dOmega_ref)/dt``
+(``perchbench/staged_tracking.py``, "Motors that lag").
+
 Parameters live in ``pd_geometric.toml`` beside this module. With ``gains = "design"`` (the default)
 ``k_x, k_v, k_R, k_p, k_i`` are derived at construction for ``vehicle`` by
 :func:`perchbench.analysis.design.designed_gains` (python-control pole placement for the ``[design]``
@@ -135,6 +140,7 @@ class PDGeometricSettings(StagedTrackerSettings):
     desired_attitude: str = setting(choices=("heading", "plan"))
     perch_thrust: str = setting(choices=("norm", "projected"))
     angular_acceleration_feedforward: bool = setting()
+    motor_lag_feedforward: bool = setting()
     k_p: list[float] = setting(NON_NEGATIVE)
     k_i: list[float] = setting(NON_NEGATIVE)
     k_d: list[float] = setting(NON_NEGATIVE)
@@ -173,6 +179,7 @@ class PDGeometricTracker(StagedReferenceTracker):
         self.attitude_from_plan = c["desired_attitude"] == "plan"
         self.project_perch_thrust = c["perch_thrust"] == "projected"
         self.use_accel_feedforward = self.use_rate_feedforward and bool(c["angular_acceleration_feedforward"])
+        self.lag_s = vehicle.motor_time_constant_s if bool(c["motor_lag_feedforward"]) else 0.0
         h = 1.0 / self.rate_hz
         fc = float(c["derivative_filter_hz"])
         tau_f = 1.0 / (2 * np.pi * fc) if fc > 0 else 0.0
@@ -199,6 +206,7 @@ class PDGeometricTracker(StagedReferenceTracker):
         a_ref = a_ref + self.surface_acceleration_mps2()  # the plan's frame moves with the surface
         yaw_ref, r_ref = tab.yaw_rad[:, k], tab.attitude[:, k]
         omega_ref = tab.body_rate_radps[:, k] if self.use_rate_feedforward else np.zeros_like(x)
+        lead_accel, lead_thrust = self.motor_lag_lead(k, self.lag_s) if self.lag_s > 0 else (0.0, 0.0)
 
         # position loop (plus the offset that keeps the command continuous across plan switches)
         a_c = self.k_x * (x_ref - x) + self.k_v * (v_ref - v) + a_ref + self.acceleration_offset(t_s, a_ref)
@@ -241,7 +249,7 @@ class PDGeometricTracker(StagedReferenceTracker):
         self._prev_error = e_w
         domega_c = self.k_p * e_w + self.k_i * self._integral + self.k_d * self._derivative
         if self.use_accel_feedforward:
-            dw = plan_dw = tab.body_accel_radps2[:, k]
+            dw = plan_dw = tab.body_accel_radps2[:, k] + lead_accel
             if self.reexpress:
                 dw = matvec(transpose(r_c) @ r_ref, dw)
             if np.any(perch):
@@ -249,4 +257,4 @@ class PDGeometricTracker(StagedReferenceTracker):
             domega_c = domega_c + matvec(r_t @ r_c, dw)
 
         torque = numpy_backend.body_torque(veh.inertia_kgm2, omega, domega_c)
-        return self.motor_thrusts(torque, thrust)
+        return self.motor_thrusts(torque, thrust + lead_thrust)

@@ -38,6 +38,10 @@ and its rates, until the plan's end, the move taken gradually with ``perch_turn 
 ``perchbench/staged_tracking.py``) and stays there; the position
 loop still sets ``f``.
 
+**Motor lag.** With ``motor_lag_feedforward`` and a vehicle whose motors lag (``motor_time_constant_s =
+tau > 0``) the feed-forward is led through the lag: ``f += tau dT_ref/dt``, ``dOmega_d += tau
+d(dOmega_ref)/dt`` (``perchbench/staged_tracking.py``, "Motors that lag"). Lee et al. assume ideal motors.
+
 Parameters in ``se3.toml`` beside this module; tuning in ``docs/trackers.md``.
 """
 
@@ -79,6 +83,7 @@ class SE3Settings(StagedTrackerSettings):
     reference_inertia_kgm2: list[float] = setting(POSITIVE)
     rate_feedforward: bool = setting()
     reexpress_reference_rate: bool = setting()
+    motor_lag_feedforward: bool = setting()
 
 
 class SE3Tracker(StagedReferenceTracker):
@@ -103,6 +108,7 @@ class SE3Tracker(StagedReferenceTracker):
             self.k_R, self.k_W = self.k_R * inertia_ratio, self.k_W * inertia_ratio
         self.reexpress = bool(c["reexpress_reference_rate"])
         self.use_rate_feedforward = bool(c["rate_feedforward"])
+        self.lag_s = vehicle.motor_time_constant_s if bool(c["motor_lag_feedforward"]) else 0.0
 
     def position_gains(self) -> tuple[np.ndarray, np.ndarray]:
         return self.k_x / self.vehicle.mass_kg, self.k_v / self.vehicle.mass_kg
@@ -116,8 +122,9 @@ class SE3Tracker(StagedReferenceTracker):
         x_d, v_d, a_d = tab.position_m[:, k], tab.velocity_mps[:, k], tab.acceleration_mps2[:, k]
         a_d = a_d + self.surface_acceleration_mps2()  # the plan's frame moves with the surface
         yaw_d, r_ref = tab.yaw_rad[:, k], tab.attitude[:, k]
+        lead_accel, lead_thrust = self.motor_lag_lead(k, self.lag_s) if self.lag_s > 0 else (0.0, 0.0)
         if self.use_rate_feedforward:
-            omega_d, domega_d = tab.body_rate_radps[:, k], tab.body_accel_radps2[:, k]
+            omega_d, domega_d = tab.body_rate_radps[:, k], tab.body_accel_radps2[:, k] + lead_accel
         else:
             omega_d, domega_d = np.zeros_like(x), np.zeros_like(x)
         plan_omega, plan_domega = omega_d, domega_d
@@ -125,7 +132,7 @@ class SE3Tracker(StagedReferenceTracker):
         # translational part
         a_d = a_d + self.acceleration_offset(t_s, a_d)  # keeps the command continuous across plan switches
         f_des = -self.k_x * (x - x_d) - self.k_v * (v - v_d) + self.feedforward_force(state, a_d)
-        thrust = np.sum(f_des * r[:, :, 2], axis=-1)
+        thrust = np.sum(f_des * r[:, :, 2], axis=-1) + lead_thrust
         r_d = thrust_attitude(veh, f_des, yaw_d, r_ref)
         if self.reexpress:
             rel = transpose(r_d) @ r_ref
