@@ -30,9 +30,11 @@ acceleration added to the policy's commands, found by secant steps, so that the 
 upright (:meth:`RLPlanner._trim_pitch`). The rollout is held to the planning margins of ``rl.toml``;
 where they keep it from the contact criteria it is made again as the policy was trained
 (``margins_fallback``), and where that fails too, by a second policy (``fallback_policy``, at its own
-``fallback_*`` margins), the same way. :meth:`RLPlanner.policy_aim` is the same re-aim, braking and trim
-for the policy flying the motors itself, without the margins: the ``policy`` tracker calls it before each flight,
-on a planner whose rollout runs at the tracker's own rate.
+``fallback_*`` margins), the same way. On a vehicle other than the one the policy was trained for, a
+launch no rollout on the flown vehicle's model plans is planned on the policy's own vehicle, flown by
+the tracker on the flown one (``policy_vehicle_fallback``). :meth:`RLPlanner.policy_aim` is the same
+re-aim, braking and trim for the policy flying the motors itself, without the margins: the ``policy``
+tracker calls it before each flight, on a planner whose rollout runs at the tracker's own rate.
 On a surface other than the wall every rollout flies in the surface's frame
 (:meth:`perchbench.problem.surface.Surface.to_frame`, about the perch point): there the surface is the
 wall ``x = x*`` faced from ``x < x*`` and gravity is ``-g R_S^T e_z``, so "the wall", "y, z" and "pitch"
@@ -73,6 +75,7 @@ class RLSettings:
     surface_policy: str = setting()
     fallback_policy: str = setting()
     rollout_vehicle: str = setting(choices=("policy", "run"))
+    policy_vehicle_fallback: bool = setting()
     aim_corrections: int = setting(Range(0, 100))
     aim_tolerance_cm: float = setting(Range(0.0, 100.0))
     brake_corrections: int = setting(Range(0, 100))
@@ -255,6 +258,13 @@ class RLPlanner(Planner):
             with warnings.catch_warnings():  # this planner warns about the vehicle below
                 warnings.simplefilter("ignore")
                 self._fallback.setup()
+        self._on_policy_vehicle = None
+        if (mode == "run" and self.config["policy_vehicle_fallback"]
+                and policy_vehicle(self.policy, self.policy_path) != self.vehicle):
+            self._on_policy_vehicle = RLPlanner(self.vehicle, self.target, dict(self.config, rollout_vehicle="policy"))
+            with warnings.catch_warnings():  # its plans are for the policy's vehicle: that is the point
+                warnings.simplefilter("ignore")
+                self._on_policy_vehicle.setup()
         if other_vehicle:
             warnings.warn(f"planner 'rl': the plans are the policy's rollouts on its own vehicle "
                           f"'{self.model_vehicle.name}', flown on '{self.vehicle.name}'; --retime toppra fits "
@@ -275,7 +285,8 @@ class RLPlanner(Planner):
         margins = {key: self.config[own] for key, own in FALLBACK_MARGINS.items()}
         try:
             return RLPlanner(self.vehicle, self.target, dict(self.config, policy=name, surface_policy=name,
-                                                             fallback_policy="none", **margins))
+                                                             fallback_policy="none", policy_vehicle_fallback=False,
+                                                             **margins))
         except UserInputError as err:  # name the setting the user gave
             text = str(err)
             for key, own in FALLBACK_MARGINS.items():
@@ -417,8 +428,22 @@ class RLPlanner(Planner):
     def _plan_from(self, x0: np.ndarray, aim: np.ndarray) -> SampledTrajectory:
         """The rollout from x0 (22,) first aimed at ``aim``, re-aimed and checked (see :meth:`plan`); under
         the planning margins, or without them where that rollout fails (``margins_fallback``), or the
-        fallback policy's plan where both fail (``fallback_policy``; PlanFailed with both reasons if it
-        fails too)."""
+        fallback policy's plan where both fail (``fallback_policy``), or the plan of all that on the policy's
+        own vehicle where every one fails on the flown vehicle's model (``policy_vehicle_fallback``);
+        PlanFailed with every reason if it fails too)."""
+        try:
+            return self._plan_on_this_vehicle(x0, aim)
+        except PlanFailed as failed:
+            if self._on_policy_vehicle is None:
+                raise
+            try:
+                return self._on_policy_vehicle._plan_on_this_vehicle(x0, aim)
+            except PlanFailed as also:
+                raise PlanFailed(f"{failed}; on the policy's vehicle: {also}") from None
+
+    def _plan_on_this_vehicle(self, x0: np.ndarray, aim: np.ndarray) -> SampledTrajectory:
+        """:meth:`_plan_from` on this planner's rollout vehicle: its margins, then as trained, then the
+        fallback policy."""
         try:
             try:
                 return self._checked_plan(x0, aim, self._compiled)

@@ -105,6 +105,7 @@ def test_other_vehicles_and_the_euler_step_fly_the_numpy_flights(tracker):
     _assert_same(*_both(tracker, "nominal", _plans("minsnap", n=3), vehicle=dataclasses.replace(v, inertia_kgm2=inertia)))
 
 
+@pytest.mark.filterwarnings("ignore:policy .* was trained for vehicle 'default'")
 @pytest.mark.parametrize("tracker", ["se3", "pd-geometric"])
 @pytest.mark.parametrize("planner", ["minsnap", "rl"])
 def test_a_vehicle_whose_motors_lag_flies_the_numpy_flights(tracker, planner):

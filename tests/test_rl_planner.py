@@ -294,14 +294,16 @@ def test_a_rollout_too_fast_for_the_wall_is_re_aimed_nearer():
     ``normal_speed_max_mps`` (plan_failed without braking) is rolled out again told that the wall is
     ``brake_step_m`` nearer, until it arrives at most ``brake_above_mps``; the plan still ends on the real
     wall, within the contact criteria, and records the aim it used. On the policy's own vehicle no launch
-    of a set arrives that fast, and the plans are those without braking, to the bit."""
+    of a set arrives that fast, and the plans are those without braking, to the bit. (Without braking the
+    launch is not left to ``policy_vehicle_fallback``, which would plan it on the policy's vehicle.)"""
     import warnings
 
     ls = load_launch_set("paper")
     launch = ls.generate(200, 101)[32]
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        plain = RLPlanner(load_vehicle("crazyflie"), ls.target, {**NOMINAL, "brake_corrections": 0})
+        plain = RLPlanner(load_vehicle("crazyflie"), ls.target,
+                          {**NOMINAL, "brake_corrections": 0, "policy_vehicle_fallback": False})
         braking = RLPlanner(load_vehicle("crazyflie"), ls.target, NOMINAL)
         plain.setup()
         braking.setup()
@@ -341,7 +343,8 @@ def test_default_margins_make_plans_that_pass_the_feasibility_check():
 def test_a_launch_the_margins_keep_from_the_wall_is_planned_without_them():
     """``margins_fallback``: on the low-margin vehicle a rollout held to the margins misses the perch
     point by more than the contact criterion (plan_failed without the fallback); planned again as the
-    policy was trained, it meets the criteria, and its plan then fails the feasibility check."""
+    policy was trained, it meets the criteria, and its plan then fails the feasibility check. (Without the
+    margins fallback the launch is not left to ``policy_vehicle_fallback`` either.)"""
     import warnings
     from pathlib import Path
     from perchbench.feasibility import check_feasibility
@@ -351,7 +354,7 @@ def test_a_launch_the_margins_keep_from_the_wall_is_planned_without_them():
     vehicle = load_vehicle(str(Path(__file__).parents[1] / "benchmarks" / "vehicles" / "default_low_margin.toml"))
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        strict = RLPlanner(vehicle, ls.target, {**NOMINAL, "margins_fallback": False})
+        strict = RLPlanner(vehicle, ls.target, {**NOMINAL, "margins_fallback": False, "policy_vehicle_fallback": False})
         planner = RLPlanner(vehicle, ls.target, NOMINAL)
         strict.setup()
         planner.setup()
@@ -670,6 +673,39 @@ def test_the_fallback_policy_plans_the_launches_the_policy_cannot_with_its_own_m
         _planner(fallback_policy="no-such.npz")
     with pytest.raises(UserInputError, match=r"fallback_thrust_margin must be in \[0, 0.5\), got 0.7"):
         _planner(fallback_policy="", fallback_thrust_margin=0.7)
+
+
+HEAVY = Path(__file__).resolve().parents[1] / "benchmarks" / "vehicles" / "heavy_thrust_floor.toml"
+
+
+def test_a_launch_no_rollout_on_the_flown_vehicle_plans_is_planned_on_the_policys_own():
+    """``policy_vehicle_fallback``: on a 2.5 kg vehicle with a quarter of the default's pitch authority the
+    shipped policy's rollouts reach the wall 30 deg short of upright on launch 1 of seed 3 (60 launches);
+    the planner then plans it on the vehicle the policy was trained for, the very plan of
+    ``rollout_vehicle = "policy"``. A launch the flown vehicle's rollouts plan keeps that plan, and on the
+    policy's own vehicle there is no such fallback."""
+    import warnings
+    heavy = load_vehicle(str(HEAVY))
+    ls = load_launch_set("paper")
+    launches = ls.generate(60, 3)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # a policy flown on a vehicle it was not trained for
+        without = RLPlanner(heavy, ls.target, {"policy_vehicle_fallback": False})
+        planner = RLPlanner(heavy, ls.target)
+        own = RLPlanner(heavy, ls.target, {"rollout_vehicle": "policy"})
+        for p in (without, planner, own):
+            p.setup()
+    with pytest.raises(PlanFailed, match="reaches the wall at pitch"):
+        without.plan(launches[1])
+    got, want = planner.plan(launches[1]), own.plan(launches[1])
+    np.testing.assert_array_equal(got.knot_t_s, want.knot_t_s)
+    np.testing.assert_array_equal(got.knot_values[0], want.knot_values[0])
+    kept, alone = planner.plan(launches[0]), without.plan(launches[0])
+    np.testing.assert_array_equal(kept.knot_values[0], alone.knot_values[0])
+    assert not np.array_equal(kept.knot_values[0][-1], own.plan(launches[0]).knot_values[0][-1])
+    default = RLPlanner(load_vehicle("default"), ls.target)
+    default.setup()
+    assert default._on_policy_vehicle is None
 
 
 def test_rl_trajectory_carries_the_rollout_heading():
