@@ -86,6 +86,7 @@ class RLSettings:
     pitch_trim_iterations: int = setting(Range(0, 20))
     trim_aim_corrections: int = setting(Range(0, 20))
     trim_aim_tolerance_cm: float = setting(Range(0.0, 100.0))
+    trim_distance_fractions: list[float] = setting(Range(0.0, 1.0, low_open=True), any_length=True)
     margins_fallback: bool = setting()
     max_time_s: float = setting(Range(1e-3, 1e3))
     contact_error_max_cm: float = setting(POSITIVE)
@@ -334,13 +335,14 @@ class RLPlanner(Planner):
         return outcome, crossing[0], _Rollout(self.model_vehicle, dt, states, commands, k_cross, crossing,
                                               frame=self._world_frame)
 
-    def _trim_pitch(self, best: tuple, compiled) -> tuple[tuple, float]:
-        """``best`` = (crossing state, rollout, aim) with its last ``pitch_trim_distance_m`` rolled out again
+    def _trim_pitch(self, best: tuple, compiled, distance_m: float | None = None) -> tuple[tuple, float]:
+        """``best`` = (crossing state, rollout, aim) with its last ``pitch_trim_distance_m`` (or
+        ``distance_m``) rolled out again
         under a pitch trim (:func:`perchbench.kernels.pitch_trim_one`) whose angular acceleration is found by
         secant steps on the pitch at the wall, so that it reaches the wall within ``pitch_tolerance_deg`` of
         90 deg (or as close as ``pitch_trim_iterations`` steps get); the rollout before that is kept.
         Returns (that ``best``, its trim's angular acceleration in rad/s^2, 0 for none)."""
-        distance = float(self.config["pitch_trim_distance_m"])
+        distance = float(self.config["pitch_trim_distance_m"] if distance_m is None else distance_m)
         tol = float(self.config["pitch_tolerance_deg"])
         error = float(pitch_deg(best[0][6:15].reshape(3, 3))) - 90.0
         if distance <= 0 or abs(error) <= tol:
@@ -528,14 +530,17 @@ class RLPlanner(Planner):
     def _aimed_trim(self, x0: np.ndarray, best: tuple, compiled) -> tuple:
         """``best`` = (crossing state, rollout, aim) trimmed (:meth:`_trim_pitch`). Off a vertical surface,
         where the trim moves the landing point by centimetres, a trimmed rollout landing further than
-        ``trim_aim_tolerance_cm`` away is replaced by the untrimmed rollout aimed at its miss's correction
+        ``trim_aim_tolerance_cm`` away is first trimmed again over the ``trim_distance_fractions`` of the
+        trim's distance (a shorter trim, a larger angular acceleration, moves the landing less), the closest
+        landing that meets the pitch and speed criteria kept; if it still lands that far away, it is
+        replaced by the untrimmed rollout aimed at its miss's correction
         and trimmed again, up to ``trim_aim_corrections`` times, while that lands closer and meets the pitch
         and speed criteria; and where no trimmed rollout lands within ``contact_error_max_cm`` but the
         untrimmed one does and meets the criteria, the untrimmed one is kept. On a vertical surface, where
         the trim moves it by millimetres, the trimmed rollout as it is (the wall policies' plans as they
         were). Returns (crossing state, rollout, aim)."""
         perch = np.asarray(self.target.point_m, dtype=float)
-        trimmed, _ = self._trim_pitch(best, compiled)
+        trimmed = self._shortest_landing_trim(best, compiled)
         retrims = 0 if self.target.surface.is_wall_orientation else int(self.config["trim_aim_corrections"])
         for _ in range(retrims):
             miss = trimmed[0][1:3] - perch[1:3]
@@ -546,7 +551,7 @@ class RLPlanner(Planner):
             _, x2, build2 = self._rollout_one(x0, aim, compiled)
             if x2 is None:
                 break
-            again, _ = self._trim_pitch((x2, build2, aim), compiled)
+            again = self._shortest_landing_trim((x2, build2, aim), compiled)
             if np.hypot(*(again[0][1:3] - perch[1:3])) >= np.hypot(*miss) or not self._upright_in_time(again[0]):
                 break
             best, trimmed = (x2, build2, aim), again
@@ -554,6 +559,26 @@ class RLPlanner(Planner):
         if retrims and np.hypot(*(trimmed[0][1:3] - perch[1:3])) > limit_m \
                 and np.hypot(*(best[0][1:3] - perch[1:3])) <= limit_m and self._upright_in_time(best[0]):
             return best
+        return trimmed
+
+    def _shortest_landing_trim(self, best: tuple, compiled) -> tuple:
+        """``best`` trimmed (:meth:`_trim_pitch`); off a vertical surface, where that lands further than
+        ``trim_aim_tolerance_cm`` from the perch point, trimmed again over each of the
+        ``trim_distance_fractions`` of ``pitch_trim_distance_m`` while it does, the closest landing that
+        meets the pitch and speed criteria kept."""
+        perch = np.asarray(self.target.point_m, dtype=float)
+        trimmed, _ = self._trim_pitch(best, compiled)
+        if self.target.surface.is_wall_orientation:
+            return trimmed
+        tolerance_m = float(self.config["trim_aim_tolerance_cm"]) / 100.0
+        distance = float(self.config["pitch_trim_distance_m"])
+        for fraction in self.config["trim_distance_fractions"]:
+            miss = np.hypot(*(trimmed[0][1:3] - perch[1:3]))
+            if miss <= tolerance_m:
+                break
+            shorter, _ = self._trim_pitch(best, compiled, distance * float(fraction))
+            if np.hypot(*(shorter[0][1:3] - perch[1:3])) < miss and self._upright_in_time(shorter[0]):
+                trimmed = shorter
         return trimmed
 
     def _upright_in_time(self, xc: np.ndarray) -> bool:

@@ -505,7 +505,8 @@ def test_the_pitch_trim_replays_on_the_model_and_brings_the_plans_upright():
 def test_off_a_vertical_surface_a_trim_that_moves_the_landing_is_aimed_again():
     """On the 150 deg overhang the pitch trim moves the landing point by centimetres. Launches 9 and 28 of
     ``generate(30, 3)`` miss the perch point by more than the criterion once trimmed
-    (``trim_aim_corrections = 0``: plan_failed); aimed at the trimmed miss's correction and trimmed again
+    (``trim_aim_corrections = 0`` and no shorter trims, ``trim_distance_fractions = []``: plan_failed);
+    aimed at the trimmed miss's correction and trimmed again
     (the default), they plan, land within ``contact_error_max_cm`` and stay trimmed upright. Launch 1 of
     ``generate(100, 3)`` no trim brings within the criterion (5.3 cm at best): its plan is the untrimmed
     rollout, which meets it. On the wall the setting changes nothing: its plans are the wall policies' as
@@ -515,8 +516,8 @@ def test_off_a_vertical_surface_a_trim_that_moves_the_landing_is_aimed_again():
     vehicle = load_vehicle("default")
     ls = load_launch_set("paper").on_surface(load_surface("overhang-150"))
     launches = ls.generate(30, 3)
-    once = RLPlanner(vehicle, ls.target, {"trim_aim_corrections": 0})
-    again = RLPlanner(vehicle, ls.target)
+    once = RLPlanner(vehicle, ls.target, {"trim_aim_corrections": 0, "trim_distance_fractions": []})
+    again = RLPlanner(vehicle, ls.target, {"trim_distance_fractions": []})
     for launch in (launches[9], launches[28], ls.generate(100, 3)[1]):
         with pytest.raises(PlanFailed, match="misses the perch point"):
             once.plan(launch)
@@ -529,6 +530,40 @@ def test_off_a_vertical_surface_a_trim_that_moves_the_landing_is_aimed_again():
     a, b = RLPlanner(vehicle, wall.target, {"trim_aim_corrections": 0}), RLPlanner(vehicle, wall.target)
     for launch in wall.generate(5, 3):
         assert np.array_equal(a.plan(launch).knot_values[0], b.plan(launch).knot_values[0])
+
+
+def test_off_a_vertical_surface_a_trim_that_moves_the_landing_is_tried_shorter():
+    """``trim_distance_fractions``: on the 150 deg overhang, launches 9 and 109 of ``generate(200, 3)``
+    land 2.2 and 3.1 cm from the perch point once trimmed over the full ``pitch_trim_distance_m`` (their
+    untrimmed rollouts land within 1 mm, 6 deg short of upright); trimmed over half or a quarter of it, a
+    larger angular acceleration over a shorter stretch, they land closer, still upright within the
+    criterion (the trim of another distance is the same kernel: its replay is tested above). On the wall
+    the setting changes nothing, and a fraction outside (0, 1] is a one-line error."""
+    from perchbench.problem.surface import load_surface
+
+    vehicle = load_vehicle("default")
+    ls = load_launch_set("paper").on_surface(load_surface("overhang-150"))
+    launches = ls.generate(200, 3)
+    full = RLPlanner(vehicle, ls.target, {"trim_distance_fractions": []})
+    shorter = RLPlanner(vehicle, ls.target)
+    assert shorter.config["trim_distance_fractions"] == [0.5, 0.25]
+
+    def miss_cm(plan):
+        return 100 * np.linalg.norm(plan.sample(np.array([plan.duration])).position_m[0] - ls.target.point_m)
+
+    for index in (9, 109):
+        before, after = full.plan(launches[index]), shorter.plan(launches[index])
+        assert miss_cm(before) > 2.0
+        assert miss_cm(after) < 0.5 * miss_cm(before), (index, miss_cm(before), miss_cm(after))
+        b = np.asarray(after.knot_attitude[-1])[:, 2]  # the thrust axis's pitch onto the normal, in the (v, n) plane
+        pitch = np.degrees(np.arctan2(b @ ls.target.normal, b @ ls.target.surface.frame[:, 2]))
+        assert abs(pitch - 90.0) <= shorter.config["pitch_error_max_deg"]
+    wall = load_launch_set("paper")
+    a, b = RLPlanner(vehicle, wall.target, {"trim_distance_fractions": []}), RLPlanner(vehicle, wall.target)
+    for launch in wall.generate(5, 3):
+        assert np.array_equal(a.plan(launch).knot_values[0], b.plan(launch).knot_values[0])
+    with pytest.raises(UserInputError, match="trim_distance_fractions"):
+        RLPlanner(vehicle, ls.target, {"trim_distance_fractions": [0.5, 1.5]})
 
 
 def test_a_rollout_within_the_aim_tolerance_is_not_re_aimed():
