@@ -116,6 +116,20 @@ thrust axis by ``alpha t^2 / 2`` in the time t the stretch takes, about proporti
 INITIAL_TRIM_DISTANCE_M = 0.08
 
 
+def _or_else(plan, fallback, label: str) -> SampledTrajectory:
+    """``plan()``, or where it raises PlanFailed ``fallback()`` (None: re-raise); PlanFailed with both
+    reasons, the second under ``label``, where that fails too."""
+    try:
+        return plan()
+    except PlanFailed as failed:
+        if fallback is None:
+            raise
+        try:
+            return fallback()
+        except PlanFailed as also:
+            raise PlanFailed(f"{failed}; {label}: {also}") from None
+
+
 def _trim_pitch_result(alpha: float, distance_m: float) -> tuple[float, float] | None:
     """A trim as :meth:`RLPlanner.policy_aim` returns it: (alpha rad/s^2, distance m), or None for none."""
     return (float(alpha), float(distance_m)) if alpha != 0.0 else None
@@ -433,33 +447,24 @@ class RLPlanner(Planner):
         fallback policy's plan where both fail (``fallback_policy``), or the plan of all that on the policy's
         own vehicle where every one fails on the flown vehicle's model (``policy_vehicle_fallback``);
         PlanFailed with every reason if it fails too)."""
-        try:
-            return self._plan_on_this_vehicle(x0, aim)
-        except PlanFailed as failed:
-            if self._on_policy_vehicle is None:
-                raise
-            try:
-                return self._on_policy_vehicle._plan_on_this_vehicle(x0, aim)
-            except PlanFailed as also:
-                raise PlanFailed(f"{failed}; on the policy's vehicle: {also}") from None
+        other = self._on_policy_vehicle
+        return _or_else(lambda: self._plan_on_this_vehicle(x0, aim),
+                        None if other is None else lambda: other._plan_on_this_vehicle(x0, aim),
+                        "on the policy's vehicle")
 
     def _plan_on_this_vehicle(self, x0: np.ndarray, aim: np.ndarray) -> SampledTrajectory:
         """:meth:`_plan_from` on this planner's rollout vehicle: its margins, then as trained, then the
         fallback policy."""
-        try:
+        def own() -> SampledTrajectory:
             try:
                 return self._checked_plan(x0, aim, self._compiled)
             except PlanFailed:
                 if self._as_trained is None or not self.config["margins_fallback"]:
                     raise
                 return self._checked_plan(x0, aim, self._as_trained)
-        except PlanFailed as failed:
-            if self._fallback is None:
-                raise
-            try:
-                return self._fallback._plan_from(x0, aim)
-            except PlanFailed as also:
-                raise PlanFailed(f"{failed}; fallback policy: {also}") from None
+
+        fallback = self._fallback
+        return _or_else(own, None if fallback is None else lambda: fallback._plan_from(x0, aim), "fallback policy")
 
     def policy_aim(self, x0: np.ndarray, aim: np.ndarray) -> tuple[np.ndarray | None, tuple[float, float] | None]:
         """The aim point and pitch trim for the policy flying the motors itself, without planning margins,
