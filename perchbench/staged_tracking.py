@@ -65,7 +65,7 @@ manoeuvre, where the thrust points away from the wall. An additive offset kept f
 push the opposite way there. Both models give the same ``o`` at the switch, so the command stays
 continuous either way.
 
-**Motors that lag** (``motor_lag_feedforward``, in ``se3`` and ``pd-geometric``). A vehicle whose motors
+**Motors that lag** (``motor_lag_feedforward``, in ``se3``, so ``indi``, and ``pd-geometric``). A vehicle whose motors
 follow their commands with a first-order lag ``tau`` (``Vehicle.motor_time_constant_s``),
 ``dT/dt = (u - T) / tau``, makes the thrust ``T(t)`` that ``u = T + tau dT/dt`` asks for. The trackers'
 feed-forward (the reference's collective thrust ``T_ref`` and angular acceleration ``dOmega_ref``, which
